@@ -1,1 +1,37 @@
-fn main() {}
+//! # xtask
+//!
+//! structmdc's project automation, in the style of rust-analyzer's xtask: `cargo xtask <command>`.
+//! It stays thin: it parses commands and calls library crates. It never depends on tch, so it builds
+//! before libtorch exists; commands that need libtorch run the `structmdc` binary after `setup`.
+
+mod setup;
+mod test;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(name = "cargo xtask", about = "structmdc project automation", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Fetch libtorch 2.11.0 (CPU) from PyPI wheels into target/libtorch (sha256-checked; idempotent).
+    Setup,
+    /// Run setup, then every test of the workspace (tch crates and doctests included).
+    Test {
+        /// Extra arguments passed to `cargo test` (e.g. `-- --nocapture`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Cmd::Setup => setup::run().map(|_| ()),
+        Cmd::Test { args } => test::run(&args),
+    }
+}
