@@ -1,0 +1,81 @@
+//! Atomic file writes: every writer of this workspace writes a temp file in the target's folder
+//! and renames it into place, so a crash or a full disk never leaves a half-written output that
+//! a later run would take for a finished one.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use crate::{FeaturesError, Result};
+
+/// Writes `path` atomically: creates the parent folder if needed, lets `write` fill a temp file
+/// in that folder (buffered; it is `Write + Seek`), flushes and syncs it, then renames it over
+/// `path`. On any error the temp file is removed and `path` is left as it was.
+pub fn atomic_write<F>(path: impl AsRef<Path>, write: F) -> Result<()>
+where
+    F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+{
+    let path = path.as_ref();
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| FeaturesError::io(dir, e))?;
+    let file_name = path
+        .file_name()
+        .ok_or_else(|| FeaturesError::invalid(path, "not a file path (no file name)"))?;
+    let mut prefix = std::ffi::OsString::from(".");
+    prefix.push(file_name);
+    prefix.push(".");
+    let tmp = tempfile::Builder::new()
+        .prefix(&prefix)
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .map_err(|e| FeaturesError::io(dir, e))?;
+    let (file, tmp_path) = tmp.into_parts();
+    let mut w = BufWriter::new(file);
+    let result = write(&mut w)
+        .and_then(|()| w.flush())
+        .and_then(|()| w.get_ref().sync_all());
+    // `tmp_path` deletes the temp file when dropped, unless persisted below.
+    result.map_err(|e| FeaturesError::io(path, e))?;
+    drop(w);
+    tmp_path.persist(path).map_err(|e| FeaturesError::io(path, e.error))?;
+    Ok(())
+}
+
+/// [`atomic_write`] of a byte buffer.
+pub fn atomic_write_bytes(path: impl AsRef<Path>, bytes: &[u8]) -> Result<()> {
+    atomic_write(path, |w| w.write_all(bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn writes_and_replaces_and_leaves_no_temp_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("sub/a.txt");
+        atomic_write_bytes(&p, b"one").unwrap();
+        atomic_write_bytes(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        let names: Vec<_> = std::fs::read_dir(p.parent().unwrap()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(names, vec![std::ffi::OsString::from("a.txt")]);
+    }
+
+    #[test]
+    fn failed_write_keeps_old_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.txt");
+        atomic_write_bytes(&p, b"old").unwrap();
+        let err = atomic_write(&p, |w| {
+            w.write_all(b"partial")?;
+            Err(std::io::Error::other("disk full"))
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("a.txt"), "{err}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}
