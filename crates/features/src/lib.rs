@@ -7,9 +7,60 @@
 //!
 //! This crate has no libtorch dependency and sits at the bottom of the data flow
 //! (features -> mesh -> raster -> model -> losses/metrics).
+//!
+//! ## I/O
+//! - depth PNG (16-bit, metres x 256, 0 = invalid), validity maps (16-bit 0 / 256), 8-bit masks,
+//!   RGB images: [`read_depth_png`], [`write_depth_png`], [`read_validity_png`],
+//!   [`write_validity_png`], [`write_mask_png8`], [`read_rgb`], [`write_rgb`];
+//! - depth EXR (one f32 channel `Z`, lossless): [`read_depth_exr`], [`write_depth_exr`];
+//! - `K.txt` and `absolute_pose` text matrices: [`read_intrinsics`], [`read_pose`] and writers;
+//! - VOID list files and the whole layout: [`read_list`], [`VoidDataset`], [`VoidWriter`];
+//! - the features file users write from their SLAM: [`read_features_json`],
+//!   [`read_features_csv`] (format in `docs/features-format.md`).
+//!
+//! Every writer is atomic ([`atomic_write`]: temp file in the same folder, then rename), so an
+//! interrupted run never leaves a truncated output behind.
+//!
+//! Written by hand: the text formats (a few lines each; a CSV or matrix crate would add
+//! dependencies without removing checks we need anyway) and the VOID layout logic. PNG and EXR
+//! coding use the `image` and `exr` crates.
 
+mod atomic;
 mod error;
+mod exr_io;
+mod features_io;
+mod list;
+mod mask;
+mod png_io;
+mod text_io;
 mod types;
+mod void;
 
+pub use atomic::{atomic_write, atomic_write_bytes};
 pub use error::{FeaturesError, Result};
+pub use exr_io::{read_depth_exr, write_depth_exr, DEPTH_EXR_CHANNEL};
+pub use features_io::{
+    features_to_json_string, parse_features_csv, parse_features_json, read_features_csv, read_features_json,
+    validate_frame, write_features_csv, write_features_json, FEATURES_JSON_VERSION,
+};
+pub use list::{
+    check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry,
+    write_list,
+};
+pub use mask::Mask;
+pub use png_io::{
+    depth_to_png_value, png_value_to_depth, read_depth_png, read_depth_png_sized, read_rgb, read_rgb_sized,
+    read_validity_png, read_validity_png_sized, write_depth_png, write_mask_png8, write_rgb, write_validity_png,
+    DEPTH_PNG_MAX_M, DEPTH_PNG_SCALE, VALIDITY_PNG_VALID,
+};
+pub use text_io::{
+    read_intrinsics, read_pose, validate_pose, write_intrinsics, write_pose, write_pose_3x4,
+    POSE_ORTHONORMAL_TOLERANCE,
+};
 pub use types::*;
+pub use void::{
+    density_dir_name, list_file_name, Split, VoidDataset, VoidSample, VoidSampleData, VoidSequence, VoidWriter,
+    VoidWriterReport, VOID_LIST_KINDS,
+};
+// Re-exported so callers need no direct `image` dependency for the RGB type.
+pub use image::RgbImage;
