@@ -54,7 +54,7 @@ pub fn read_depth_exr(path: impl AsRef<Path>) -> FResult<DepthMap> {
     let layer = &image.layer_data;
     let size = layer.size;
     let channels = &layer.channel_data.list;
-    let channel = channels.iter().find(|c| c.name == DEPTH_EXR_CHANNEL).ok_or_else(|| {
+    let channel = channels.iter().find(|c| c.name == *DEPTH_EXR_CHANNEL).ok_or_else(|| {
         let names: Vec<String> = channels.iter().map(|c| c.name.to_string()).collect();
         FeaturesError::WrongFormat {
             path: path.to_path_buf(),
