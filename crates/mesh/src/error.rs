@@ -19,6 +19,8 @@ pub enum MeshError {
         #[source]
         source: serde_json::Error,
     },
+    #[error(transparent)]
+    Features(#[from] structmdc_features::FeaturesError),
     /// spade refused a vertex that passed validation (should not happen; reported, not panicked).
     #[error("triangulation failed: {0}")]
     Triangulation(String),

@@ -1,1 +1,36 @@
-//! placeholder
+//! # structmdc-raster
+//!
+//! The raster half of Struct-MDC's *structural sketch* (paper section III-B, spec section 2): it
+//! scan-converts the CDT mesh of `structmdc-mesh` into **mesh depth** `z_m` and its mask, draws the
+//! sparse depth map of the point/line features (model input of the P / P+L ablations and target of
+//! the sparse loss), renders a preview, and runs the one-call sketch job behind
+//! `cargo xtask sketch`.
+//!
+//! ## Why the rasteriser is written by hand
+//! No crate we know of scan-converts triangles into a *depth buffer* with the rules we need:
+//! - **Perspective-correct fill** (mode [`FillMode::Plane`], default): `1/z` interpolated
+//!   barycentrically in the image and inverted. A planar 3D facet seen by a pinhole camera has
+//!   inverse depth affine in pixel coordinates, so this is exact for planar facets, for any
+//!   intrinsics (which is why [`rasterize`] needs none). Mode [`FillMode::ImageLinear`] is what the
+//!   authors' SciPy `griddata` computes (`z` linear in pixels), kept for comparison.
+//! - **Watertight coverage**: pixel centres at integer coordinates and a top-left fill rule, with
+//!   edge functions evaluated in a canonical vertex order, so two triangles sharing an edge cover
+//!   each pixel on it exactly once (bit-exact, not up to rounding).
+//! - **Feature pixels over the fill** (points, and 8-connected line pixels with perspective-correct
+//!   depth along the line), as the authors' reference does.
+//! - **Robust output**: depth finite and `>= 0`, mask `== (depth > 0)`, for any mesh.
+//!
+//! Scan conversion is several times faster than locating every pixel in the triangulation;
+//! [`rasterize_by_locate`] is that naive method, kept as a documented reference and test oracle.
+
+mod draw;
+mod error;
+mod raster;
+mod sketch;
+mod sparse;
+
+pub use draw::draw_preview;
+pub use error::RasterError;
+pub use raster::{rasterize, rasterize_by_locate, rasterize_with, FillMode, MeshDepth, RasterOptions};
+pub use sketch::{run_sketch, SketchJob, SketchReport};
+pub use sparse::{draw_line_pixels, sparse_depth, SparseOptions};

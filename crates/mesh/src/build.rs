@@ -1,0 +1,475 @@
+//! Validation, deduplication, crossing/occlusion handling and the spade CDT.
+
+use std::collections::{HashMap, HashSet};
+
+use glam::DVec2;
+use spade::handles::FixedVertexHandle;
+use spade::{ConstrainedDelaunayTriangulation, HasPosition, Point2, Triangulation};
+use structmdc_features::{FrameFeatures, LineFeature, PointFeature};
+
+use crate::{DropReason, EmptyReason, Mesh, MeshConfig, MeshError, MeshStats, MeshVertex};
+
+/// A CDT vertex: position in pixels and z-depth in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CdtVertex {
+    pub position: Point2<f64>,
+    pub z: f64,
+}
+
+impl HasPosition for CdtVertex {
+    type Scalar = f64;
+    fn position(&self) -> Point2<f64> {
+        self.position
+    }
+}
+
+/// The spade triangulation behind a [`Mesh`] (exposed for the locate-based reference rasteriser).
+pub type Cdt = ConstrainedDelaunayTriangulation<CdtVertex>;
+
+/// Coordinates this small are flushed to 0: spade rejects non-zero magnitudes below ~1e-43, and a
+/// pixel position this close to 0 means 0.
+const TINY: f64 = 1e-30;
+
+fn flush(v: f64) -> f64 {
+    if v.abs() < TINY {
+        0.0
+    } else {
+        v
+    }
+}
+
+fn in_image(x: f64, y: f64, width: u32, height: u32) -> bool {
+    // Pixel centres at integers: the image covers [-0.5, w - 0.5] x [-0.5, h - 0.5].
+    x >= -0.5 && x <= width as f64 - 0.5 && y >= -0.5 && y <= height as f64 - 0.5
+}
+
+fn check_depth(z: f64, cfg: &MeshConfig) -> Result<(), DropReason> {
+    if !z.is_finite() {
+        Err(DropReason::NonFinite)
+    } else if z <= 0.0 {
+        Err(DropReason::NonPositiveDepth)
+    } else if z < cfg.min_depth || z > cfg.max_depth {
+        Err(DropReason::DepthOutOfRange)
+    } else {
+        Ok(())
+    }
+}
+
+/// Whether a point feature is usable in a `width` x `height` frame, and why not.
+pub fn classify_point(p: &PointFeature, width: u32, height: u32, cfg: &MeshConfig) -> Result<(), DropReason> {
+    if !p.x.is_finite() || !p.y.is_finite() {
+        return Err(DropReason::NonFinite);
+    }
+    check_depth(p.z, cfg)?;
+    if !in_image(p.x, p.y, width, height) {
+        return Err(DropReason::OutOfImage);
+    }
+    Ok(())
+}
+
+/// Validates a line feature and, with [`MeshConfig::clip_lines`], clips it to the image rectangle
+/// (the depth at a cut is taken along the line, perspective-correct). Returns the usable segment
+/// and whether it was clipped.
+pub fn prepare_line(
+    l: &LineFeature,
+    width: u32,
+    height: u32,
+    cfg: &MeshConfig,
+) -> Result<(LineFeature, bool), DropReason> {
+    if ![l.x_s, l.y_s, l.x_e, l.y_e].iter().all(|v| v.is_finite()) {
+        return Err(DropReason::NonFinite);
+    }
+    check_depth(l.z_s, cfg)?;
+    check_depth(l.z_e, cfg)?;
+    let min_len = cfg.merge_distance.max(0.0);
+    if !(l.length() > min_len) {
+        return Err(DropReason::ZeroLength);
+    }
+    let s_in = in_image(l.x_s, l.y_s, width, height);
+    let e_in = in_image(l.x_e, l.y_e, width, height);
+    if s_in && e_in {
+        return Ok((*l, false));
+    }
+    if !cfg.clip_lines || width == 0 || height == 0 {
+        return Err(DropReason::OutOfImage);
+    }
+    // Liang-Barsky clip of the parameter range against the image rectangle.
+    let (x0, y0) = (l.x_s, l.y_s);
+    let (dx, dy) = (l.x_e - l.x_s, l.y_e - l.y_s);
+    let (xmin, xmax, ymin, ymax) = (-0.5, width as f64 - 0.5, -0.5, height as f64 - 0.5);
+    let mut t0: f64 = 0.0;
+    let mut t1: f64 = 1.0;
+    for (p, q) in [(-dx, x0 - xmin), (dx, xmax - x0), (-dy, y0 - ymin), (dy, ymax - y0)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return Err(DropReason::OutOfImage);
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+        }
+    }
+    if !(t0 < t1) {
+        return Err(DropReason::OutOfImage);
+    }
+    let at = |t: f64| {
+        // Clamp into the rectangle against rounding at the cut.
+        let x = (x0 + t * dx).clamp(xmin, xmax);
+        let y = (y0 + t * dy).clamp(ymin, ymax);
+        PointFeature::new(x, y, l.depth_at(t))
+    };
+    let clipped = LineFeature::new(at(t0), at(t1));
+    if !(clipped.length() > min_len) {
+        return Err(DropReason::ZeroLength);
+    }
+    if check_depth(clipped.z_s, cfg).is_err() || check_depth(clipped.z_e, cfg).is_err() {
+        return Err(DropReason::DepthOutOfRange);
+    }
+    Ok((clipped, true))
+}
+
+/// Vertex deduplication on a hash grid with cell size = merge distance.
+struct VertexSet {
+    pos: Vec<DVec2>,
+    z: Vec<f64>,
+    grid: HashMap<(i64, i64), Vec<u32>>,
+    cell: f64,
+    r2: f64,
+}
+
+impl VertexSet {
+    fn new(merge_distance: f64) -> Self {
+        let r = if merge_distance.is_finite() && merge_distance > 0.0 { merge_distance } else { 0.0 };
+        Self { pos: Vec::new(), z: Vec::new(), grid: HashMap::new(), cell: if r > 0.0 { r } else { 1.0 }, r2: r * r }
+    }
+    fn key(&self, p: DVec2) -> (i64, i64) {
+        ((p.x / self.cell).floor() as i64, (p.y / self.cell).floor() as i64)
+    }
+    /// An existing vertex closer than the merge distance (or at the same position).
+    fn find(&self, p: DVec2) -> Option<u32> {
+        let (kx, ky) = self.key(p);
+        let mut best: Option<(f64, u32)> = None;
+        for gx in kx - 1..=kx + 1 {
+            for gy in ky - 1..=ky + 1 {
+                if let Some(ids) = self.grid.get(&(gx, gy)) {
+                    for &i in ids {
+                        let d2 = self.pos[i as usize].distance_squared(p);
+                        if (d2 < self.r2 || d2 == 0.0) && best.is_none_or(|(bd, _)| d2 < bd) {
+                            best = Some((d2, i));
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|(_, i)| i)
+    }
+    fn push(&mut self, p: DVec2, z: f64) -> u32 {
+        let i = self.pos.len() as u32;
+        self.pos.push(p);
+        self.z.push(z);
+        let k = self.key(p);
+        self.grid.entry(k).or_default().push(i);
+        i
+    }
+    /// Returns the vertex index and whether it was merged into an existing one.
+    fn insert(&mut self, p: DVec2, z: f64) -> (u32, bool) {
+        match self.find(p) {
+            Some(i) => (i, true),
+            None => (self.push(p, z), false),
+        }
+    }
+}
+
+/// Depth along a segment between two vertices, inverse depth linear in the image parameter.
+#[inline]
+fn depth_along(za: f64, zb: f64, t: f64) -> f64 {
+    1.0 / ((1.0 - t) / za + t / zb)
+}
+
+fn cross(a: DVec2, b: DVec2) -> f64 {
+    a.x * b.y - a.y * b.x
+}
+
+struct Seg {
+    a: u32,
+    b: u32,
+}
+
+fn disagree(z1: f64, z2: f64, tol: f64) -> bool {
+    (z1 - z2).abs() > tol.max(0.0) * z1.min(z2)
+}
+
+/// Builds the spade CDT of a frame's valid points and line endpoints, lines as constraints
+/// (`with_lines = false` gives the plain Delaunay of the points, the VOICED-style scaffold).
+fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool) -> Result<(Cdt, MeshStats), MeshError> {
+    let (w, h) = (ff.width, ff.height);
+    let mut stats = MeshStats { points_in: ff.points.len(), lines_in: if with_lines { ff.lines.len() } else { 0 }, ..Default::default() };
+    let mut vs = VertexSet::new(cfg.merge_distance);
+
+    for p in &ff.points {
+        if let Err(r) = classify_point(p, w, h, cfg) {
+            stats.points_dropped.add(r);
+            continue;
+        }
+        let (_, merged) = vs.insert(DVec2::new(flush(p.x), flush(p.y)), p.z);
+        if merged {
+            stats.points_dropped.add(DropReason::Duplicate);
+        } else {
+            stats.points_kept += 1;
+        }
+    }
+
+    let mut segs: Vec<Seg> = Vec::new();
+    if with_lines {
+        let mut seen: HashSet<(u32, u32)> = HashSet::new();
+        for l in &ff.lines {
+            let (l, clipped) = match prepare_line(l, w, h, cfg) {
+                Ok(v) => v,
+                Err(r) => {
+                    stats.lines_dropped.add(r);
+                    continue;
+                }
+            };
+            let (a, ma) = vs.insert(DVec2::new(flush(l.x_s), flush(l.y_s)), l.z_s);
+            let (b, mb) = vs.insert(DVec2::new(flush(l.x_e), flush(l.y_e)), l.z_e);
+            stats.endpoints_merged += ma as usize + mb as usize;
+            if a == b {
+                stats.lines_dropped.add(DropReason::ZeroLength);
+                continue;
+            }
+            if !seen.insert((a.min(b), a.max(b))) {
+                stats.lines_dropped.add(DropReason::Duplicate);
+                continue;
+            }
+            stats.lines_clipped += clipped as usize;
+            segs.push(Seg { a, b });
+        }
+    }
+
+    // --- Crossings and junctions between line segments, and the occlusion rule. ---
+    struct Crossing {
+        i: usize,
+        j: usize,
+        ti: f64,
+        tj: f64,
+        z: f64,
+        at: DVec2,
+    }
+    struct Junction {
+        line: usize,
+        other: usize,
+        t: f64,
+        v: u32,
+    }
+    let n = segs.len();
+    let r = cfg.merge_distance.max(0.0);
+    let mut conflicts: Vec<Vec<(usize, bool)>> = vec![Vec::new(); n]; // (other, self is farther)
+    let mut crossings: Vec<Crossing> = Vec::new();
+    let mut junctions: Vec<Junction> = Vec::new();
+    let bbox: Vec<(DVec2, DVec2)> = segs
+        .iter()
+        .map(|s| {
+            let (p, q) = (vs.pos[s.a as usize], vs.pos[s.b as usize]);
+            (p.min(q) - DVec2::splat(r), p.max(q) + DVec2::splat(r))
+        })
+        .collect();
+    let add_conflict = |conf: &mut Vec<Vec<(usize, bool)>>, i: usize, j: usize, zi: f64, zj: f64| {
+        conf[i].push((j, zi > zj));
+        conf[j].push((i, zj > zi));
+    };
+    for i in 0..n {
+        let (pa, pb) = (vs.pos[segs[i].a as usize], vs.pos[segs[i].b as usize]);
+        let (za, zb) = (vs.z[segs[i].a as usize], vs.z[segs[i].b as usize]);
+        let d = pb - pa;
+        let len2 = d.length_squared();
+        for j in 0..n {
+            if i == j {
+                continue;
+            }
+            let (lo, hi) = bbox[j];
+            if bbox[i].0.x > hi.x || bbox[i].1.x < lo.x || bbox[i].0.y > hi.y || bbox[i].1.y < lo.y {
+                continue;
+            }
+            let (sa, sb) = (segs[j].a, segs[j].b);
+            let shares = sa == segs[i].a || sa == segs[i].b || sb == segs[i].a || sb == segs[i].b;
+            // Junction: an endpoint of line j lying on line i's interior (T-junction or overlap).
+            for v in [sa, sb] {
+                if v == segs[i].a || v == segs[i].b {
+                    continue;
+                }
+                let q = vs.pos[v as usize];
+                let t = (q - pa).dot(d) / len2;
+                if !(t > 0.0 && t < 1.0) {
+                    continue;
+                }
+                let foot = pa + d * t;
+                let d2 = foot.distance_squared(q);
+                if d2 < r * r || d2 == 0.0 {
+                    let zi = depth_along(za, zb, t);
+                    let zv = vs.z[v as usize];
+                    if disagree(zi, zv, cfg.occlusion_tolerance) {
+                        add_conflict(&mut conflicts, i, j, zi, zv);
+                    } else {
+                        junctions.push(Junction { line: i, other: j, t, v });
+                    }
+                }
+            }
+            // Proper crossing of the two interiors (each unordered pair once).
+            if j < i || shares {
+                continue;
+            }
+            let (qa, qb) = (vs.pos[sa as usize], vs.pos[sb as usize]);
+            let e = qb - qa;
+            let denom = cross(d, e);
+            if denom.abs() <= 1e-12 * d.length() * e.length() {
+                continue; // parallel: overlaps are handled as junctions
+            }
+            let ti = cross(qa - pa, e) / denom;
+            let tj = cross(qa - pa, d) / denom;
+            if !(ti > 0.0 && ti < 1.0 && tj > 0.0 && tj < 1.0) {
+                continue;
+            }
+            let at = pa + d * ti;
+            let near_end = [pa, pb, qa, qb].iter().any(|p| {
+                let d2 = p.distance_squared(at);
+                d2 < r * r || d2 == 0.0
+            });
+            if near_end {
+                continue; // a junction at that endpoint covers it
+            }
+            let zi = depth_along(za, zb, ti);
+            let zj = depth_along(vs.z[sa as usize], vs.z[sb as usize], tj);
+            if disagree(zi, zj, cfg.occlusion_tolerance) {
+                add_conflict(&mut conflicts, i, j, zi, zj);
+            } else {
+                // The nearer line's depth: the lines agree within the tolerance anyway.
+                crossings.push(Crossing { i, j, ti, tj, z: zi.min(zj), at });
+            }
+        }
+    }
+    // Resolve in input order: a line is dropped if a kept earlier line occludes it; otherwise it
+    // is kept and drops the kept earlier lines it occludes. No conflicting pair survives.
+    let mut kept = vec![true; n];
+    for i in 0..n {
+        let occluded = conflicts[i].iter().any(|&(j, farther)| j < i && kept[j] && farther);
+        if occluded {
+            kept[i] = false;
+        } else {
+            for &(j, farther) in &conflicts[i] {
+                if j < i && kept[j] && !farther {
+                    kept[j] = false;
+                }
+            }
+        }
+    }
+    let mut splits: Vec<Vec<(f64, u32)>> = vec![Vec::new(); n];
+    for c in &crossings {
+        if kept[c.i] && kept[c.j] {
+            let (v, merged) = vs.insert(c.at, c.z);
+            stats.crossing_vertices += !merged as usize;
+            splits[c.i].push((c.ti, v));
+            splits[c.j].push((c.tj, v));
+        }
+    }
+    for jn in &junctions {
+        if kept[jn.line] && kept[jn.other] {
+            stats.junction_splits += 1;
+            splits[jn.line].push((jn.t, jn.v));
+        }
+    }
+    let mut edges: Vec<(u32, u32)> = Vec::new();
+    let mut edge_seen: HashSet<(u32, u32)> = HashSet::new();
+    for i in 0..n {
+        if !kept[i] {
+            stats.lines_dropped.add(DropReason::OccludedConstraint);
+            continue;
+        }
+        stats.lines_kept += 1;
+        let sp = &mut splits[i];
+        sp.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let mut prev = segs[i].a;
+        for &(_, v) in sp.iter().chain(std::iter::once(&(1.0, segs[i].b))) {
+            if v != prev && edge_seen.insert((prev.min(v), prev.max(v))) {
+                edges.push((prev, v));
+            }
+            prev = v;
+        }
+    }
+
+    // --- spade ---
+    let mut cdt = Cdt::new();
+    let mut handles: Vec<FixedVertexHandle> = Vec::with_capacity(vs.pos.len());
+    for (p, &z) in vs.pos.iter().zip(&vs.z) {
+        let h = cdt
+            .insert(CdtVertex { position: Point2::new(p.x, p.y), z })
+            .map_err(|e| MeshError::Triangulation(format!("vertex ({}, {}): {e:?}", p.x, p.y)))?;
+        handles.push(h);
+    }
+    for (a, b) in edges {
+        let (ha, hb) = (handles[a as usize], handles[b as usize]);
+        if ha == hb {
+            continue;
+        }
+        if cdt.can_add_constraint(ha, hb) {
+            cdt.add_constraint(ha, hb);
+        } else {
+            // Floating-point residue of a crossing: let spade split, depth along this segment.
+            let (pa, pb) = (vs.pos[a as usize], vs.pos[b as usize]);
+            let (za, zb) = (vs.z[a as usize], vs.z[b as usize]);
+            let d = pb - pa;
+            let len2 = d.length_squared();
+            let before = cdt.num_vertices();
+            cdt.add_constraint_and_split(ha, hb, |p: Point2<f64>| {
+                let t = ((DVec2::new(p.x, p.y) - pa).dot(d) / len2).clamp(0.0, 1.0);
+                CdtVertex { position: p, z: depth_along(za, zb, t) }
+            });
+            stats.spade_split_vertices += cdt.num_vertices() - before;
+        }
+    }
+    stats.vertices = cdt.num_vertices();
+    stats.triangles = cdt.num_inner_faces();
+    stats.constraint_edges = cdt.num_constraints();
+    if stats.triangles == 0 {
+        stats.empty_reason = Some(if stats.vertices < 3 { EmptyReason::TooFewVertices } else { EmptyReason::Collinear });
+    }
+    Ok((cdt, stats))
+}
+
+/// The spade CDT and statistics behind [`build_mesh`] (for callers that want to locate in it).
+pub fn build_cdt(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<(Cdt, MeshStats), MeshError> {
+    build(ff, cfg, true)
+}
+
+fn to_mesh(cdt: &Cdt, stats: MeshStats) -> Mesh {
+    let vertices = cdt
+        .vertices()
+        .map(|v| MeshVertex { x: v.position().x, y: v.position().y, z: v.data().z })
+        .collect();
+    let triangles = cdt.inner_faces().map(|f| f.vertices().map(|v| v.fix().index() as u32)).collect();
+    let constraint_edges = cdt
+        .undirected_edges()
+        .filter(|e| e.is_constraint_edge())
+        .map(|e| e.vertices().map(|v| v.fix().index() as u32))
+        .collect();
+    Mesh { vertices, triangles, constraint_edges, stats }
+}
+
+/// The structural-sketch mesh: CDT of valid points and line endpoints, kept lines as constraints.
+///
+/// Never panics; returns `Err` only if spade refuses a validated vertex. A frame with too few
+/// valid vertices gives a mesh without triangles and `stats.empty_reason` set.
+pub fn build_mesh(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<Mesh, MeshError> {
+    let (cdt, stats) = build(ff, cfg, true)?;
+    Ok(to_mesh(&cdt, stats))
+}
+
+/// Plain Delaunay triangulation of the valid points alone (lines ignored): the VOICED-style
+/// scaffold, for comparison with the constrained mesh.
+pub fn build_point_delaunay(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<Mesh, MeshError> {
+    let (cdt, stats) = build(ff, cfg, false)?;
+    Ok(to_mesh(&cdt, stats))
+}

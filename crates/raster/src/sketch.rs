@@ -1,0 +1,134 @@
+//! The one-call sketch job behind `cargo xtask sketch`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use structmdc_features::{
+    read_features_json, read_intrinsics, read_rgb, write_depth_exr, write_depth_png, write_mask_png8, write_rgb,
+    Intrinsics,
+};
+use structmdc_mesh::{build_mesh, build_point_delaunay, write_atomic, write_mesh_uv_csv, MeshConfig, MeshStats};
+
+use crate::{draw_preview, rasterize_with, FillMode, RasterError, RasterOptions};
+
+/// One frame's structural sketch: inputs, output folder and options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SketchJob {
+    /// RGB image (PNG), same size as the features' frame.
+    pub image: PathBuf,
+    /// Features JSON (`structmdc_features::read_features_json`).
+    pub features: PathBuf,
+    /// `K.txt`; when given it replaces the intrinsics stored in the features file.
+    pub intrinsics: Option<PathBuf>,
+    /// Output folder (created).
+    pub out: PathBuf,
+    #[serde(default)]
+    pub mode: FillMode,
+    /// Mesh the points alone (plain Delaunay, lines ignored): the P ablation.
+    #[serde(default)]
+    pub points_only: bool,
+    #[serde(default)]
+    pub mesh: MeshConfig,
+    /// Draw feature pixels over the fill (default true).
+    #[serde(default = "yes")]
+    pub overlay_features: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl SketchJob {
+    pub fn new(image: impl Into<PathBuf>, features: impl Into<PathBuf>, out: impl Into<PathBuf>) -> Self {
+        Self {
+            image: image.into(),
+            features: features.into(),
+            intrinsics: None,
+            out: out.into(),
+            mode: FillMode::Plane,
+            points_only: false,
+            mesh: MeshConfig::default(),
+            overlay_features: true,
+        }
+    }
+}
+
+/// What [`run_sketch`] did; also written as `sketch.json` in the output folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SketchReport {
+    pub width: u32,
+    pub height: u32,
+    pub intrinsics: Intrinsics,
+    pub mode: FillMode,
+    pub points_only: bool,
+    pub stats: MeshStats,
+    /// Pixels with mesh depth (> 0).
+    pub covered_pixels: usize,
+    pub mesh_ms: f64,
+    pub raster_ms: f64,
+    /// Files written, in order: mesh_depth.png, mesh_mask.png, mesh_depth.exr, mesh_uv.csv,
+    /// preview.png, sketch.json.
+    pub outputs: Vec<PathBuf>,
+}
+
+/// Reads the image, features and intrinsics, meshes and rasterises, and writes into `job.out`:
+/// `mesh_depth.png` (16-bit, metres x 256), `mesh_mask.png` (8-bit 0/255), `mesh_depth.exr`
+/// (f32), `mesh_uv.csv` (three `x,y` rows per triangle), `preview.png` and `sketch.json` (the
+/// report). Every file is written atomically.
+pub fn run_sketch(job: &SketchJob) -> Result<SketchReport, RasterError> {
+    let image = read_rgb(&job.image)?;
+    let mut ff = read_features_json(&job.features)?;
+    if let Some(k) = &job.intrinsics {
+        ff.intrinsics = read_intrinsics(k)?;
+    }
+    if image.dimensions() != (ff.width, ff.height) {
+        return Err(RasterError::SizeMismatch {
+            path: job.image.clone(),
+            image_w: image.width(),
+            image_h: image.height(),
+            feat_w: ff.width,
+            feat_h: ff.height,
+        });
+    }
+    let t = Instant::now();
+    let mesh = if job.points_only { build_point_delaunay(&ff, &job.mesh)? } else { build_mesh(&ff, &job.mesh)? };
+    let mesh_ms = t.elapsed().as_secs_f64() * 1e3;
+    let t = Instant::now();
+    let md = rasterize_with(&mesh, ff.width, ff.height, &RasterOptions { mode: job.mode, overlay_features: job.overlay_features });
+    let raster_ms = t.elapsed().as_secs_f64() * 1e3;
+
+    std::fs::create_dir_all(&job.out).map_err(|e| structmdc_mesh::MeshError::io(&job.out, e))?;
+    let out = |name: &str| job.out.join(name);
+    let outputs: Vec<PathBuf> =
+        ["mesh_depth.png", "mesh_mask.png", "mesh_depth.exr", "mesh_uv.csv", "preview.png", "sketch.json"]
+            .iter()
+            .map(|n| out(n))
+            .collect();
+    write_depth_png(&outputs[0], &md.depth)?;
+    write_mask_png8(&outputs[1], &md.mask)?;
+    write_depth_exr(&outputs[2], &md.depth)?;
+    write_mesh_uv_csv(&outputs[3], &mesh)?;
+    write_rgb(&outputs[4], &draw_preview(&image, &mesh, &ff))?;
+    let report = SketchReport {
+        width: ff.width,
+        height: ff.height,
+        intrinsics: ff.intrinsics,
+        mode: job.mode,
+        points_only: job.points_only,
+        stats: mesh.stats.clone(),
+        covered_pixels: md.mask.count(),
+        mesh_ms,
+        raster_ms,
+        outputs: outputs.clone(),
+    };
+    write_report(&outputs[5], &report)?;
+    Ok(report)
+}
+
+fn write_report(path: &Path, report: &SketchReport) -> Result<(), RasterError> {
+    let bytes = serde_json::to_vec_pretty(report)
+        .map_err(|e| RasterError::Encode { path: path.to_path_buf(), message: e.to_string() })?;
+    write_atomic(path, &bytes)?;
+    Ok(())
+}
