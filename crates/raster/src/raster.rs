@@ -26,11 +26,16 @@ pub struct RasterOptions {
     /// Write feature pixels (mesh vertices, and constraint edges drawn 8-connected with depth
     /// along the line) over the fill, nearest first where they overlap, as the reference does.
     pub overlay_features: bool,
+    /// Own the mesh's outer boundary edges (edges of one triangle only), so pixel centres on the
+    /// hull are filled, as a closed-hull `griddata` or the locate reference fills them. Off, the
+    /// pure top-left rule leaves the right/bottom hull boundary out (e.g. the last row and column
+    /// of a mesh spanning the image corners). Interior edges follow the top-left rule either way.
+    pub inclusive_hull: bool,
 }
 
 impl Default for RasterOptions {
     fn default() -> Self {
-        Self { mode: FillMode::Plane, overlay_features: true }
+        Self { mode: FillMode::Plane, overlay_features: true, inclusive_hull: true }
     }
 }
 
@@ -50,7 +55,7 @@ impl MeshDepth {
 
 /// [`rasterize_with`] with feature overlay on.
 pub fn rasterize(mesh: &Mesh, width: u32, height: u32, mode: FillMode) -> MeshDepth {
-    rasterize_with(mesh, width, height, &RasterOptions { mode, overlay_features: true })
+    rasterize_with(mesh, width, height, &RasterOptions { mode, ..Default::default() })
 }
 
 /// Owned-edge test of the top-left rule, for an edge direction `d` with the interior on its left
@@ -88,8 +93,10 @@ impl Edge {
 
 /// Scan-converts every triangle of `mesh` into a `width` x `height` depth map.
 ///
-/// Pixel centres are at integer coordinates. Coverage follows a top-left rule, so a pixel is
-/// filled by exactly one triangle of a watertight mesh. Triangles with out-of-range indices or
+/// Pixel centres are at integer coordinates. Coverage follows a top-left rule, so a pixel on an
+/// edge or vertex shared by triangles is filled by exactly one of them (with
+/// [`RasterOptions::inclusive_hull`], pixels on the outer boundary are filled too; a pixel exactly
+/// on a hull vertex may then be written by two triangles, with the same vertex depth). Triangles with out-of-range indices or
 /// non-finite vertices are skipped; depth is clamped to the triangle's vertex range, so the
 /// output is finite and `>= 0` for any input, and `mask == (depth > 0)`.
 pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions) -> MeshDepth {
@@ -99,6 +106,16 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
     }
     let w = width as usize;
     let nv = mesh.vertices.len();
+    // Edge use counts: an edge of one triangle only is on the hull.
+    let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+    if opts.inclusive_hull {
+        for t in &mesh.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *uses.entry((a.min(b), a.max(b))).or_default() += 1;
+            }
+        }
+    }
     let valid_z = |z: f64| z.is_finite() && z > 0.0 && (z as f32).is_finite() && z as f32 > 0.0;
     for tri in &mesh.triangles {
         if tri.iter().any(|&i| i as usize >= nv) {
@@ -120,7 +137,8 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
             let (lo, hi, s) = if tri[a] <= tri[b] { (a, b, 1.0) } else { (b, a, -1.0) };
             let (dx, dy) = (v[hi].x - v[lo].x, v[hi].y - v[lo].y);
             let sign = s * orient;
-            Edge { ox: v[lo].x, oy: v[lo].y, dx, dy, sign, owned: owned(sign * dx, sign * dy) }
+            let hull = opts.inclusive_hull && uses.get(&(tri[lo], tri[hi])) == Some(&1);
+            Edge { ox: v[lo].x, oy: v[lo].y, dx, dy, sign, owned: hull || owned(sign * dx, sign * dy) }
         });
         // Attribute q (1/z or z) as an affine function of the pixel, clamped to the vertex range.
         let q = v.map(|p| match opts.mode {

@@ -95,7 +95,7 @@ pub fn run_sketch(job: &SketchJob) -> Result<SketchReport, RasterError> {
     let mesh = if job.points_only { build_point_delaunay(&ff, &job.mesh)? } else { build_mesh(&ff, &job.mesh)? };
     let mesh_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
-    let md = rasterize_with(&mesh, ff.width, ff.height, &RasterOptions { mode: job.mode, overlay_features: job.overlay_features });
+    let md = rasterize_with(&mesh, ff.width, ff.height, &RasterOptions { mode: job.mode, overlay_features: job.overlay_features, ..Default::default() });
     let raster_ms = t.elapsed().as_secs_f64() * 1e3;
 
     std::fs::create_dir_all(&job.out).map_err(|e| structmdc_mesh::MeshError::io(&job.out, e))?;
