@@ -4,6 +4,7 @@
 //! It stays thin: it parses commands and calls library crates. It never depends on tch, so it builds
 //! before libtorch exists; commands that need libtorch run the `structmdc` binary after `setup`.
 
+mod data;
 mod setup;
 mod test;
 
@@ -27,11 +28,14 @@ enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Render procedural indoor RGB-D sequences in VOID's exact on-disk layout (with ground-truth lines).
+    SynthVoid(data::SynthVoidArgs),
 }
 
 fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::Setup => setup::run().map(|_| ()),
         Cmd::Test { args } => test::run(&args),
+        Cmd::SynthVoid(a) => data::synth_void(a),
     }
 }
