@@ -1,0 +1,207 @@
+//! The full unsupervised objective (paper Eq. 5): `L = w_p l_p + w_s l_s + w_l l_l`.
+
+use serde::{Deserialize, Serialize};
+use tch::Tensor;
+
+use crate::error::{check_bchw, check_like, check_shape, LossError, Result};
+use crate::geometry::warp;
+use crate::photometric::{photometric_parts, smoothness_loss};
+use crate::sparse::{remove_outliers, sparse_depth_loss};
+
+/// Loss weights. `Default` is the paper's (Sec. IV): `w_p 1.0, w_s 0.6, w_l 0.04, w_1 0.15,
+/// w_2 0.95` (KBNet's defaults); [`LossWeights::released`] is the authors' released VOID / NYUv2
+/// training scripts' (`w_s 2.0, w_l 2.0`, the rest as the paper).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LossWeights {
+    /// Photometric consistency `l_p`.
+    pub w_p: f64,
+    /// Sparse (feature) depth consistency `l_s`.
+    pub w_s: f64,
+    /// Local (edge-aware) smoothness `l_l`.
+    pub w_l: f64,
+    /// L1 colour part of `l_p`.
+    pub w_1: f64,
+    /// SSIM part of `l_p`.
+    pub w_2: f64,
+}
+
+impl Default for LossWeights {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl LossWeights {
+    /// The paper's weights (also `Default`).
+    pub fn paper() -> Self {
+        Self { w_p: 1.0, w_s: 0.6, w_l: 0.04, w_1: 0.15, w_2: 0.95 }
+    }
+
+    /// The authors' released VOID / NYUv2 weights: `w_s 2.0`, `w_l 2.0`, the rest as the paper.
+    pub fn released() -> Self {
+        Self { w_s: 2.0, w_l: 2.0, ..Self::paper() }
+    }
+
+    fn validate(&self) -> Result<()> {
+        for (name, v) in [("w_p", self.w_p), ("w_s", self.w_s), ("w_l", self.w_l), ("w_1", self.w_1), ("w_2", self.w_2)] {
+            if !v.is_finite() || v < 0.0 {
+                return Err(LossError::Config(format!("weight {name} must be finite and >= 0, got {v}")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Everything that shapes the loss: the weights plus the choices the paper leaves open.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LossConfig {
+    /// Term weights.
+    pub weights: LossWeights,
+    /// Outlier-removal window (odd; 1 disables). KBNet: 7.
+    pub outlier_kernel_size: i64,
+    /// Outlier-removal threshold in metres above the window minimum. KBNet: 1.5.
+    pub outlier_threshold_m: f64,
+    /// Average the photometric term over `valid` reprojections only (`false`, KBNet and the
+    /// default: over all pixels, border-padded samples included).
+    pub mask_photometric: bool,
+}
+
+impl Default for LossConfig {
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl LossConfig {
+    /// Paper weights, 7x7 / 1.5 m outlier removal, photometric over all pixels.
+    pub fn paper() -> Self {
+        Self { weights: LossWeights::paper(), outlier_kernel_size: 7, outlier_threshold_m: 1.5, mask_photometric: false }
+    }
+
+    /// As [`LossConfig::paper`] with [`LossWeights::released`].
+    pub fn released() -> Self {
+        Self { weights: LossWeights::released(), ..Self::paper() }
+    }
+}
+
+/// One neighbour frame t' (t-k or t+k) of the target frame t.
+#[derive(Debug, Clone, Copy)]
+pub struct Neighbour<'a> {
+    /// `I_{t'}` `[B, 3, H, W]`, values in [0, 1].
+    pub image: &'a Tensor,
+    /// `[B, 4, 4]`, taking points of the target camera frame (t) to this frame's camera (t').
+    pub pose_target_to_source: &'a Tensor,
+}
+
+/// Inputs of [`total_loss`]. All tensors share kind (f32 or f64) and device.
+#[derive(Debug, Clone, Copy)]
+pub struct LossInputs<'a> {
+    /// `I_t` `[B, 3, H, W]`, values in [0, 1].
+    pub image: &'a Tensor,
+    /// Predicted depth `z_d` `[B, 1, H, W]`, metres (the tensor gradients flow into).
+    pub depth: &'a Tensor,
+    /// Feature depth `z_f` `[B, 1, H, W]`, metres, 0 where there is no feature.
+    pub sparse_depth: &'a Tensor,
+    /// Feature validity `[B, 1, H, W]` (1 / 0); `None` means `sparse_depth > 0`.
+    pub validity: Option<&'a Tensor>,
+    /// `K` `[B, 3, 3]`, the same for all frames.
+    pub intrinsics: &'a Tensor,
+    /// The neighbour frames whose photometric terms are summed (usually two).
+    pub neighbours: &'a [Neighbour<'a>],
+}
+
+/// The loss and each of its terms. The `f64` fields are the unweighted terms, read with
+/// `double_value(&[])` (so computing them synchronises a GPU once per call).
+#[derive(Debug)]
+pub struct LossTerms {
+    /// `w_p l_p + w_s l_s + w_l l_l`, a scalar tensor to call `backward()` on.
+    pub total: Tensor,
+    /// `l_p = sum over neighbours of (w_1 color + w_2 structure)`.
+    pub photometric: f64,
+    /// `sum over neighbours of mean sum_c |I - I'|` (unweighted).
+    pub color: f64,
+    /// `sum over neighbours of mean sum_c (1 - SSIM) / 2` (unweighted).
+    pub structure: f64,
+    /// `l_s`, the sparse depth L1 after outlier removal.
+    pub sparse: f64,
+    /// `l_l`, the edge-aware smoothness.
+    pub smoothness: f64,
+    /// Feature pixels used by `l_s` (after outlier removal), over the batch.
+    pub feature_pixels: i64,
+    /// Feature pixels dropped as outliers, over the batch.
+    pub outliers_removed: i64,
+    /// Fraction of target pixels whose reprojection is valid, averaged over neighbours
+    /// (1.0 when there are none).
+    pub valid_fraction: f64,
+    /// The reconstructed target images `I_{t'->t}`, one per neighbour, detached (for logging).
+    pub warped: Vec<Tensor>,
+}
+
+/// Computes the full objective for one batch. Errors on mismatched shapes, kinds or devices, an
+/// image smaller than 2x2, or invalid config values; never panics on such input.
+pub fn total_loss(inputs: &LossInputs<'_>, config: &LossConfig) -> Result<LossTerms> {
+    config.weights.validate()?;
+    let w = &config.weights;
+    let depth = inputs.depth;
+    let (b, h, wd) = check_bchw(depth, "depth", 1)?;
+    if !depth.is_floating_point() {
+        return Err(LossError::Kind { name: "depth", expected: tch::Kind::Float, got: depth.kind() });
+    }
+    check_shape(inputs.image, "image", &[b, 3, h, wd])?;
+    check_like(inputs.image, "image", depth)?;
+    check_shape(inputs.sparse_depth, "sparse_depth", &[b, 1, h, wd])?;
+    check_like(inputs.sparse_depth, "sparse_depth", depth)?;
+    for n in inputs.neighbours {
+        check_shape(n.image, "neighbour image", &[b, 3, h, wd])?;
+    }
+    let validity = match inputs.validity {
+        Some(v) => {
+            check_shape(v, "validity", &[b, 1, h, wd])?;
+            check_like(v, "validity", depth)?;
+            v.shallow_clone()
+        }
+        None => tch::no_grad(|| inputs.sparse_depth.gt(0.0).to_kind(depth.kind())),
+    };
+
+    // Photometric consistency, summed over the neighbour frames.
+    let zero = || Tensor::zeros([], (depth.kind(), depth.device()));
+    let (mut color, mut structure) = (zero(), zero());
+    let mut warped_images = Vec::with_capacity(inputs.neighbours.len());
+    let mut valid_sum = 0.0;
+    for n in inputs.neighbours {
+        let (warped, valid) = warp(n.image, depth, n.pose_target_to_source, inputs.intrinsics)?;
+        let mask = config.mask_photometric.then_some(&valid);
+        let (c, s) = photometric_parts(inputs.image, &warped, mask)?;
+        color += c;
+        structure += s;
+        valid_sum += valid.mean(valid.kind()).double_value(&[]);
+        warped_images.push(warped.detach());
+    }
+    let photometric = &color * w.w_1 + &structure * w.w_2;
+
+    // Sparse depth consistency after outlier removal.
+    let (clean_sparse, clean_validity) =
+        remove_outliers(inputs.sparse_depth, &validity, config.outlier_kernel_size, config.outlier_threshold_m)?;
+    let sparse = sparse_depth_loss(depth, &clean_sparse, &clean_validity)?;
+    let kept = clean_validity.sum(tch::Kind::Double).double_value(&[]).round() as i64;
+    let before = validity.gt(0.0).sum(tch::Kind::Double).double_value(&[]).round() as i64;
+
+    let smoothness = smoothness_loss(depth, inputs.image)?;
+
+    let total = &photometric * w.w_p + &sparse * w.w_s + &smoothness * w.w_l;
+    let n = inputs.neighbours.len();
+    Ok(LossTerms {
+        total,
+        photometric: photometric.double_value(&[]),
+        color: color.double_value(&[]),
+        structure: structure.double_value(&[]),
+        sparse: sparse.double_value(&[]),
+        smoothness: smoothness.double_value(&[]),
+        feature_pixels: kept,
+        outliers_removed: before - kept,
+        valid_fraction: if n == 0 { 1.0 } else { valid_sum / n as f64 },
+        warped: warped_images,
+    })
+}
