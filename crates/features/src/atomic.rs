@@ -9,8 +9,12 @@ use std::path::Path;
 use crate::{FeaturesError, Result};
 
 /// Writes `path` atomically: creates the parent folder if needed, lets `write` fill a temp file
-/// in that folder (buffered; it is `Write + Seek`), flushes and syncs it, then renames it over
-/// `path`. On any error the temp file is removed and `path` is left as it was.
+/// in that folder (buffered; it is `Write + Seek`), flushes it, then renames it over `path`. On
+/// any error the temp file is removed and `path` is left as it was.
+///
+/// A killed or failing process therefore never leaves a partial `path`. There is no `fsync`:
+/// it would cost about 10 ms a file (the prepare step writes hundreds of thousands), and what
+/// it adds, durability across an OS crash or power loss, a rerun of the job restores anyway.
 pub fn atomic_write<F>(path: impl AsRef<Path>, write: F) -> Result<()>
 where
     F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
@@ -34,9 +38,7 @@ where
         .map_err(|e| FeaturesError::io(dir, e))?;
     let (file, tmp_path) = tmp.into_parts();
     let mut w = BufWriter::new(file);
-    let result = write(&mut w)
-        .and_then(|()| w.flush())
-        .and_then(|()| w.get_ref().sync_all());
+    let result = write(&mut w).and_then(|()| w.flush());
     // `tmp_path` deletes the temp file when dropped, unless persisted below.
     result.map_err(|e| FeaturesError::io(path, e))?;
     drop(w);
