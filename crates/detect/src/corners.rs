@@ -80,23 +80,36 @@ fn reflect101(i: isize, n: usize) -> usize {
     i as usize
 }
 
+/// Reflect-101 index table for positions `-pad .. n + pad`: entry `i + pad` is the source index.
+fn reflect_table(n: usize, pad: usize) -> Vec<usize> {
+    (-(pad as isize)..(n + pad) as isize).map(|i| reflect101(i, n)).collect()
+}
+
 /// The minimum-eigenvalue (Shi-Tomasi) response of every pixel, row-major. Empty input gives an
 /// empty map; non-finite gray values are treated as 0 so they cannot poison the maximum.
 pub fn min_eigen_response(gray: &[f32], w: usize, h: usize, block_size: usize) -> Vec<f32> {
     if w == 0 || h == 0 || gray.len() != w * h {
         return Vec::new();
     }
-    let g = |x: isize, y: isize| -> f32 {
-        let v = gray[reflect101(y, h) * w + reflect101(x, w)];
-        if v.is_finite() { v } else { 0.0 }
-    };
+    // Pad once by one pixel (reflect-101) so the Sobel loop has no border logic.
+    let (rx, ry) = (reflect_table(w, 1), reflect_table(h, 1));
+    let pw = w + 2;
+    let mut padded = vec![0f32; pw * (h + 2)];
+    for (py, &sy) in ry.iter().enumerate() {
+        for (px, &sx) in rx.iter().enumerate() {
+            let v = gray[sy * w + sx];
+            padded[py * pw + px] = if v.is_finite() { v } else { 0.0 };
+        }
+    }
     let n = w * h;
     let (mut sxx, mut sxy, mut syy) = (vec![0f32; n], vec![0f32; n], vec![0f32; n]);
-    for y in 0..h as isize {
-        for x in 0..w as isize {
-            let gx = (g(x + 1, y - 1) + 2.0 * g(x + 1, y) + g(x + 1, y + 1)) - (g(x - 1, y - 1) + 2.0 * g(x - 1, y) + g(x - 1, y + 1));
-            let gy = (g(x - 1, y + 1) + 2.0 * g(x, y + 1) + g(x + 1, y + 1)) - (g(x - 1, y - 1) + 2.0 * g(x, y - 1) + g(x + 1, y - 1));
-            let i = y as usize * w + x as usize;
+    for y in 0..h {
+        let (up, mid, down) = (&padded[y * pw..(y + 1) * pw], &padded[(y + 1) * pw..(y + 2) * pw], &padded[(y + 2) * pw..(y + 3) * pw]);
+        for x in 0..w {
+            // Column x of the image is column x + 1 of the padded rows.
+            let gx = (up[x + 2] + 2.0 * mid[x + 2] + down[x + 2]) - (up[x] + 2.0 * mid[x] + down[x]);
+            let gy = (down[x] + 2.0 * down[x + 1] + down[x + 2]) - (up[x] + 2.0 * up[x + 1] + up[x + 2]);
+            let i = y * w + x;
             sxx[i] = gx * gx;
             sxy[i] = gx * gy;
             syy[i] = gy * gy;
@@ -117,18 +130,22 @@ pub fn min_eigen_response(gray: &[f32], w: usize, h: usize, block_size: usize) -
 
 /// Unnormalised `block x block` box sum with reflect-101 borders, separable.
 fn box_sum(src: &[f32], w: usize, h: usize, block: usize) -> Vec<f32> {
-    let r = (block / 2) as isize;
+    let r = block / 2;
+    let (rx, ry) = (reflect_table(w, r), reflect_table(h, r));
     let mut tmp = vec![0f32; w * h];
     for y in 0..h {
         let row = &src[y * w..(y + 1) * w];
-        for x in 0..w as isize {
-            tmp[y * w + x as usize] = (-r..=r).map(|d| row[reflect101(x + d, w)]).sum();
+        for x in 0..w {
+            tmp[y * w + x] = rx[x..=x + 2 * r].iter().map(|&i| row[i]).sum();
         }
     }
     let mut out = vec![0f32; w * h];
-    for y in 0..h as isize {
-        for x in 0..w {
-            out[y as usize * w + x] = (-r..=r).map(|d| tmp[reflect101(y + d, h) * w + x]).sum();
+    for y in 0..h {
+        let dst = &mut out[y * w..(y + 1) * w];
+        for &sy in &ry[y..=y + 2 * r] {
+            for (d, s) in dst.iter_mut().zip(&tmp[sy * w..(sy + 1) * w]) {
+                *d += s;
+            }
         }
     }
     out

@@ -6,7 +6,9 @@
 //! minimum length is lost. Merging fragments that are nearly parallel, nearly on one line and
 //! separated by a small gap (or overlapping, which also removes the duplicates of a multi-scale
 //! run) recovers those edges as single segments. The `line_recall` example measures what each
-//! step adds on synthetic scenes with exact ground truth.
+//! step adds on synthetic scenes with exact ground truth: on 640x480 frames of small, low-contrast
+//! polygons with noise, LSD at scale 0.8 alone recalls 72-83% of the GT line pixels; adding a
+//! second run at scale 0.5 and merging gives 90-93%, at precision 1.0 (2 px tolerance).
 
 use serde::{Deserialize, Serialize};
 
@@ -35,7 +37,10 @@ impl Default for MergeParams {
 #[serde(default)]
 pub struct LineParams {
     /// LSD working scales in (0, 1] (1 = full resolution; LSD's default is 0.8). With several,
-    /// the union of their segments is merged.
+    /// the union of their segments is merged. Default `[0.8, 0.5]`: the coarse scale recovers
+    /// low-contrast and noisy edges LSD at 0.8 fragments or misses (recall 0.73 -> 0.90 on small
+    /// low-contrast polygons with noise sigma 8, precision 1.0 both; see the `line_recall`
+    /// example), at about twice the time.
     pub scales: Vec<f64>,
     /// Merge collinear fragments (`None` = keep LSD's output as is).
     pub merge: Option<MergeParams>,
@@ -47,7 +52,7 @@ pub struct LineParams {
 
 impl Default for LineParams {
     fn default() -> Self {
-        Self { scales: vec![0.8], merge: Some(MergeParams::default()), min_length_px: 20.0, max_segments: 0 }
+        Self { scales: vec![0.8, 0.5], merge: Some(MergeParams::default()), min_length_px: 20.0, max_segments: 0 }
     }
 }
 
@@ -74,6 +79,15 @@ impl LineParams {
 
 /// Runs LSD at one scale; coordinates in input pixels (pixel centres at integers).
 pub fn lsd(gray: &[f32], w: usize, h: usize, scale: f64) -> Result<Vec<Segment>> {
+    // lsdetect 0.4.0 panics (slice index out of range in its anti-alias blur) when the image is
+    // not wider and taller than the blur radius, ceil(0.6 / scale * sqrt(2 ln 1000)); found by
+    // the property test. An image that small has no line worth having at that scale.
+    if scale < 1.0 {
+        let radius = (0.6 / scale * (2.0 * 1000f64.ln()).sqrt()).ceil() as usize;
+        if w <= radius + 1 || h <= radius + 1 {
+            return Ok(Vec::new());
+        }
+    }
     // lsdetect reads f32 samples as gray levels directly; a NaN would only spoil its gradients.
     let clean: Vec<f32> = gray.iter().map(|&v| if v.is_finite() { v } else { 0.0 }).collect();
     let found = lsdetect::detect(&clean, w, h, scale).map_err(|e| DetectError::Lsd(e.to_string()))?;

@@ -78,3 +78,14 @@ fn bad_params_are_errors_and_tiny_images_are_empty() {
     assert!(lines::detect_segments(&[1.0, 2.0], 2, 1, &LineParams::default()).unwrap().is_empty());
     assert!(lines::detect_segments(&gray, 64, 48, &LineParams::default()).unwrap().is_empty());
 }
+
+#[test]
+fn images_smaller_than_the_lsd_blur_do_not_panic() {
+    // lsdetect 0.4.0 panics on these at scale 0.5; the wrapper skips such scales.
+    for n in 3..16usize {
+        let gray: Vec<f32> = (0..n * n).map(|i| ((i * 37) % 251) as f32).collect();
+        let params = LineParams { scales: vec![0.8, 0.5, 0.2], min_length_px: 0.0, ..Default::default() };
+        assert!(lines::detect_segments(&gray, n, n, &params).is_ok());
+        assert!(lines::detect_segments(&gray, n, 3, &params).is_ok());
+    }
+}
