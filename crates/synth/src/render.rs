@@ -1,0 +1,218 @@
+//! The ray caster: one ray through each pixel centre gives the z-depth and surface id; colour is
+//! the mean of a 2x2 grid of subsamples (anti-aliased edges). Interior pixels (all 8 neighbours
+//! on the same surface) intersect their subsamples with that one primitive only, which makes
+//! supersampling about as cheap as shading.
+
+use glam::{DMat3, DVec3, Vec3};
+use image::RgbImage;
+use rayon::prelude::*;
+use structmdc_features::{DepthMap, Intrinsics, LineFeature, PointFeature, Pose};
+
+use crate::scene::{Hit, Scene};
+
+/// Subsample offsets (pixels) of the 2x2 grid.
+const SUBSAMPLES: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
+/// Nearest camera-frame z a line sample may have.
+const NEAR: f64 = 0.05;
+/// Shortest ground-truth line kept, in pixels.
+const MIN_LINE_PX: f64 = 3.0;
+
+/// One rendered view.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderedFrame {
+    /// 8-bit RGB, anti-aliased, noise-free.
+    pub rgb: RgbImage,
+    /// z-depth in the camera frame (metres) of the pixel-centre ray; 0 where nothing was hit.
+    pub depth: DepthMap,
+    /// Surface id per pixel (primitive * 8 + face + 1), 0 where nothing was hit.
+    pub surface: Vec<u32>,
+    /// Visible 3D line segments of the geometry, projected and clipped (pixels, z-depth).
+    pub lines: Vec<LineFeature>,
+    /// Visible projected 3D corners of the geometry (pixels, z-depth).
+    pub corners: Vec<PointFeature>,
+}
+
+struct Camera {
+    rot: DMat3,
+    eye: DVec3,
+    world_to_cam_rot: DMat3,
+    k: Intrinsics,
+}
+
+impl Camera {
+    fn new(pose: &Pose, k: &Intrinsics) -> Self {
+        let m = pose.camera_to_world;
+        let rot = DMat3::from_cols(m.x_axis.truncate(), m.y_axis.truncate(), m.z_axis.truncate());
+        Self { rot, eye: m.w_axis.truncate(), world_to_cam_rot: rot.transpose(), k: *k }
+    }
+    /// World direction of the ray through pixel `(x, y)`, scaled so its camera-frame z is 1.
+    #[inline]
+    fn ray(&self, x: f64, y: f64) -> DVec3 {
+        self.rot * DVec3::new((x - self.k.cx) / self.k.fx, (y - self.k.cy) / self.k.fy, 1.0)
+    }
+    fn to_camera(&self, p: DVec3) -> DVec3 {
+        self.world_to_cam_rot * (p - self.eye)
+    }
+}
+
+/// Renders `scene` from `pose` (camera to world, OpenCV axes: x right, y down, z forward).
+pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: u32, height: u32) -> RenderedFrame {
+    let cam = Camera::new(pose, intrinsics);
+    let (w, h) = (width as usize, height as usize);
+
+    // Pass 1: pixel-centre rays -> depth, surface id, hit.
+    let centre: Vec<Option<Hit>> = (0..w * h)
+        .into_par_iter()
+        .with_min_len(w)
+        .map(|i| scene.trace(cam.eye, cam.ray((i % w) as f64, (i / w) as f64)))
+        .collect();
+    let surface: Vec<u32> = centre.iter().map(|h| h.map_or(0, |h| h.surface_id())).collect();
+    let depth = DepthMap::from_vec(width, height, centre.iter().map(|h| h.map_or(0.0, |h| h.t as f32)).collect());
+
+    // Pass 2: colour from 2x2 subsamples.
+    let mut rgb = RgbImage::new(width, height);
+    rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
+        for x in 0..w {
+            let i = y * w + x;
+            let id = surface[i];
+            let uniform = id != 0 && {
+                let mut same = true;
+                'n: for dy in -1i64..=1 {
+                    for dx in -1i64..=1 {
+                        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                        if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h && surface[ny as usize * w + nx as usize] != id {
+                            same = false;
+                            break 'n;
+                        }
+                    }
+                }
+                same
+            };
+            let centre_shadow = centre[i].map(|hit| scene.shadow_factor(cam.eye, cam.ray(x as f64, y as f64), &hit));
+            let mut acc = Vec3::ZERO;
+            for (ox, oy) in SUBSAMPLES {
+                let d = cam.ray(x as f64 + ox, y as f64 + oy);
+                let hit = if uniform {
+                    let c = centre[i].unwrap();
+                    match scene.primitives[c.primitive as usize].intersect(cam.eye, d) {
+                        Some((t, face)) if face == c.face => Some(Hit { t, ..c }),
+                        _ => scene.trace(cam.eye, d),
+                    }
+                } else {
+                    scene.trace(cam.eye, d)
+                };
+                if let Some(hit) = hit {
+                    let shadow = match (uniform, centre_shadow) {
+                        (true, Some(s)) => s,
+                        _ => scene.shadow_factor(cam.eye, d, &hit),
+                    };
+                    acc += scene.shade(cam.eye, d, &hit, shadow);
+                }
+            }
+            let c = acc * 0.25;
+            for ch in 0..3 {
+                row[3 * x + ch] = (c[ch].clamp(0.0, 1.0) * 255.0).round() as u8;
+            }
+        }
+    });
+
+    let lines = visible_lines(scene, &cam, width, height);
+    let corners = visible_corners(scene, &cam, width, height);
+    RenderedFrame { rgb, depth, surface, lines, corners }
+}
+
+/// Whether world point `p` is seen from the eye: the first hit along the eye ray lies no more than
+/// a small tolerance in front of it (points on a surface's boundary hit that surface at `t = 1`).
+fn visible(scene: &Scene, eye: DVec3, p: DVec3) -> bool {
+    let d = p - eye;
+    let dist = d.length();
+    let tol = (0.002 / dist).max(2e-3);
+    scene.trace(eye, d).is_none_or(|h| h.t >= 1.0 - tol)
+}
+
+fn in_image(px: glam::DVec2, width: u32, height: u32) -> bool {
+    px.x >= 0.0 && px.y >= 0.0 && px.x <= (width - 1) as f64 && px.y <= (height - 1) as f64
+}
+
+fn visible_corners(scene: &Scene, cam: &Camera, width: u32, height: u32) -> Vec<PointFeature> {
+    let mut out = Vec::new();
+    for p in scene.corners() {
+        let c = cam.to_camera(p);
+        if c.z < NEAR {
+            continue;
+        }
+        let Some(px) = cam.k.project(c) else { continue };
+        if in_image(px, width, height) && visible(scene, cam.eye, p) {
+            out.push(PointFeature::new(px.x, px.y, c.z));
+        }
+    }
+    out
+}
+
+/// Projects, clips (near plane, image, occlusion) and splits the scene's 3D segments.
+fn visible_lines(scene: &Scene, cam: &Camera, width: u32, height: u32) -> Vec<LineFeature> {
+    let mut segments = scene.line_segments();
+    segments.extend(scene.silhouettes(cam.eye));
+    let mut out = Vec::new();
+    for [a, b] in segments {
+        let (ca, cb) = (cam.to_camera(a), cam.to_camera(b));
+        // Clip to z >= NEAR (parametric in s along a -> b).
+        let (mut s0, mut s1) = (0.0f64, 1.0f64);
+        if ca.z < NEAR && cb.z < NEAR {
+            continue;
+        }
+        if ca.z < NEAR {
+            s0 = (NEAR - ca.z) / (cb.z - ca.z);
+        } else if cb.z < NEAR {
+            s1 = (NEAR - ca.z) / (cb.z - ca.z);
+        }
+        let at = |s: f64| a + (b - a) * s;
+        let good = |s: f64| {
+            let p = at(s);
+            let c = cam.to_camera(p);
+            c.z >= NEAR * 0.999 && cam.k.project(c).is_some_and(|px| in_image(px, width, height)) && visible(scene, cam.eye, p)
+        };
+        let (pa, pb) = match (cam.k.project(cam.to_camera(at(s0))), cam.k.project(cam.to_camera(at(s1)))) {
+            (Some(p), Some(q)) => (p, q),
+            _ => continue,
+        };
+        // Samples every ~1.5 px of the projected (clipped) segment; capped for segments that
+        // project far outside the image.
+        let n = (((pb - pa).length() / 1.5).ceil() as usize).clamp(2, 4000);
+        let ss: Vec<f64> = (0..=n).map(|k| s0 + (s1 - s0) * k as f64 / n as f64).collect();
+        let flags: Vec<bool> = ss.iter().map(|&s| good(s)).collect();
+        let refine = |mut inside: f64, mut outside: f64| {
+            for _ in 0..12 {
+                let m = 0.5 * (inside + outside);
+                if good(m) {
+                    inside = m;
+                } else {
+                    outside = m;
+                }
+            }
+            inside
+        };
+        let mut k = 0;
+        while k <= n {
+            if !flags[k] {
+                k += 1;
+                continue;
+            }
+            let start = k;
+            while k < n && flags[k + 1] {
+                k += 1;
+            }
+            let end = k;
+            let s_start = if start > 0 { refine(ss[start], ss[start - 1]) } else { ss[start] };
+            let s_end = if end < n { refine(ss[end], ss[end + 1]) } else { ss[end] };
+            let (p, q) = (cam.to_camera(at(s_start)), cam.to_camera(at(s_end)));
+            if let (Some(pp), Some(qp)) = (cam.k.project(p), cam.k.project(q)) {
+                if (qp - pp).length() >= MIN_LINE_PX {
+                    out.push(LineFeature::new(PointFeature::new(pp.x, pp.y, p.z), PointFeature::new(qp.x, qp.y, q.z)));
+                }
+            }
+            k += 1;
+        }
+    }
+    out
+}

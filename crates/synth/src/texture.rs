@@ -1,0 +1,167 @@
+//! Procedural surface textures, evaluated in a surface's own 2D coordinates (metres), so the
+//! pattern is attached to the surface and photometric consistency between frames holds.
+
+use glam::{DVec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Integer hash (a variant of the "lowbias32" mixer); cheap, well spread, deterministic.
+#[inline]
+pub(crate) fn hash3(a: i32, b: i32, seed: u32) -> u32 {
+    let mut h = (a as u32).wrapping_mul(0x8da6_b343) ^ (b as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x7feb_352d);
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x846c_a68b);
+    h ^= h >> 16;
+    h
+}
+
+#[inline]
+pub(crate) fn hash01(a: i32, b: i32, seed: u32) -> f32 {
+    (hash3(a, b, seed) >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+#[inline]
+fn smooth(t: f32) -> f32 {
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Value noise in [0, 1] on the integer lattice, smoothly interpolated.
+pub(crate) fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
+    let xf = x.floor();
+    let yf = y.floor();
+    let (ix, iy) = (xf as i32, yf as i32);
+    let (tx, ty) = (smooth(x - xf), smooth(y - yf));
+    let a = hash01(ix, iy, seed);
+    let b = hash01(ix + 1, iy, seed);
+    let c = hash01(ix, iy + 1, seed);
+    let d = hash01(ix + 1, iy + 1, seed);
+    let top = a + (b - a) * tx;
+    let bottom = c + (d - c) * tx;
+    top + (bottom - top) * ty
+}
+
+/// Fractal value noise in [0, 1]: `octaves` octaves, each twice the frequency and half the weight.
+pub(crate) fn fbm(x: f32, y: f32, seed: u32, octaves: u32) -> f32 {
+    let (mut sum, mut weight, mut total, mut f) = (0.0, 1.0, 0.0, 1.0);
+    for o in 0..octaves {
+        sum += weight * value_noise(x * f, y * f, seed.wrapping_add(o * 7919));
+        total += weight;
+        weight *= 0.5;
+        f *= 2.03;
+    }
+    sum / total
+}
+
+pub(crate) fn rgb(c: [f32; 3]) -> Vec3 {
+    Vec3::from_array(c)
+}
+
+/// A base surface pattern.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Texture {
+    /// Painted plaster: colour modulated by multi-scale value noise.
+    Plaster { color: [f32; 3], scale: f32, amplitude: f32, seed: u32 },
+    /// Wood grain running along the surface's `u` axis; with `plank_width` set, floor boards
+    /// with dark seams and staggered end joints.
+    Wood { light: [f32; 3], dark: [f32; 3], rings_per_metre: f32, plank_width: Option<f32>, seed: u32 },
+    /// Square tiles of side `size` with grout lines of width `grout` (metres).
+    Tiles { size: f32, grout: f32, color_a: [f32; 3], color_b: [f32; 3], grout_color: [f32; 3], checker: bool, seed: u32 },
+    /// Woven fabric / carpet: fine and coarse noise.
+    Fabric { color: [f32; 3], seed: u32 },
+    /// Uniform colour (lamp shades, emitters).
+    Solid { color: [f32; 3] },
+}
+
+impl Texture {
+    /// Albedo at surface coordinates `uv` (metres).
+    pub fn albedo(&self, uv: DVec2) -> Vec3 {
+        let (u, v) = (uv.x as f32, uv.y as f32);
+        match *self {
+            Texture::Solid { color } => rgb(color),
+            Texture::Plaster { color, scale, amplitude, seed } => {
+                let n = fbm(u * scale, v * scale, seed, 4);
+                let speck = value_noise(u * 90.0, v * 90.0, seed ^ 0x55);
+                rgb(color) * (1.0 - amplitude * 0.5 + amplitude * n) * (0.97 + 0.06 * speck)
+            }
+            Texture::Fabric { color, seed } => {
+                let coarse = fbm(u * 6.0, v * 6.0, seed, 3);
+                let fine = value_noise(u * 70.0, v * 70.0, seed ^ 0xabc);
+                rgb(color) * (0.75 + 0.3 * coarse + 0.15 * fine)
+            }
+            Texture::Wood { light, dark, rings_per_metre, plank_width, seed } => {
+                let (mut x, y) = (u, v);
+                let mut plank_seed = seed;
+                let mut seam = 1.0f32;
+                if let Some(w) = plank_width {
+                    let row = (v / w).floor();
+                    let fy = v / w - row;
+                    // Boards are 1.2 m long, each row's joints shifted by a per-row offset.
+                    let offset = hash01(row as i32, 17, seed) * 1.2;
+                    let col = ((u + offset) / 1.2).floor();
+                    let fx = (u + offset) / 1.2 - col;
+                    plank_seed = hash3(row as i32, col as i32, seed);
+                    x = u + hash01(row as i32, col as i32, seed ^ 0x1234) * 7.0;
+                    let gy = 0.003 / w;
+                    let gx = 0.003 / 1.2;
+                    if fy < gy || fy > 1.0 - gy || fx < gx || fx > 1.0 - gx {
+                        seam = 0.35;
+                    }
+                }
+                let warp = fbm(x * 0.7, y * 5.0, plank_seed, 3);
+                let ring = ((y * 4.0 + warp * 1.6) * rings_per_metre).fract();
+                let ring = (ring * 2.0 - 1.0).abs().powf(3.0);
+                let fibre = value_noise(x * 4.0, y * 160.0, plank_seed ^ 0x77);
+                let t = (0.55 * ring + 0.45 * fibre).clamp(0.0, 1.0);
+                let tint = 0.9 + 0.2 * hash01(plank_seed as i32, 3, seed);
+                (rgb(light) + (rgb(dark) - rgb(light)) * t) * tint * seam
+            }
+            Texture::Tiles { size, grout, color_a, color_b, grout_color, checker, seed } => {
+                let (cu, cv) = ((u / size).floor(), (v / size).floor());
+                let (fu, fv) = (u / size - cu, v / size - cv);
+                let g = 0.5 * grout / size;
+                if fu < g || fu > 1.0 - g || fv < g || fv > 1.0 - g {
+                    return rgb(grout_color) * (0.9 + 0.2 * value_noise(u * 200.0, v * 200.0, seed));
+                }
+                let base = if checker && ((cu as i64 + cv as i64) & 1) == 1 { color_b } else { color_a };
+                let var = 0.9 + 0.2 * hash01(cu as i32, cv as i32, seed);
+                let mottle = fbm(u * 12.0, v * 12.0, seed ^ 0x99, 3);
+                rgb(base) * var * (0.9 + 0.2 * mottle)
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn noise_is_in_range_and_deterministic() {
+        for i in 0..1000 {
+            let (x, y) = (i as f32 * 0.37 - 100.0, i as f32 * 0.11 + 3.0);
+            let a = fbm(x, y, 7, 4);
+            assert!((0.0..=1.0).contains(&a), "fbm {a}");
+            assert_eq!(a, fbm(x, y, 7, 4));
+        }
+        // Different seeds give different patterns.
+        let diff: f32 = (0..100).map(|i| (value_noise(i as f32 * 0.5, 0.3, 1) - value_noise(i as f32 * 0.5, 0.3, 2)).abs()).sum();
+        assert!(diff > 5.0);
+    }
+
+    #[test]
+    fn tiles_have_grout_on_the_lattice() {
+        let t = Texture::Tiles {
+            size: 0.3,
+            grout: 0.01,
+            color_a: [0.9, 0.9, 0.9],
+            color_b: [0.9, 0.9, 0.9],
+            grout_color: [0.2, 0.2, 0.2],
+            checker: false,
+            seed: 1,
+        };
+        let on_grout = t.albedo(DVec2::new(0.6, 0.45));
+        let inside = t.albedo(DVec2::new(0.75, 0.45));
+        assert!(on_grout.x < 0.3 && inside.x > 0.6, "{on_grout} {inside}");
+    }
+}
