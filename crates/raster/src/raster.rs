@@ -79,14 +79,17 @@ struct Edge {
 }
 
 impl Edge {
-    /// Canonical edge function: bit-identical for both triangles sharing the edge.
+    // The canonical edge function `dx (py - oy) - dy (px - ox)` is bit-identical for both
+    // triangles sharing the edge; `sign` only flips it.
+    /// The row term `dx (py - oy)` of the canonical edge function.
     #[inline(always)]
-    fn eval(&self, px: f64, py: f64) -> f64 {
-        self.dx * (py - self.oy) - self.dy * (px - self.ox)
+    fn row(&self, py: f64) -> f64 {
+        self.dx * (py - self.oy)
     }
+    /// The exact inside test, given the row term: same operations as the canonical edge function.
     #[inline(always)]
-    fn inside(&self, px: f64, py: f64) -> bool {
-        let e = self.sign * self.eval(px, py);
+    fn inside_row(&self, row: f64, px: f64) -> bool {
+        let e = self.sign * (row - self.dy * (px - self.ox));
         e > 0.0 || (e == 0.0 && self.owned)
     }
 }
@@ -188,15 +191,33 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
             }
             let row = yi as usize * w;
             let qrow = q0 + gb * (py - y0);
-            for xi in xs as u32..=xe as u32 {
-                let px = xi as f64;
-                if edges[0].inside(px, py) && edges[1].inside(px, py) && edges[2].inside(px, py) {
-                    let qv = (qrow + ga * (px - x0)).clamp(qmin, qmax);
-                    let z = match opts.mode {
-                        FillMode::Plane => 1.0 / qv,
-                        FillMode::ImageLinear => qv,
-                    };
-                    depth.data[row + xi as usize] = z as f32;
+            // Each edge's test is monotone along the row (the canonical edge function is monotone
+            // in px even with rounding), so the covered pixels form one run: find its ends with
+            // the exact test, then fill without testing.
+            let rows = [edges[0].row(py), edges[1].row(py), edges[2].row(py)];
+            let inside = |px: f64| rows.iter().zip(&edges).all(|(r, e)| e.inside_row(*r, px));
+            let (mut a, mut b) = (xs as u32, xe as u32);
+            while a <= b && !inside(a as f64) {
+                a += 1;
+            }
+            while b > a && !inside(b as f64) {
+                b -= 1;
+            }
+            if a > b || !inside(a as f64) {
+                continue;
+            }
+            let out = &mut depth.data[row + a as usize..=row + b as usize];
+            match opts.mode {
+                FillMode::Plane => {
+                    for (k, d) in out.iter_mut().enumerate() {
+                        let qv = (qrow + ga * ((a as usize + k) as f64 - x0)).clamp(qmin, qmax);
+                        *d = (1.0 / qv) as f32;
+                    }
+                }
+                FillMode::ImageLinear => {
+                    for (k, d) in out.iter_mut().enumerate() {
+                        *d = (qrow + ga * ((a as usize + k) as f64 - x0)).clamp(qmin, qmax) as f32;
+                    }
                 }
             }
         }
