@@ -1,0 +1,121 @@
+//! What the structural sketch buys: the prepared (CDT, line-constrained) mesh depth against the
+//! points-only Delaunay scaffold (VOICED-style: the same feature set's points, lines ignored),
+//! both scored against ground truth with `structmdc-metrics`.
+
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use structmdc_features::{depth_to_png_value, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap};
+use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
+use structmdc_mesh::{build_point_delaunay, MeshConfig};
+use structmdc_raster::{rasterize, FillMode};
+
+use crate::error::{PrepareError, Result};
+
+/// MAE of mesh depth and of the points-only scaffold against ground truth, averaged over frames
+/// (each frame's MAE first, as the evaluation protocol does), in millimetres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SketchComparison {
+    /// Frames with at least one common pixel.
+    pub frames: usize,
+    /// Pixels with ground truth in the evaluation range inside both hulls, summed over frames.
+    pub pixels: usize,
+    /// On the common pixels: the like-for-like comparison.
+    pub mesh_mae_mm: f64,
+    pub scaffold_mae_mm: f64,
+    /// Each inside its own hull.
+    pub mesh_own_hull_mae_mm: f64,
+    pub scaffold_own_hull_mae_mm: f64,
+    /// Fraction of in-range ground-truth pixels inside each hull.
+    pub mesh_coverage: f64,
+    pub scaffold_coverage: f64,
+}
+
+fn features_files(out: &Path) -> Result<Vec<(PathBuf, String)>> {
+    let mut v = Vec::new();
+    let rd = std::fs::read_dir(out).map_err(|e| PrepareError::io(out, e))?;
+    for seq in rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()) {
+        let dir = seq.join("features");
+        let Ok(files) = std::fs::read_dir(&dir) else { continue };
+        for f in files.filter_map(|e| e.ok().map(|e| e.path())) {
+            if f.extension().and_then(|e| e.to_str()) == Some("json") {
+                if let Some(ts) = f.file_stem().and_then(|s| s.to_str()) {
+                    v.push((seq.clone(), ts.to_string()));
+                }
+            }
+        }
+    }
+    v.sort();
+    Ok(v)
+}
+
+struct FrameScore {
+    common: ImageMetrics,
+    scaffold_common: ImageMetrics,
+    mesh_own: ImageMetrics,
+    scaffold_own: ImageMetrics,
+    in_range: usize,
+}
+
+fn score(seq: &Path, ts: &str, mesh_cfg: &MeshConfig, mode: FillMode, protocol: &MetricsConfig) -> Result<FrameScore> {
+    let ff = read_features_json(seq.join("features").join(format!("{ts}.json")))?;
+    let (w, h) = (ff.width, ff.height);
+    let gt = read_depth_png_sized(seq.join("ground_truth").join(format!("{ts}.png")), w, h)?;
+    let mesh = read_depth_png_sized(seq.join("mesh_depth").join(format!("{ts}.png")), w, h)?;
+    let scaffold_mesh =
+        build_point_delaunay(&ff, mesh_cfg).map_err(|e| PrepareError::Config(format!("{}: {e}", seq.display())))?;
+    let mut scaffold = rasterize(&scaffold_mesh, w, h, mode).depth;
+    // Same 1/256 m quantisation as the prepared mesh depth PNG, so neither side gains from it.
+    for z in &mut scaffold.data {
+        *z = png_value_to_depth(depth_to_png_value(*z));
+    }
+    let inside_mesh: Vec<bool> = mesh.data.iter().map(|&z| z > 0.0).collect();
+    let inside_scaffold: Vec<bool> = scaffold.data.iter().map(|&z| z > 0.0).collect();
+    let both: Vec<bool> = inside_mesh.iter().zip(&inside_scaffold).map(|(&a, &b)| a && b).collect();
+    let eval = |pred: &DepthMap, mask: &[bool]| {
+        evaluate_image(&pred.data, &gt.data, Some(mask), protocol).map_err(|e| PrepareError::Config(e.to_string()))
+    };
+    let (lo, hi) = (protocol.min_depth_m as f32, protocol.max_depth_m as f32);
+    Ok(FrameScore {
+        common: eval(&mesh, &both)?,
+        scaffold_common: eval(&scaffold, &both)?,
+        mesh_own: eval(&mesh, &inside_mesh)?,
+        scaffold_own: eval(&scaffold, &inside_scaffold)?,
+        in_range: gt.data.iter().filter(|&&z| z > lo && z < hi).count(),
+    })
+}
+
+/// Scores every prepared frame under `out` (each `<seq>/features/<ts>.json` with its ground
+/// truth and mesh depth): the prepared mesh depth against the points-only Delaunay scaffold of
+/// the same features (built with `mesh_cfg`, filled with `mode`, quantised like the PNG), over
+/// ground truth in the evaluation protocol's range (`MetricsConfig::default()`: 0.2-5 m).
+pub fn compare_sketch_to_scaffold(out: &Path, mesh_cfg: &MeshConfig, mode: FillMode) -> Result<SketchComparison> {
+    let protocol = MetricsConfig::default();
+    let frames = features_files(out)?;
+    let scores: Vec<FrameScore> = frames
+        .par_iter()
+        .map(|(seq, ts)| score(seq, ts, mesh_cfg, mode, &protocol))
+        .collect::<Result<Vec<_>>>()?;
+    let mean = |f: &dyn Fn(&FrameScore) -> &ImageMetrics| {
+        let mut acc = MetricsAccumulator::new();
+        scores.iter().for_each(|s| acc.add(f(s)));
+        let agg = acc.finish();
+        (agg.mean.map_or(f64::NAN, |m| m.mae_mm), agg.total_valid_pixels as usize, agg.images_evaluated() as usize)
+    };
+    let (mesh_mae_mm, pixels, used) = mean(&|s| &s.common);
+    let (scaffold_mae_mm, _, _) = mean(&|s| &s.scaffold_common);
+    let (mesh_own_hull_mae_mm, mesh_px, _) = mean(&|s| &s.mesh_own);
+    let (scaffold_own_hull_mae_mm, scaffold_px, _) = mean(&|s| &s.scaffold_own);
+    let in_range = scores.iter().map(|s| s.in_range).sum::<usize>().max(1) as f64;
+    Ok(SketchComparison {
+        frames: used,
+        pixels,
+        mesh_mae_mm,
+        scaffold_mae_mm,
+        mesh_own_hull_mae_mm,
+        scaffold_own_hull_mae_mm,
+        mesh_coverage: mesh_px as f64 / in_range,
+        scaffold_coverage: scaffold_px as f64 / in_range,
+    })
+}

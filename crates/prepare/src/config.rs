@@ -1,0 +1,150 @@
+//! The three preparation configurations. Each derives serde, so the lead's CLI can take it from
+//! flags or a JSON file, and the manifest records it verbatim.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+use structmdc_detect::DetectConfig;
+use structmdc_mesh::MeshConfig;
+
+pub use structmdc_raster::FillMode;
+
+/// Where a VOID frame's point features come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PointSource {
+    /// Shi-Tomasi corners detected in the image, depth sampled from ground truth (spec section 3).
+    #[default]
+    Detect,
+    /// VOID's own VIO points (its `sparse_depth` PNG at valid `validity_map` pixels, depth as
+    /// given); detected lines are added, and the feature budget then applies to the lines.
+    Void,
+}
+
+/// Options every preparation shares.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RunOptions {
+    /// Worker threads (`None`: all cores, rayon's default).
+    pub threads: Option<usize>,
+    /// Only the first N frames of each split (train, then test), for tests and quick looks.
+    pub limit: Option<usize>,
+    /// Draw an indicatif progress bar and print a summary on stderr (hidden anyway when stderr
+    /// is not a terminal).
+    pub progress: bool,
+    /// Hard-link image, ground truth, pose and K into the output when the file system allows it
+    /// (falls back to a copy); `false` always copies.
+    pub hard_link: bool,
+    /// Re-prepare every frame even if it is stamped done with this configuration.
+    pub force: bool,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self { threads: None, limit: None, progress: true, hard_link: true, force: false }
+    }
+}
+
+/// `cargo xtask prepare-void --root VOID_RELEASE_DIR --density 150 --out DIR [--points detect|void] [--offset 5]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PrepareVoidConfig {
+    /// The VOID release folder: the one holding `void_150/` (real VOID or `structmdc-synth` output).
+    pub root: PathBuf,
+    /// 150, 500 or 1500 (the `void_<density>` folder).
+    pub density: u32,
+    /// The prepared layout's folder (`docs/prepared-layout.md`).
+    pub out: PathBuf,
+    pub points: PointSource,
+    /// `k` of the training triplets `(t-k, t, t+k)`, in frames of one sequence.
+    pub offset: usize,
+    /// Every frame must be this `[width, height]`; `None`: the size of the first listed image.
+    pub image_size: Option<[u32; 2]>,
+    pub detect: DetectConfig,
+    pub mesh: MeshConfig,
+    /// Mesh depth fill: `plane` (perspective-correct, default) or `image-linear` (the authors' code).
+    pub mode: FillMode,
+    #[serde(flatten)]
+    pub run: RunOptions,
+}
+
+impl Default for PrepareVoidConfig {
+    fn default() -> Self {
+        Self {
+            root: PathBuf::new(),
+            density: 150,
+            out: PathBuf::new(),
+            points: PointSource::Detect,
+            offset: 5,
+            image_size: None,
+            detect: DetectConfig::default(),
+            mesh: MeshConfig::default(),
+            mode: FillMode::default(),
+            run: RunOptions::default(),
+        }
+    }
+}
+
+/// `cargo xtask prepare-nyu --root DIR --out DIR`: the sparse-to-dense HDF5 release of NYUv2
+/// (`ROOT/{train,val}/<scene>/<n>.h5`, or `ROOT/nyudepthv2/{train,val}/...`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PrepareNyuConfig {
+    pub root: PathBuf,
+    pub out: PathBuf,
+    /// `k` of the training triplets, in consecutive files of one scene.
+    pub offset: usize,
+    pub detect: DetectConfig,
+    pub mesh: MeshConfig,
+    pub mode: FillMode,
+    #[serde(flatten)]
+    pub run: RunOptions,
+}
+
+impl Default for PrepareNyuConfig {
+    fn default() -> Self {
+        Self {
+            root: PathBuf::new(),
+            out: PathBuf::new(),
+            offset: 1,
+            detect: DetectConfig::default(),
+            mesh: MeshConfig::default(),
+            mode: FillMode::default(),
+            run: RunOptions::default(),
+        }
+    }
+}
+
+/// The four PLAD sequences the paper tests on; every other sequence is training data.
+pub const PLAD_TEST_SEQUENCES: [&str; 4] = ["corridor_3", "building_wall_3", "room_5_2", "rest_4_1"];
+
+/// `cargo xtask prepare-plad --root DIR --out DIR`: the authors' PLAD release
+/// (`ROOT/<seq>/{image,ground_truth,sparse_depth,validity_map,mesh_uv}/`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PreparePladConfig {
+    pub root: PathBuf,
+    pub out: PathBuf,
+    pub offset: usize,
+    /// Sequences of the test split (default: [`PLAD_TEST_SEQUENCES`]).
+    pub test_sequences: Vec<String>,
+    /// Every frame must be this size (PLAD: 1280x720); `None`: the first listed image's size.
+    pub image_size: Option<[u32; 2]>,
+    pub mode: FillMode,
+    #[serde(flatten)]
+    pub run: RunOptions,
+}
+
+impl Default for PreparePladConfig {
+    fn default() -> Self {
+        Self {
+            root: PathBuf::new(),
+            out: PathBuf::new(),
+            offset: 1,
+            test_sequences: PLAD_TEST_SEQUENCES.iter().map(|s| s.to_string()).collect(),
+            image_size: None,
+            mode: FillMode::default(),
+            run: RunOptions::default(),
+        }
+    }
+}

@@ -1,0 +1,559 @@
+//! The dataset-independent half of a preparation run: frames in parallel over a rayon pool with
+//! a progress bar, resumption from per-frame stamps, failures recorded rather than fatal, totals
+//! summed as frames finish (memory flat in the number of frames), and at the end the triplet
+//! list, the test list and `manifest.json`.
+//!
+//! Resumption: after a frame's outputs are all written, a stamp `<seq>/.done/<ts>.json` is
+//! written (atomically, last) holding the configuration hash, the outputs and the frame's
+//! statistics. A frame whose stamp has the run's hash and whose outputs all exist is skipped and
+//! its statistics are read back from the stamp, so a resumed run's manifest still counts every
+//! frame. A changed configuration changes the hash, so every frame is prepared again.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use structmdc_detect::SamplingStats;
+use structmdc_features::{atomic_write, atomic_write_bytes, Split};
+
+use crate::error::{FailedFrame, FrameError, PrepareError, Result};
+use crate::RunOptions;
+
+/// One frame to prepare: where it goes in the output and which splits list it (a frame listed in
+/// both, as a one-sequence synthetic set is, is prepared once). `index` points into the dataset
+/// module's own list of sources.
+#[derive(Debug, Clone)]
+pub(crate) struct Job {
+    pub sequence: String,
+    pub timestamp: String,
+    pub train: bool,
+    pub test: bool,
+    pub index: usize,
+}
+
+impl Job {
+    pub fn new(sequence: String, timestamp: String, split: Split, index: usize) -> Self {
+        Self { sequence, timestamp, train: split == Split::Train, test: split == Split::Test, index }
+    }
+    pub fn add_split(&mut self, split: Split) {
+        match split {
+            Split::Train => self.train = true,
+            Split::Test => self.test = true,
+        }
+    }
+    pub fn in_split(&self, split: Split) -> bool {
+        match split {
+            Split::Train => self.train,
+            Split::Test => self.test,
+        }
+    }
+}
+
+/// Seconds spent in each stage, summed over frames (CPU-seconds when threads run in parallel).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageSeconds {
+    /// Decoding the inputs (PNG, HDF5, text).
+    pub read: f64,
+    /// Feature detection and ground-truth depth sampling.
+    pub detect: f64,
+    /// Constrained Delaunay meshing.
+    pub mesh: f64,
+    /// Mesh depth and sparse depth rasterisation.
+    pub raster: f64,
+    /// Encoding and writing the outputs, linking the copied inputs.
+    pub write: f64,
+}
+
+impl StageSeconds {
+    fn add(&mut self, o: &StageSeconds) {
+        self.read += o.read;
+        self.detect += o.detect;
+        self.mesh += o.mesh;
+        self.raster += o.raster;
+        self.write += o.write;
+    }
+    pub fn total(&self) -> f64 {
+        self.read + self.detect + self.mesh + self.raster + self.write
+    }
+}
+
+/// What one frame contributed (also stored in its stamp).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FrameStats {
+    /// Point and line features written to the features JSON.
+    pub points: usize,
+    pub lines: usize,
+    /// Non-zero pixels of the sparse depth map (points and line pixels).
+    pub sparse_pixels: usize,
+    /// Pixels inside the mesh (mesh mask set).
+    pub mesh_pixels: usize,
+    pub triangles: usize,
+    /// Detection and depth-sampling counts (absent where features are not detected: PLAD).
+    pub detect: Option<SamplingStats>,
+    /// The mesh's [`structmdc_mesh::MeshStats`] as JSON (summed field by field in the totals).
+    pub mesh: serde_json::Value,
+    pub seconds: StageSeconds,
+}
+
+/// The summed statistics of all frames prepared or skipped (failed frames contribute nothing).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FeatureTotals {
+    pub points: usize,
+    pub lines: usize,
+    pub sparse_pixels: usize,
+    pub mesh_pixels: usize,
+    pub triangles: usize,
+    /// Detected, kept and rejected-by-reason counts of detection and sampling.
+    pub detect: SamplingStats,
+    /// Mesh counts: kept, dropped by reason (`points_dropped`, `lines_dropped`), merges,
+    /// crossings; `empty_reason` becomes a count per reason.
+    pub mesh: serde_json::Value,
+}
+
+impl FeatureTotals {
+    fn add(&mut self, s: &FrameStats) {
+        self.points += s.points;
+        self.lines += s.lines;
+        self.sparse_pixels += s.sparse_pixels;
+        self.mesh_pixels += s.mesh_pixels;
+        self.triangles += s.triangles;
+        if let Some(d) = &s.detect {
+            self.detect += d.clone();
+        }
+        add_json(&mut self.mesh, &s.mesh);
+    }
+}
+
+/// Adds `v` into `acc` field by field: numbers are summed, objects recursed into, a string value
+/// (an enum such as `empty_reason`) is counted under its name, `null` is ignored.
+pub(crate) fn add_json(acc: &mut serde_json::Value, v: &serde_json::Value) {
+    use serde_json::Value;
+    match v {
+        Value::Null => {}
+        Value::Number(n) => {
+            let a = if acc.is_null() { Some(0) } else { acc.as_u64() };
+            let sum = match (a, n.as_u64()) {
+                (Some(a), Some(b)) => Value::from(a + b),
+                _ => match serde_json::Number::from_f64(acc.as_f64().unwrap_or(0.0) + n.as_f64().unwrap_or(0.0)) {
+                    Some(x) => Value::Number(x),
+                    None => Value::Null,
+                },
+            };
+            *acc = sum;
+        }
+        Value::Object(m) => {
+            if !acc.is_object() {
+                *acc = Value::Object(Default::default());
+            }
+            if let Value::Object(a) = acc {
+                for (k, x) in m {
+                    add_json(a.entry(k.clone()).or_insert(Value::Null), x);
+                }
+            }
+        }
+        Value::String(s) => {
+            let mut counts = serde_json::Map::new();
+            counts.insert(s.clone(), Value::from(1u64));
+            add_json(acc, &Value::Object(counts));
+        }
+        Value::Bool(b) => {
+            if *b {
+                add_json(acc, &Value::from(1u64));
+            }
+        }
+        Value::Array(_) => {}
+    }
+}
+
+/// A frame's result: its statistics and its outputs (paths relative to the output folder).
+pub(crate) struct FrameDone {
+    pub stats: FrameStats,
+    pub outputs: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Stamp {
+    config_hash: String,
+    outputs: Vec<String>,
+    stats: FrameStats,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Status {
+    Prepared,
+    Skipped,
+    Failed,
+}
+
+impl Status {
+    pub fn ok(self) -> bool {
+        self != Status::Failed
+    }
+}
+
+/// Timing of a run.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Wall time of the whole run, seconds (listing, frames, lists, manifest).
+    pub total_s: f64,
+    /// Wall time of the frame loop, seconds.
+    pub frames_s: f64,
+    /// Frames prepared (not skipped) per second of the frame loop.
+    pub frames_per_s: f64,
+    pub threads: usize,
+    pub stage_seconds: StageSeconds,
+}
+
+/// What a preparation run did; also written as `manifest.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PrepareReport {
+    /// `void`, `nyu` or `plad`.
+    pub dataset: String,
+    /// Version of structmdc-prepare that wrote it.
+    pub version: String,
+    /// The configuration, as given.
+    pub config: serde_json::Value,
+    /// Hash of the output-relevant part of the configuration (the per-frame stamps carry it).
+    pub config_hash: String,
+    pub out: PathBuf,
+    pub train_frames: usize,
+    pub test_frames: usize,
+    pub prepared: usize,
+    /// Frames already prepared with this configuration (resumed runs).
+    pub skipped: usize,
+    pub failed: usize,
+    /// Failed frames, sorted by sequence and timestamp.
+    pub failures: Vec<FailedFrame>,
+    /// Lines of `train_triplets.txt` and `test_frames.txt`.
+    pub train_triplets: usize,
+    pub test_listed: usize,
+    pub features: FeatureTotals,
+    pub timing: Timing,
+}
+
+impl PrepareReport {
+    /// A few lines for a terminal: counts, throughput, failures.
+    pub fn summary(&self) -> String {
+        let mut s = format!(
+            "prepared {} {} frames into {} ({} train, {} test): {} prepared, {} skipped, {} failed; \
+             {} train triplets, {} test frames\n\
+             features: {} points, {} lines; {:.1} frames/s over {:.1} s on {} threads",
+            self.prepared + self.skipped,
+            self.dataset,
+            self.out.display(),
+            self.train_frames,
+            self.test_frames,
+            self.prepared,
+            self.skipped,
+            self.failed,
+            self.train_triplets,
+            self.test_listed,
+            self.features.points,
+            self.features.lines,
+            self.timing.frames_per_s,
+            self.timing.frames_s,
+            self.timing.threads,
+        );
+        for f in self.failures.iter().take(20) {
+            s.push_str(&format!("\nFAILED {}/{}: {}", f.sequence, f.timestamp, f.message));
+        }
+        if self.failures.len() > 20 {
+            s.push_str(&format!("\n... and {} more failures (see manifest.json)", self.failures.len() - 20));
+        }
+        s
+    }
+}
+
+/// Hex SHA-256 of the JSON of `v` (serde_json writes struct fields in declaration order, so the
+/// hash is stable for a given configuration).
+pub(crate) fn config_hash<T: Serialize>(v: &T) -> String {
+    let bytes = serde_json::to_vec(v).unwrap_or_default();
+    let digest = Sha256::digest(&bytes);
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn stamp_path(out: &Path, job: &Job) -> PathBuf {
+    out.join(&job.sequence).join(".done").join(format!("{}.json", job.timestamp))
+}
+
+/// The stamp's statistics when the frame is done with this configuration and all its outputs exist.
+fn done_stats(out: &Path, job: &Job, hash: &str) -> Option<FrameStats> {
+    let text = std::fs::read(stamp_path(out, job)).ok()?;
+    let stamp: Stamp = serde_json::from_slice(&text).ok()?;
+    (stamp.config_hash == hash && stamp.outputs.iter().all(|o| out.join(o).is_file())).then_some(stamp.stats)
+}
+
+pub(crate) struct RunOutcome {
+    pub statuses: Vec<Status>,
+    pub failures: Vec<FailedFrame>,
+    pub totals: FeatureTotals,
+    pub seconds: StageSeconds,
+    pub prepared: usize,
+    pub skipped: usize,
+    pub frames_s: f64,
+    pub threads: usize,
+}
+
+#[derive(Default)]
+struct Acc {
+    failures: Vec<FailedFrame>,
+    totals: FeatureTotals,
+    seconds: StageSeconds,
+    prepared: usize,
+    skipped: usize,
+}
+
+/// Prepares every job with `prepare` (in parallel), skipping the ones already done.
+pub(crate) fn run_frames<F>(jobs: &[Job], out: &Path, hash: &str, opts: &RunOptions, label: &str, prepare: F) -> Result<RunOutcome>
+where
+    F: Fn(&Job) -> std::result::Result<FrameDone, FrameError> + Sync,
+{
+    std::fs::create_dir_all(out).map_err(|e| PrepareError::io(out, e))?;
+    let bar = if opts.progress { ProgressBar::new(jobs.len() as u64) } else { ProgressBar::hidden() };
+    if opts.progress {
+        bar.set_draw_target(ProgressDrawTarget::stderr());
+        if let Ok(style) = ProgressStyle::with_template(
+            "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} frames ({per_sec}, eta {eta}) {msg}",
+        ) {
+            bar.set_style(style);
+        }
+        bar.set_prefix(label.to_string());
+    }
+    let acc = Mutex::new(Acc::default());
+    let one = |job: &Job| -> Status {
+        let status = match (!opts.force).then(|| done_stats(out, job, hash)).flatten() {
+            Some(stats) => {
+                let mut a = acc.lock().unwrap_or_else(|p| p.into_inner());
+                a.totals.add(&stats);
+                a.skipped += 1;
+                Status::Skipped
+            }
+            None => {
+                let result = prepare(job).and_then(|done| {
+                    let stamp = Stamp { config_hash: hash.to_string(), outputs: done.outputs, stats: done.stats };
+                    let path = stamp_path(out, job);
+                    let bytes = serde_json::to_vec(&stamp).map_err(|e| FrameError::about(&path, e))?;
+                    atomic_write_bytes(&path, &bytes)?;
+                    Ok(stamp.stats)
+                });
+                let mut a = acc.lock().unwrap_or_else(|p| p.into_inner());
+                match result {
+                    Ok(stats) => {
+                        a.totals.add(&stats);
+                        a.seconds.add(&stats.seconds);
+                        a.prepared += 1;
+                        Status::Prepared
+                    }
+                    Err(e) => {
+                        a.failures.push(FailedFrame {
+                            sequence: job.sequence.clone(),
+                            timestamp: job.timestamp.clone(),
+                            file: e.file,
+                            message: e.message,
+                        });
+                        bar.set_message(format!("{} failed", a.failures.len()));
+                        Status::Failed
+                    }
+                }
+            }
+        };
+        bar.inc(1);
+        status
+    };
+    let start = Instant::now();
+    let (statuses, threads) = match opts.threads {
+        Some(n) => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(n.max(1))
+                .build()
+                .map_err(|e| PrepareError::Config(format!("cannot start {n} worker threads: {e}")))?;
+            (pool.install(|| jobs.par_iter().map(one).collect::<Vec<_>>()), n.max(1))
+        }
+        None => (jobs.par_iter().map(one).collect::<Vec<_>>(), rayon::current_num_threads()),
+    };
+    let frames_s = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
+    let mut a = acc.into_inner().unwrap_or_else(|p| p.into_inner());
+    a.failures.sort_by(|x, y| (&x.sequence, &x.timestamp).cmp(&(&y.sequence, &y.timestamp)));
+    Ok(RunOutcome {
+        statuses,
+        failures: a.failures,
+        totals: a.totals,
+        seconds: a.seconds,
+        prepared: a.prepared,
+        skipped: a.skipped,
+        frames_s,
+        threads,
+    })
+}
+
+/// Sort key of a timestamp: numerically when it parses (VOID's `1552097915.2416`, NYU's `00042`),
+/// else as text after all numeric ones.
+fn ts_key(ts: &str) -> (u8, f64, &str) {
+    match ts.parse::<f64>() {
+        Ok(x) if x.is_finite() => (0, x, ts),
+        _ => (1, 0.0, ts),
+    }
+}
+
+pub(crate) fn sort_by_timestamp(idx: &mut [usize], jobs: &[Job]) {
+    idx.sort_by(|&a, &b| {
+        let (ka, kb) = (ts_key(&jobs[a].timestamp), ts_key(&jobs[b].timestamp));
+        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1)).then(ka.2.cmp(kb.2))
+    });
+}
+
+/// Training triplets `(t-k, t, t+k)`: per training sequence (sorted by name), frames ordered by
+/// timestamp, positions counted over all listed frames of the sequence; a triplet any of whose
+/// frames failed is left out (its spacing would no longer be `k`).
+pub(crate) fn triplets(jobs: &[Job], statuses: &[Status], k: usize) -> Vec<String> {
+    let mut by_seq: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
+    for (i, j) in jobs.iter().enumerate() {
+        if j.train {
+            by_seq.entry(&j.sequence).or_default().push(i);
+        }
+    }
+    let mut lines = Vec::new();
+    if k == 0 {
+        return lines;
+    }
+    for (seq, mut idx) in by_seq {
+        sort_by_timestamp(&mut idx, jobs);
+        for w in k..idx.len().saturating_sub(k) {
+            let (p, t, n) = (idx[w - k], idx[w], idx[w + k]);
+            if statuses[p].ok() && statuses[t].ok() && statuses[n].ok() {
+                lines.push(format!(
+                    "{seq}/{} {seq}/{} {seq}/{}",
+                    jobs[p].timestamp, jobs[t].timestamp, jobs[n].timestamp
+                ));
+            }
+        }
+    }
+    lines
+}
+
+/// Test frames that were prepared, per sequence (sorted by name), ordered by timestamp.
+pub(crate) fn test_frames(jobs: &[Job], statuses: &[Status]) -> Vec<String> {
+    let mut by_seq: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
+    for (i, j) in jobs.iter().enumerate() {
+        if j.test && statuses[i].ok() {
+            by_seq.entry(&j.sequence).or_default().push(i);
+        }
+    }
+    let mut lines = Vec::new();
+    for (seq, mut idx) in by_seq {
+        sort_by_timestamp(&mut idx, jobs);
+        lines.extend(idx.iter().map(|&i| format!("{seq}/{}", jobs[i].timestamp)));
+    }
+    lines
+}
+
+fn write_lines(path: &Path, lines: &[String]) -> Result<()> {
+    atomic_write(path, |w| lines.iter().try_for_each(|l| writeln!(w, "{l}"))).map_err(PrepareError::from)
+}
+
+/// Writes `train_triplets.txt`, `test_frames.txt` and `manifest.json`; returns the report.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn finish(
+    dataset: &str,
+    config: serde_json::Value,
+    hash: String,
+    out: &Path,
+    jobs: &[Job],
+    outcome: RunOutcome,
+    offset: usize,
+    started: Instant,
+    progress: bool,
+) -> Result<PrepareReport> {
+    let trip = triplets(jobs, &outcome.statuses, offset);
+    let test = test_frames(jobs, &outcome.statuses);
+    write_lines(&out.join("train_triplets.txt"), &trip)?;
+    write_lines(&out.join("test_frames.txt"), &test)?;
+    let count = |s: Split| jobs.iter().filter(|j| j.in_split(s)).count();
+    let mut report = PrepareReport {
+        dataset: dataset.to_string(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        config,
+        config_hash: hash,
+        out: out.to_path_buf(),
+        train_frames: count(Split::Train),
+        test_frames: count(Split::Test),
+        prepared: outcome.prepared,
+        skipped: outcome.skipped,
+        failed: outcome.failures.len(),
+        failures: outcome.failures,
+        train_triplets: trip.len(),
+        test_listed: test.len(),
+        features: outcome.totals,
+        timing: Timing {
+            total_s: 0.0,
+            frames_s: outcome.frames_s,
+            frames_per_s: if outcome.frames_s > 0.0 { outcome.prepared as f64 / outcome.frames_s } else { 0.0 },
+            threads: outcome.threads,
+            stage_seconds: outcome.seconds,
+        },
+    };
+    report.timing.total_s = started.elapsed().as_secs_f64();
+    let path = out.join("manifest.json");
+    let bytes = serde_json::to_vec_pretty(&report).map_err(|e| PrepareError::Config(format!("manifest: {e}")))?;
+    atomic_write_bytes(&path, &bytes)?;
+    if progress {
+        eprintln!("{}", report.summary());
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn job(seq: &str, ts: &str, split: Split) -> Job {
+        Job::new(seq.into(), ts.into(), split, 0)
+    }
+
+    #[test]
+    fn json_sum_adds_numbers_recurses_and_counts_enums() {
+        let mut acc = serde_json::Value::Null;
+        add_json(&mut acc, &json!({"a": 1, "b": {"c": 2}, "r": null, "x": 0.5}));
+        add_json(&mut acc, &json!({"a": 3, "b": {"c": 4}, "r": "collinear", "x": 1.0}));
+        add_json(&mut acc, &json!({"a": 0, "b": {"c": 0}, "r": "collinear"}));
+        assert_eq!(acc, json!({"a": 4, "b": {"c": 6}, "r": {"collinear": 2}, "x": 1.5}));
+    }
+
+    #[test]
+    fn triplets_are_in_timestamp_order_within_sequences_and_skip_failed_frames() {
+        // Listed out of order; numeric order differs from text order ("9.5" < "10.0").
+        let jobs = vec![
+            job("a", "10.0", Split::Train),
+            job("a", "9.5", Split::Train),
+            job("a", "11.0", Split::Train),
+            job("a", "12.0", Split::Train),
+            job("b", "1", Split::Train),
+            job("b", "2", Split::Train),
+            job("t", "5", Split::Test),
+            job("t", "4", Split::Test),
+        ];
+        let ok = vec![Status::Prepared; jobs.len()];
+        assert_eq!(triplets(&jobs, &ok, 1), vec!["a/9.5 a/10.0 a/11.0", "a/10.0 a/11.0 a/12.0"]);
+        assert_eq!(triplets(&jobs, &ok, 2), Vec::<String>::new());
+        assert_eq!(test_frames(&jobs, &ok), vec!["t/4", "t/5"]);
+        let mut st = ok.clone();
+        st[3] = Status::Failed; // a/12.0
+        st[6] = Status::Failed; // t/5
+        assert_eq!(triplets(&jobs, &st, 1), vec!["a/9.5 a/10.0 a/11.0"]);
+        assert_eq!(test_frames(&jobs, &st), vec!["t/4"]);
+    }
+
+    #[test]
+    fn config_hash_changes_with_the_config() {
+        assert_eq!(config_hash(&json!({"a": 1})), config_hash(&json!({"a": 1})));
+        assert_ne!(config_hash(&json!({"a": 1})), config_hash(&json!({"a": 2})));
+        assert_eq!(config_hash(&json!({"a": 1})).len(), 64);
+    }
+}

@@ -1,0 +1,188 @@
+//! PLAD, the authors' release: per sequence `image/`, `ground_truth/`, `sparse_depth/`,
+//! `validity_map/` (PNG, VOID conventions) and `mesh_uv/` (CSV, three `x,y` rows per triangle,
+//! the authors' mesh). Features are the SLAM's own: the points of its sparse depth, and the mesh
+//! is its `mesh_uv` triangles with each vertex's depth looked up in that sparse depth. The SLAM
+//! drew its lines into the sparse depth as pixels, so they reach the features JSON as points.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::Serialize;
+use structmdc_features::{
+    read_depth_png_sized, read_intrinsics, read_rgb, read_rgb_sized, read_validity_png_sized, FrameFeatures,
+    Intrinsics, PointFeature, Split,
+};
+use structmdc_mesh::{depth_lookup, mesh_from_uv_triangles, read_mesh_uv_csv};
+
+use crate::engine::{config_hash, finish, run_frames, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::error::{FrameError, PrepareError, Result};
+use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
+use crate::PreparePladConfig;
+
+/// PLAD's native image size (its [`Intrinsics::PLAD`] refer to it).
+pub const PLAD_SIZE: [u32; 2] = [1280, 720];
+
+#[derive(Serialize)]
+struct Hashed<'a> {
+    dataset: &'static str,
+    version: &'static str,
+    root: &'a Path,
+    test_sequences: &'a [String],
+    image_size: Option<[u32; 2]>,
+    mode: crate::FillMode,
+}
+
+struct PladFrame {
+    dir: PathBuf,
+    timestamp: String,
+}
+
+fn list_dir(dir: &Path) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| PrepareError::io(dir, e))?;
+    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Sequence folders: children of `root` (or of its children, for a release unpacked into
+/// `train/` and `test/`) that hold an `image/` folder.
+fn find_sequences(root: &Path) -> Result<Vec<(String, PathBuf)>> {
+    let mut out = Vec::new();
+    for d in list_dir(root)?.into_iter().filter(|p| p.is_dir()) {
+        if d.join("image").is_dir() {
+            out.push(d);
+        } else {
+            out.extend(list_dir(&d)?.into_iter().filter(|p| p.join("image").is_dir()));
+        }
+    }
+    let mut seqs: Vec<(String, PathBuf)> = out
+        .into_iter()
+        .filter_map(|p| Some((p.file_name()?.to_str()?.to_string(), p.clone())))
+        .collect();
+    seqs.sort();
+    if let Some(w) = seqs.windows(2).find(|w| w[0].0 == w[1].0) {
+        return Err(PrepareError::Dataset {
+            root: root.to_path_buf(),
+            message: format!("sequence {} appears twice: {} and {}", w[0].0, w[0].1.display(), w[1].1.display()),
+        });
+    }
+    Ok(seqs)
+}
+
+/// Prepares PLAD into the prepared layout. Sequences named in `test_sequences` form the test
+/// split, the others the training split (triplets in file-name order, offset `cfg.offset`).
+pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
+    let started = Instant::now();
+    if cfg.out.as_os_str().is_empty() {
+        return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
+    }
+    let seqs = find_sequences(&cfg.root)?;
+    if seqs.is_empty() {
+        return Err(PrepareError::Dataset {
+            root: cfg.root.clone(),
+            message: "no sequence folder with an image/ folder inside".into(),
+        });
+    }
+    let mut jobs = Vec::new();
+    let mut frames = Vec::new();
+    let mut per_split = [0usize; 2];
+    for (name, dir) in &seqs {
+        let split = if cfg.test_sequences.iter().any(|t| t == name) { Split::Test } else { Split::Train };
+        for p in list_dir(&dir.join("image"))? {
+            if p.extension().and_then(|e| e.to_str()) != Some("png") {
+                continue;
+            }
+            let Some(ts) = p.file_stem().and_then(|s| s.to_str()) else { continue };
+            let n = &mut per_split[split as usize];
+            if cfg.run.limit.is_some_and(|l| *n >= l) {
+                continue;
+            }
+            *n += 1;
+            jobs.push(Job::new(name.clone(), ts.to_string(), split, frames.len()));
+            frames.push(PladFrame { dir: dir.clone(), timestamp: ts.to_string() });
+        }
+    }
+    let size = cfg.image_size.or_else(|| {
+        frames.iter().find_map(|f| {
+            image::image_dimensions(f.dir.join("image").join(format!("{}.png", f.timestamp)))
+                .ok()
+                .map(|(w, h)| [w, h])
+        })
+    });
+    let hashed = Hashed {
+        dataset: "plad",
+        version: env!("CARGO_PKG_VERSION"),
+        root: &cfg.root,
+        test_sequences: &cfg.test_sequences,
+        image_size: cfg.image_size,
+        mode: cfg.mode,
+    };
+    let hash = config_hash(&hashed);
+    let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-plad", |job| {
+        prepare_frame(cfg, &job.sequence, &frames[job.index], size)
+    })?;
+    let config = serde_json::to_value(cfg).unwrap_or_default();
+    finish("plad", config, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+}
+
+fn prepare_frame(
+    cfg: &PreparePladConfig,
+    sequence: &str,
+    f: &PladFrame,
+    size: Option<[u32; 2]>,
+) -> Result<FrameDone, FrameError> {
+    let mut sec = StageSeconds::default();
+    let t = Instant::now();
+    let file = |kind: &str, ext: &str| f.dir.join(kind).join(format!("{}.{ext}", f.timestamp));
+    let image = file("image", "png");
+    let rgb = match size {
+        Some([w, h]) => read_rgb_sized(&image, w, h)?,
+        None => read_rgb(&image)?,
+    };
+    let (w, h) = rgb.dimensions();
+    let gt_path = file("ground_truth", "png");
+    read_depth_png_sized(&gt_path, w, h)?;
+    let mut sparse = read_depth_png_sized(file("sparse_depth", "png"), w, h)?;
+    let validity = read_validity_png_sized(file("validity_map", "png"), w, h)?;
+    for (z, &v) in sparse.data.iter_mut().zip(&validity.data) {
+        if !v {
+            *z = 0.0;
+        }
+    }
+    let k_path = f.dir.join("K.txt");
+    let k = if k_path.is_file() {
+        read_intrinsics(&k_path)?
+    } else {
+        // The release's constant K, at this image size.
+        Intrinsics::PLAD.scaled(f64::from(w) / f64::from(PLAD_SIZE[0]), f64::from(h) / f64::from(PLAD_SIZE[1]))
+    };
+    let uv_csv = file("mesh_uv", "csv");
+    let uv_path = if uv_csv.is_file() || !file("mesh_uv", "txt").is_file() { uv_csv } else { file("mesh_uv", "txt") };
+    let triangles = read_mesh_uv_csv(&uv_path).map_err(|e| FrameError::about(&uv_path, e))?;
+    sec.read = t.elapsed().as_secs_f64();
+
+    let mut features = FrameFeatures::new(w, h, k);
+    for y in 0..h {
+        for x in 0..w {
+            let z = sparse.get(x, y);
+            if z > 0.0 {
+                features.points.push(PointFeature::new(f64::from(x), f64::from(y), f64::from(z)));
+            }
+        }
+    }
+    let t = Instant::now();
+    let mesh = mesh_from_uv_triangles(&triangles, depth_lookup(&sparse));
+    sec.mesh = t.elapsed().as_secs_f64();
+    let sketch = rasterize_sketch(&features, mesh, cfg.mode, &structmdc_mesh::MeshConfig::default(), &mut sec);
+    let out = FrameOut {
+        sequence,
+        timestamp: &f.timestamp,
+        image: Source::File(&image),
+        ground_truth: Source::File(&gt_path),
+        intrinsics: Source::Data(&k),
+        pose: None,
+        features: &features,
+        sketch: &sketch,
+    };
+    write_frame(&cfg.out, &out, cfg.run.hard_link, None, sec)
+}

@@ -1,0 +1,161 @@
+//! VOID (the release, or `structmdc-synth` output in its layout): frames from the list files.
+
+use std::path::Path;
+use std::time::Instant;
+
+use serde::Serialize;
+use structmdc_detect::{detect_features, extract_features, sample_depth};
+use structmdc_features::{
+    read_depth_png_sized, read_intrinsics, read_pose, read_rgb, read_rgb_sized, read_validity_png_sized, DepthMap,
+    Mask, PointFeature, Split, VoidDataset, VoidSample,
+};
+use structmdc_mesh::build_mesh;
+
+use crate::engine::{config_hash, finish, run_frames, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::error::{FrameError, PrepareError, Result};
+use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
+use crate::{PointSource, PrepareVoidConfig};
+
+/// The part of the configuration the outputs depend on (not `out`, `offset`, threads, limit or
+/// progress): its hash stamps every frame.
+#[derive(Serialize)]
+struct Hashed<'a> {
+    dataset: &'static str,
+    version: &'static str,
+    root: &'a Path,
+    density: u32,
+    points: PointSource,
+    image_size: Option<[u32; 2]>,
+    detect: &'a structmdc_detect::DetectConfig,
+    mesh: &'a structmdc_mesh::MeshConfig,
+    mode: crate::FillMode,
+}
+
+/// Prepares a VOID-layout dataset into the prepared layout (`docs/prepared-layout.md`).
+///
+/// Reads `root/void_<density>/{train,test}_*.txt`; every frame of both lists is prepared (features
+/// JSON, sparse depth and validity map, mesh depth and mask, `mesh_uv` CSV; image, ground truth,
+/// K and pose linked or copied). A frame with a missing, truncated, wrongly formatted or wrongly
+/// sized file is recorded in [`PrepareReport::failures`] and skipped; the run goes on. Errors are
+/// only for what stops the whole run (unreadable lists, invalid configuration, unwritable output).
+pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
+    let started = Instant::now();
+    cfg.detect.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
+    if cfg.out.as_os_str().is_empty() {
+        return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
+    }
+    // Existence is checked per frame, so one missing file fails one frame, not the run.
+    let ds = VoidDataset::open_unchecked(&cfg.root, cfg.density)?;
+    let mut samples: Vec<VoidSample> = Vec::new();
+    let mut jobs: Vec<Job> = Vec::new();
+    let mut seen: std::collections::HashMap<(String, String), usize> = Default::default();
+    for split in Split::ALL {
+        let list = ds.samples(split);
+        let n = cfg.run.limit.map_or(list.len(), |l| l.min(list.len()));
+        for s in &list[..n] {
+            let key = (s.sequence.clone(), s.timestamp.clone());
+            if let Some(&j) = seen.get(&key) {
+                jobs[j].add_split(split);
+                continue;
+            }
+            seen.insert(key, jobs.len());
+            jobs.push(Job::new(s.sequence.clone(), s.timestamp.clone(), split, samples.len()));
+            samples.push(s.clone());
+        }
+    }
+    if jobs.is_empty() {
+        return Err(PrepareError::Dataset {
+            root: ds.density_dir(),
+            message: "the train and test lists name no frames".into(),
+        });
+    }
+    let size = cfg.image_size.or_else(|| {
+        samples.iter().find_map(|s| image::image_dimensions(&s.image).ok().map(|(w, h)| [w, h]))
+    });
+    let hashed = Hashed {
+        dataset: "void",
+        version: env!("CARGO_PKG_VERSION"),
+        root: &cfg.root,
+        density: cfg.density,
+        points: cfg.points,
+        image_size: cfg.image_size,
+        detect: &cfg.detect,
+        mesh: &cfg.mesh,
+        mode: cfg.mode,
+    };
+    let hash = config_hash(&hashed);
+    let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-void", |job| {
+        prepare_frame(cfg, &samples[job.index], size)
+    })?;
+    let config = serde_json::to_value(cfg).unwrap_or_default();
+    finish("void", config, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+}
+
+/// VOID's VIO points: valid pixels of its sparse depth, depth as given.
+fn void_points(sparse: &DepthMap, validity: &Mask) -> Vec<PointFeature> {
+    let mut pts = Vec::new();
+    for y in 0..sparse.height {
+        for x in 0..sparse.width {
+            let z = sparse.get(x, y);
+            if z > 0.0 && validity.get(x, y) {
+                pts.push(PointFeature::new(f64::from(x), f64::from(y), f64::from(z)));
+            }
+        }
+    }
+    pts
+}
+
+fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>) -> Result<FrameDone, FrameError> {
+    let mut sec = StageSeconds::default();
+    let t = Instant::now();
+    let k = read_intrinsics(&s.intrinsics)?;
+    let rgb = match size {
+        Some([w, h]) => read_rgb_sized(&s.image, w, h)?,
+        None => read_rgb(&s.image)?,
+    };
+    let (w, h) = rgb.dimensions();
+    let gt = read_depth_png_sized(&s.ground_truth, w, h)?;
+    let vio = match cfg.points {
+        PointSource::Detect => None,
+        PointSource::Void => {
+            let sparse = read_depth_png_sized(&s.sparse_depth, w, h)?;
+            let validity = read_validity_png_sized(&s.validity_map, w, h)?;
+            Some(void_points(&sparse, &validity))
+        }
+    };
+    if let Some(p) = &s.absolute_pose {
+        read_pose(p)?;
+    }
+    sec.read = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let blame = |e: structmdc_detect::DetectError| FrameError::about(&s.image, e);
+    let (features, stats) = match vio {
+        None => extract_features(&rgb, &gt, &k, &cfg.detect).map_err(blame)?,
+        Some(points) => {
+            // Lines only from detection (no corners), so the whole budget goes to lines.
+            let mut det = detect_features(&rgb, &cfg.detect).map_err(blame)?;
+            det.corners.clear();
+            let (mut ff, st) = sample_depth(&det, &gt, &k, &cfg.detect).map_err(blame)?;
+            ff.points = points;
+            (ff, st)
+        }
+    };
+    sec.detect = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let mesh = build_mesh(&features, &cfg.mesh).map_err(|e| FrameError::about(&s.image, e))?;
+    sec.mesh = t.elapsed().as_secs_f64();
+    let sketch = rasterize_sketch(&features, mesh, cfg.mode, &cfg.mesh, &mut sec);
+    let out = FrameOut {
+        sequence: &s.sequence,
+        timestamp: &s.timestamp,
+        image: Source::File(&s.image),
+        ground_truth: Source::File(&s.ground_truth),
+        intrinsics: Source::File(&s.intrinsics),
+        pose: s.absolute_pose.as_deref(),
+        features: &features,
+        sketch: &sketch,
+    };
+    write_frame(&cfg.out, &out, cfg.run.hard_link, Some(stats), sec)
+}
