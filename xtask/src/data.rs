@@ -71,3 +71,152 @@ pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
     }
     Ok(())
 }
+
+/// Parses a serde-kebab-case enum value (e.g. `plane`, `image-linear`) from a flag.
+pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str) -> Result<T, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|e| format!("{s:?}: {e}"))
+}
+
+#[derive(clap::Args, Debug)]
+pub struct SketchArgs {
+    /// RGB image (PNG).
+    #[arg(long)]
+    pub image: PathBuf,
+    /// Features JSON (docs/features-format.md).
+    #[arg(long)]
+    pub features: PathBuf,
+    /// K.txt (VOID format); replaces the intrinsics stored in the features file.
+    #[arg(long)]
+    pub intrinsics: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Mesh depth fill: plane (inverse depth barycentric, exact for planar facets) or image-linear.
+    #[arg(long, default_value = "plane", value_parser = parse_kebab::<structmdc_raster::FillMode>)]
+    pub mode: structmdc_raster::FillMode,
+    /// Plain Delaunay of the points alone (the VOICED-style scaffold), lines ignored.
+    #[arg(long)]
+    pub points_only: bool,
+}
+
+pub fn sketch(a: SketchArgs) -> Result<()> {
+    let mut job = structmdc_raster::SketchJob::new(&a.image, &a.features, &a.out);
+    job.intrinsics = a.intrinsics;
+    job.mode = a.mode;
+    job.points_only = a.points_only;
+    eprintln!("sketch: meshing {} and rasterising its mesh depth into {}", a.features.display(), a.out.display());
+    let r = structmdc_raster::run_sketch(&job).context("sketch")?;
+    eprintln!(
+        "sketch: {} triangles, {} of {} pixels covered; mesh {:.2} ms, raster {:.2} ms",
+        r.stats.triangles,
+        r.covered_pixels,
+        r.width as usize * r.height as usize,
+        r.mesh_ms,
+        r.raster_ms
+    );
+    eprintln!("sketch: features {}", serde_json::to_string(&r.stats)?);
+    for f in &r.outputs {
+        eprintln!("  wrote {}", f.display());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args, Debug)]
+pub struct PrepareVoidArgs {
+    /// The VOID release folder: the one holding void_150/ (real VOID or `cargo xtask synth-void` output).
+    #[arg(long)]
+    pub root: PathBuf,
+    /// 150, 500 or 1500: which void_<density>/ to read.
+    #[arg(long, default_value_t = 150)]
+    pub density: u32,
+    /// The prepared layout's folder (docs/prepared-layout.md).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Point features: detected Shi-Tomasi corners (detect) or VOID's own VIO points (void); lines are always detected.
+    #[arg(long, default_value = "detect", value_parser = parse_kebab::<structmdc_prepare::PointSource>)]
+    pub points: structmdc_prepare::PointSource,
+    /// k of the training triplets (t-k, t, t+k).
+    #[arg(long, default_value_t = 5)]
+    pub offset: usize,
+    /// Mesh depth fill: plane or image-linear.
+    #[arg(long, default_value = "plane", value_parser = parse_kebab::<structmdc_raster::FillMode>)]
+    pub mode: structmdc_raster::FillMode,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct RunArgs {
+    /// Only the first N frames of each split.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Re-prepare frames already prepared with this configuration.
+    #[arg(long)]
+    pub force: bool,
+}
+
+impl RunArgs {
+    fn options(&self) -> structmdc_prepare::RunOptions {
+        structmdc_prepare::RunOptions {
+            limit: self.limit,
+            threads: self.threads,
+            force: self.force,
+            ..Default::default()
+        }
+    }
+}
+
+#[derive(clap::Args, Debug)]
+pub struct PrepareDirArgs {
+    /// The dataset's root folder.
+    #[arg(long)]
+    pub root: PathBuf,
+    /// The prepared layout's folder (docs/prepared-layout.md).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[command(flatten)]
+    pub run: RunArgs,
+}
+
+fn finish(what: &str, report: structmdc_prepare::PrepareReport) -> Result<()> {
+    eprintln!("{what}: manifest at {}", report.out.join("manifest.json").display());
+    if report.failed > 0 {
+        bail!("{what}: {} frame(s) failed (listed above and in manifest.json)", report.failed);
+    }
+    Ok(())
+}
+
+pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
+    let cfg = structmdc_prepare::PrepareVoidConfig {
+        root: a.root,
+        density: a.density,
+        out: a.out,
+        points: a.points,
+        offset: a.offset,
+        mode: a.mode,
+        run: a.run.options(),
+        ..Default::default()
+    };
+    eprintln!(
+        "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {}",
+        cfg.root.display(),
+        cfg.density,
+        cfg.out.display()
+    );
+    finish("prepare-void", structmdc_prepare::prepare_void(&cfg).context("prepare-void")?)
+}
+
+pub fn prepare_nyu(a: PrepareDirArgs) -> Result<()> {
+    let cfg = structmdc_prepare::PrepareNyuConfig { root: a.root, out: a.out, run: a.run.options(), ..Default::default() };
+    eprintln!("prepare-nyu: reading the HDF5 release at {} into {}", cfg.root.display(), cfg.out.display());
+    finish("prepare-nyu", structmdc_prepare::prepare_nyu(&cfg).context("prepare-nyu")?)
+}
+
+pub fn prepare_plad(a: PrepareDirArgs) -> Result<()> {
+    let cfg = structmdc_prepare::PreparePladConfig { root: a.root, out: a.out, run: a.run.options(), ..Default::default() };
+    eprintln!("prepare-plad: reading PLAD at {} into {}", cfg.root.display(), cfg.out.display());
+    finish("prepare-plad", structmdc_prepare::prepare_plad(&cfg).context("prepare-plad")?)
+}

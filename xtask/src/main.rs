@@ -30,6 +30,14 @@ enum Cmd {
     },
     /// Render procedural indoor RGB-D sequences in VOID's exact on-disk layout (with ground-truth lines).
     SynthVoid(data::SynthVoidArgs),
+    /// The structural sketch of one frame: CDT mesh of its point and line features, rasterised to mesh depth.
+    Sketch(data::SketchArgs),
+    /// Prepare VOID (or synth-void output): detect features, sample depth, sketch, write triplet lists and a manifest.
+    PrepareVoid(data::PrepareVoidArgs),
+    /// Prepare NYUv2 (the sparse-to-dense HDF5 release; needs the `hdf5` feature and libhdf5).
+    PrepareNyu(data::PrepareDirArgs),
+    /// Prepare PLAD (the authors' release: its SLAM sparse depth and mesh_uv triangles).
+    PreparePlad(data::PrepareDirArgs),
 }
 
 fn main() -> Result<()> {
@@ -37,5 +45,9 @@ fn main() -> Result<()> {
         Cmd::Setup => setup::run().map(|_| ()),
         Cmd::Test { args } => test::run(&args),
         Cmd::SynthVoid(a) => data::synth_void(a),
+        Cmd::Sketch(a) => data::sketch(a),
+        Cmd::PrepareVoid(a) => data::prepare_void(a),
+        Cmd::PrepareNyu(a) => data::prepare_nyu(a),
+        Cmd::PreparePlad(a) => data::prepare_plad(a),
     }
 }
