@@ -1,7 +1,8 @@
-//! The ray caster: one ray through each pixel centre gives the z-depth and surface id; colour is
-//! the mean of a 2x2 grid of subsamples (anti-aliased edges). Interior pixels (all 8 neighbours
-//! on the same surface) intersect their subsamples with that one primitive only, which makes
-//! supersampling about as cheap as shading.
+//! The ray caster: one ray through each pixel centre gives the z-depth, surface id and a colour
+//! sample; pixels on geometric or texture edges are re-rendered as the mean of a 2x2 grid of
+//! subsamples (adaptive supersampling: anti-aliased edges at about half the cost of
+//! supersampling everything). Subsamples of a pixel whose neighbourhood is one surface intersect
+//! that primitive only.
 
 use glam::{DMat3, DVec3, Vec3};
 use image::RgbImage;
@@ -12,6 +13,9 @@ use crate::scene::{Hit, Scene};
 
 /// Subsample offsets (pixels) of the 2x2 grid.
 const SUBSAMPLES: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
+/// Largest colour difference (on [0, 1]) to a neighbour's centre sample that still counts as
+/// smooth (no supersampling needed).
+const EDGE_CONTRAST: f32 = 8.0 / 255.0;
 /// Nearest camera-frame z a line sample may have.
 const NEAR: f64 = 0.05;
 /// Shortest ground-truth line kept, in pixels.
@@ -30,6 +34,8 @@ pub struct RenderedFrame {
     pub lines: Vec<LineFeature>,
     /// Visible projected 3D corners of the geometry (pixels, z-depth).
     pub corners: Vec<PointFeature>,
+    /// Pixels whose colour is the mean of 2x2 subsamples (geometric or texture edges).
+    pub supersampled_pixels: usize,
 }
 
 struct Camera {
@@ -60,65 +66,79 @@ pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: 
     let cam = Camera::new(pose, intrinsics);
     let (w, h) = (width as usize, height as usize);
 
-    // Pass 1: pixel-centre rays -> depth, surface id, hit.
-    let centre: Vec<Option<Hit>> = (0..w * h)
+    // Pass 1: pixel-centre rays -> depth, surface id, shadow and centre colour.
+    let centre: Vec<(Option<Hit>, f32, Vec3)> = (0..w * h)
         .into_par_iter()
         .with_min_len(w)
-        .map(|i| scene.trace(cam.eye, cam.ray((i % w) as f64, (i / w) as f64)))
+        .map(|i| {
+            let d = cam.ray((i % w) as f64, (i / w) as f64);
+            match scene.trace(cam.eye, d) {
+                Some(hit) => {
+                    let shadow = scene.shadow_factor(cam.eye, d, &hit);
+                    (Some(hit), shadow, scene.shade(cam.eye, d, &hit, shadow))
+                }
+                None => (None, 1.0, Vec3::ZERO),
+            }
+        })
         .collect();
-    let surface: Vec<u32> = centre.iter().map(|h| h.map_or(0, |h| h.surface_id())).collect();
-    let depth = DepthMap::from_vec(width, height, centre.iter().map(|h| h.map_or(0.0, |h| h.t as f32)).collect());
+    let surface: Vec<u32> = centre.iter().map(|c| c.0.map_or(0, |h| h.surface_id())).collect();
+    let depth = DepthMap::from_vec(width, height, centre.iter().map(|c| c.0.map_or(0.0, |h| h.t as f32)).collect());
 
-    // Pass 2: colour from 2x2 subsamples.
+    // Pass 2: adaptive supersampling. Pixels on a geometric edge (a different surface in the
+    // 3x3 neighbourhood) or a texture edge (a neighbour's centre colour differs by more than
+    // EDGE_CONTRAST) get the mean of a 2x2 grid of subsamples; smooth interiors keep the centre
+    // sample, which is where supersampling would change nothing visible.
     let mut rgb = RgbImage::new(width, height);
-    rgb.par_chunks_mut(3 * w).enumerate().for_each(|(y, row)| {
+    let supersampled_pixels: usize = rgb.par_chunks_mut(3 * w).enumerate().map(|(y, row)| {
+        let mut count = 0usize;
         for x in 0..w {
             let i = y * w + x;
+            let (hit0, shadow0, colour0) = centre[i];
             let id = surface[i];
-            let uniform = id != 0 && {
-                let mut same = true;
-                'n: for dy in -1i64..=1 {
-                    for dx in -1i64..=1 {
-                        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                        if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h && surface[ny as usize * w + nx as usize] != id {
-                            same = false;
-                            break 'n;
-                        }
+            let (mut same_surface, mut smooth) = (id != 0, true);
+            for dy in -1i64..=1 {
+                for dx in -1i64..=1 {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                        let j = ny as usize * w + nx as usize;
+                        same_surface &= surface[j] == id;
+                        smooth &= (centre[j].2 - colour0).abs().max_element() <= EDGE_CONTRAST;
                     }
-                }
-                same
-            };
-            let centre_shadow = centre[i].map(|hit| scene.shadow_factor(cam.eye, cam.ray(x as f64, y as f64), &hit));
-            let mut acc = Vec3::ZERO;
-            for (ox, oy) in SUBSAMPLES {
-                let d = cam.ray(x as f64 + ox, y as f64 + oy);
-                let hit = if uniform {
-                    let c = centre[i].unwrap();
-                    match scene.primitives[c.primitive as usize].intersect(cam.eye, d) {
-                        Some((t, face)) if face == c.face => Some(Hit { t, ..c }),
-                        _ => scene.trace(cam.eye, d),
-                    }
-                } else {
-                    scene.trace(cam.eye, d)
-                };
-                if let Some(hit) = hit {
-                    let shadow = match (uniform, centre_shadow) {
-                        (true, Some(s)) => s,
-                        _ => scene.shadow_factor(cam.eye, d, &hit),
-                    };
-                    acc += scene.shade(cam.eye, d, &hit, shadow);
                 }
             }
-            let c = acc * 0.25;
+            let c = if same_surface && smooth {
+                colour0
+            } else {
+                count += 1;
+                let mut acc = Vec3::ZERO;
+                for (ox, oy) in SUBSAMPLES {
+                    let d = cam.ray(x as f64 + ox, y as f64 + oy);
+                    // Inside one surface only that primitive can be hit (and it shares the
+                    // centre's shadow); on geometric edges trace the whole scene.
+                    let hit = match hit0 {
+                        Some(c) if same_surface => match scene.primitives[c.primitive as usize].intersect(cam.eye, d) {
+                            Some((t, face)) if face == c.face => Some(Hit { t, ..c }),
+                            _ => scene.trace(cam.eye, d),
+                        },
+                        _ => scene.trace(cam.eye, d),
+                    };
+                    if let Some(hit) = hit {
+                        let shadow = if same_surface { shadow0 } else { scene.shadow_factor(cam.eye, d, &hit) };
+                        acc += scene.shade(cam.eye, d, &hit, shadow);
+                    }
+                }
+                acc * 0.25
+            };
             for ch in 0..3 {
                 row[3 * x + ch] = (c[ch].clamp(0.0, 1.0) * 255.0).round() as u8;
             }
         }
-    });
+        count
+    }).sum();
 
     let lines = visible_lines(scene, &cam, width, height);
     let corners = visible_corners(scene, &cam, width, height);
-    RenderedFrame { rgb, depth, surface, lines, corners }
+    RenderedFrame { rgb, depth, surface, lines, corners, supersampled_pixels }
 }
 
 /// Whether world point `p` is seen from the eye: the first hit along the eye ray lies no more than

@@ -263,8 +263,30 @@ impl Primitive {
         }
     }
 
+    /// Bounding sphere (centre, radius) of a closed shape; `None` for the room (always hit).
+    pub fn bounding_sphere(&self) -> Option<(DVec3, f64)> {
+        match &self.shape {
+            Shape::Room { .. } => None,
+            Shape::Cuboid { center, half, .. } => Some((*center, half.length())),
+            Shape::Cylinder { base, radius, height } => {
+                Some((*base + DVec3::Z * (height * 0.5), (radius * radius + 0.25 * height * height).sqrt()))
+            }
+        }
+    }
+
     /// Nearest intersection with `t > T_MIN`: `(t, face)`.
     pub fn intersect(&self, o: DVec3, d: DVec3) -> Option<(f64, u32)> {
+        // Most rays miss most objects: reject them with the bounding sphere (a few flops)
+        // before the exact test. Slightly inflated so grazing hits are never lost.
+        if let Some((c, r)) = self.bounding_sphere() {
+            let oc = c - o;
+            let proj = oc.dot(d);
+            let oc2 = oc.length_squared();
+            let r2 = r * r * (1.0 + 1e-9) + 1e-12;
+            if oc2 > r2 && (proj <= 0.0 || oc2 - proj * proj / d.length_squared() > r2) {
+                return None;
+            }
+        }
         match &self.shape {
             Shape::Room { min, max } => {
                 let mut best = (f64::INFINITY, 0u32);
@@ -288,8 +310,8 @@ impl Primitive {
                 best.0.is_finite().then_some(best)
             }
             Shape::Cuboid { center, half, rotation } => {
-                let lo = rotation.transpose() * (o - *center);
-                let ld = rotation.transpose() * d;
+                let inv = rotation.transpose();
+                let (lo, ld) = (inv * (o - *center), inv * d);
                 let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
                 let (mut f0, mut f1) = (0u32, 0u32);
                 for axis in 0..3 {
@@ -540,6 +562,10 @@ impl Scene {
         }
         let start = p + n * 1e-4;
         let to_light = self.light.position - start;
+        if n.dot(to_light) <= 0.0 {
+            // Facing away from the light: no direct term to shadow.
+            return 1.0;
+        }
         if self.occluded(start, to_light, 1.0 - 1e-6) {
             self.light.shadow_floor
         } else {

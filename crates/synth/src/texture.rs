@@ -4,7 +4,7 @@
 use glam::{DVec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-/// Integer hash (a variant of the "lowbias32" mixer); cheap, well spread, deterministic.
+/// Integer hash (a variant of the "lowbias32" mixer); well spread, deterministic.
 #[inline]
 pub(crate) fn hash3(a: i32, b: i32, seed: u32) -> u32 {
     let mut h = (a as u32).wrapping_mul(0x8da6_b343) ^ (b as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
@@ -21,21 +21,57 @@ pub(crate) fn hash01(a: i32, b: i32, seed: u32) -> f32 {
     (hash3(a, b, seed) >> 8) as f32 * (1.0 / 16_777_216.0)
 }
 
+/// `floor` as an integer without a libm call (x86-64 baseline has no SSE4.1 `roundss`, and
+/// texture evaluation calls this millions of times per frame).
+#[inline]
+pub(crate) fn floor_i(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x {
+        i - 1
+    } else {
+        i
+    }
+}
+
+/// Fractional part `x - floor(x)` in [0, 1).
+#[inline]
+pub(crate) fn fract01(x: f32) -> f32 {
+    x - floor_i(x) as f32
+}
+
 #[inline]
 fn smooth(t: f32) -> f32 {
     t * t * (3.0 - 2.0 * t)
 }
 
+/// Lattice value in [0, 1): one multiply-xorshift round over a row hash, cheap enough for the
+/// four corners of every noise lookup.
+#[inline]
+fn lattice(ix: i32, row: u32) -> f32 {
+    let mut h = (ix as u32).wrapping_mul(0x8da6_b343) ^ row;
+    h ^= h >> 15;
+    h = h.wrapping_mul(0x2c1b_3c6d);
+    h ^= h >> 12;
+    h = h.wrapping_mul(0x297a_2d39);
+    h ^= h >> 15;
+    (h >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+#[inline]
+fn row_hash(iy: i32, seed: u32) -> u32 {
+    let h = (iy as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f);
+    h ^ (h >> 13)
+}
+
 /// Value noise in [0, 1] on the integer lattice, smoothly interpolated.
 pub(crate) fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
-    let xf = x.floor();
-    let yf = y.floor();
-    let (ix, iy) = (xf as i32, yf as i32);
-    let (tx, ty) = (smooth(x - xf), smooth(y - yf));
-    let a = hash01(ix, iy, seed);
-    let b = hash01(ix + 1, iy, seed);
-    let c = hash01(ix, iy + 1, seed);
-    let d = hash01(ix + 1, iy + 1, seed);
+    let (ix, iy) = (floor_i(x), floor_i(y));
+    let (tx, ty) = (smooth(x - ix as f32), smooth(y - iy as f32));
+    let (r0, r1) = (row_hash(iy, seed), row_hash(iy + 1, seed));
+    let a = lattice(ix, r0);
+    let b = lattice(ix + 1, r0);
+    let c = lattice(ix, r1);
+    let d = lattice(ix + 1, r1);
     let top = a + (b - a) * tx;
     let bottom = c + (d - c) * tx;
     top + (bottom - top) * ty
@@ -80,13 +116,13 @@ impl Texture {
         match *self {
             Texture::Solid { color } => rgb(color),
             Texture::Plaster { color, scale, amplitude, seed } => {
-                let n = fbm(u * scale, v * scale, seed, 4);
-                let speck = value_noise(u * 90.0, v * 90.0, seed ^ 0x55);
+                let n = fbm(u * scale, v * scale, seed, 3);
+                let speck = value_noise(u * 40.0, v * 40.0, seed ^ 0x55);
                 rgb(color) * (1.0 - amplitude * 0.5 + amplitude * n) * (0.97 + 0.06 * speck)
             }
             Texture::Fabric { color, seed } => {
                 let coarse = fbm(u * 6.0, v * 6.0, seed, 3);
-                let fine = value_noise(u * 70.0, v * 70.0, seed ^ 0xabc);
+                let fine = value_noise(u * 35.0, v * 35.0, seed ^ 0xabc);
                 rgb(color) * (0.75 + 0.3 * coarse + 0.15 * fine)
             }
             Texture::Wood { light, dark, rings_per_metre, plank_width, seed } => {
@@ -94,11 +130,11 @@ impl Texture {
                 let mut plank_seed = seed;
                 let mut seam = 1.0f32;
                 if let Some(w) = plank_width {
-                    let row = (v / w).floor();
+                    let row = floor_i(v / w) as f32;
                     let fy = v / w - row;
                     // Boards are 1.2 m long, each row's joints shifted by a per-row offset.
                     let offset = hash01(row as i32, 17, seed) * 1.2;
-                    let col = ((u + offset) / 1.2).floor();
+                    let col = floor_i((u + offset) / 1.2) as f32;
                     let fx = (u + offset) / 1.2 - col;
                     plank_seed = hash3(row as i32, col as i32, seed);
                     x = u + hash01(row as i32, col as i32, seed ^ 0x1234) * 7.0;
@@ -108,16 +144,17 @@ impl Texture {
                         seam = 0.35;
                     }
                 }
-                let warp = fbm(x * 0.7, y * 5.0, plank_seed, 3);
-                let ring = ((y * 4.0 + warp * 1.6) * rings_per_metre).fract();
-                let ring = (ring * 2.0 - 1.0).abs().powf(3.0);
-                let fibre = value_noise(x * 4.0, y * 160.0, plank_seed ^ 0x77);
+                let warp = fbm(x * 0.7, y * 5.0, plank_seed, 2);
+                let ring = fract01((y * 4.0 + warp * 1.6) * rings_per_metre);
+                let ring = (ring * 2.0 - 1.0).abs();
+                let ring = ring * ring * ring;
+                let fibre = value_noise(x * 4.0, y * 70.0, plank_seed ^ 0x77);
                 let t = (0.55 * ring + 0.45 * fibre).clamp(0.0, 1.0);
                 let tint = 0.9 + 0.2 * hash01(plank_seed as i32, 3, seed);
                 (rgb(light) + (rgb(dark) - rgb(light)) * t) * tint * seam
             }
             Texture::Tiles { size, grout, color_a, color_b, grout_color, checker, seed } => {
-                let (cu, cv) = ((u / size).floor(), (v / size).floor());
+                let (cu, cv) = (floor_i(u / size) as f32, floor_i(v / size) as f32);
                 let (fu, fv) = (u / size - cu, v / size - cv);
                 let g = 0.5 * grout / size;
                 if fu < g || fu > 1.0 - g || fv < g || fv > 1.0 - g {

@@ -87,8 +87,9 @@ fn photometric_warp_is_consistent_with_true_pose_only() {
         let bad = photometric_error_masked(&target.rendered.rgb, &target.rendered.depth, &source.rendered.rgb, wrong, &k, &mask);
         report.push((kk, good, bad));
         assert!(good.overlap > 0.4, "k={kk}: overlap {}", good.overlap);
-        assert!(good.mean_abs_error < 0.03, "k={kk}: true-pose error {}", good.mean_abs_error);
-        assert!(bad.mean_abs_error > 2.0 * good.mean_abs_error + 0.02, "k={kk}: wrong {} vs true {}", bad.mean_abs_error, good.mean_abs_error);
+        // Measured (seed 11, 160x120, no noise): true 0.010-0.012, wrong 0.098-0.106.
+        assert!(good.mean_abs_error < 0.02, "k={kk}: true-pose error {}", good.mean_abs_error);
+        assert!(bad.mean_abs_error > 0.05 && bad.mean_abs_error > 4.0 * good.mean_abs_error, "k={kk}: wrong {} vs true {}", bad.mean_abs_error, good.mean_abs_error);
     }
     eprintln!("photometric (k, true, wrong): {:?}", report.iter().map(|(k, g, b)| (k, g.mean_abs_error, b.mean_abs_error)).collect::<Vec<_>>());
 }
