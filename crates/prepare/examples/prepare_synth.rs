@@ -70,8 +70,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     let again = prepare_void(&cfg)?;
     println!("resume: {} skipped, {} prepared in {:.2} s", again.skipped, again.prepared, again.timing.frames_s);
-    for mode in [FillMode::Plane] {
-        let c = compare_sketch_to_scaffold(&out, &cfg.mesh, mode)?;
+    {
+        let c = compare_sketch_to_scaffold(&out, &cfg.mesh, FillMode::Plane)?;
         println!(
             "{} frames, {} common pixels: mesh depth MAE {:.1} mm, points-only scaffold MAE {:.1} mm \
              (own hulls: {:.1} mm over {:.1}% of GT, {:.1} mm over {:.1}%)",

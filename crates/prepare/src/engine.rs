@@ -123,7 +123,7 @@ impl FeatureTotals {
         self.mesh_pixels += s.mesh_pixels;
         self.triangles += s.triangles;
         if let Some(d) = &s.detect {
-            self.detect += d.clone();
+            self.detect += *d;
         }
         add_json(&mut self.mesh, &s.mesh);
     }
@@ -267,6 +267,17 @@ impl PrepareReport {
         }
         s
     }
+}
+
+/// Checks what every preparation needs of its configuration.
+pub(crate) fn validate_common(out: &Path, offset: usize) -> Result<()> {
+    if out.as_os_str().is_empty() {
+        return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
+    }
+    if offset == 0 {
+        return Err(PrepareError::Config("offset must be at least 1 (triplets are t-k, t, t+k)".into()));
+    }
+    Ok(())
 }
 
 /// Hex SHA-256 of the JSON of `v` (serde_json writes struct fields in declaration order, so the

@@ -39,9 +39,13 @@ fn split_dirs(root: &Path) -> Result<(PathBuf, PathBuf)> {
     })
 }
 
+/// A scene's name and its files as `(number, path)`.
+#[cfg_attr(not(feature = "hdf5"), allow(dead_code))]
+type Scene = (String, Vec<(String, PathBuf)>);
+
 /// Scenes of one split folder (sorted), each with its `.h5` files sorted by number.
 #[cfg_attr(not(feature = "hdf5"), allow(dead_code))]
-fn scenes(dir: &Path) -> Result<Vec<(String, Vec<(String, PathBuf)>)>> {
+fn scenes(dir: &Path) -> Result<Vec<Scene>> {
     if !dir.is_dir() {
         return Ok(Vec::new());
     }
@@ -112,7 +116,7 @@ mod imp {
     use structmdc_mesh::build_mesh;
 
     use super::*;
-    use crate::engine::{config_hash, finish, run_frames, FrameDone, Job, StageSeconds};
+    use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, StageSeconds};
     use crate::error::FrameError;
     use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
 
@@ -181,9 +185,7 @@ mod imp {
     pub(super) fn prepare(cfg: &PrepareNyuConfig) -> Result<PrepareReport> {
         let started = Instant::now();
         cfg.detect.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
-        if cfg.out.as_os_str().is_empty() {
-            return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
-        }
+        validate_common(&cfg.out, cfg.offset)?;
         let (train_dir, val_dir) = split_dirs(&cfg.root)?;
         let mut jobs = Vec::new();
         let mut files = Vec::new();

@@ -14,7 +14,7 @@ use structmdc_features::{
 };
 use structmdc_mesh::{depth_lookup, mesh_from_uv_triangles, read_mesh_uv_csv};
 
-use crate::engine::{config_hash, finish, run_frames, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, PrepareReport, StageSeconds};
 use crate::error::{FrameError, PrepareError, Result};
 use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
 use crate::PreparePladConfig;
@@ -73,9 +73,7 @@ fn find_sequences(root: &Path) -> Result<Vec<(String, PathBuf)>> {
 /// split, the others the training split (triplets in file-name order, offset `cfg.offset`).
 pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
     let started = Instant::now();
-    if cfg.out.as_os_str().is_empty() {
-        return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
-    }
+    validate_common(&cfg.out, cfg.offset)?;
     let seqs = find_sequences(&cfg.root)?;
     if seqs.is_empty() {
         return Err(PrepareError::Dataset {

@@ -11,7 +11,7 @@ use structmdc_features::{
 };
 use structmdc_mesh::build_mesh;
 
-use crate::engine::{config_hash, finish, run_frames, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, PrepareReport, StageSeconds};
 use crate::error::{FrameError, PrepareError, Result};
 use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
 use crate::{PointSource, PrepareVoidConfig};
@@ -41,9 +41,7 @@ struct Hashed<'a> {
 pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
     let started = Instant::now();
     cfg.detect.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
-    if cfg.out.as_os_str().is_empty() {
-        return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
-    }
+    validate_common(&cfg.out, cfg.offset)?;
     // Existence is checked per frame, so one missing file fails one frame, not the run.
     let ds = VoidDataset::open_unchecked(&cfg.root, cfg.density)?;
     let mut samples: Vec<VoidSample> = Vec::new();

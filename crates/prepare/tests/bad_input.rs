@@ -6,7 +6,9 @@ mod common;
 use std::path::Path;
 
 use structmdc_features::{write_depth_png, write_rgb, DepthMap, RgbImage, VoidDataset};
-use structmdc_prepare::{prepare_nyu, prepare_void, FillMode, PrepareError, PrepareNyuConfig};
+use structmdc_prepare::{prepare_void, FillMode, PrepareError};
+#[cfg(not(feature = "hdf5"))]
+use structmdc_prepare::{prepare_nyu, PrepareNyuConfig};
 
 fn write_gray8(path: &Path, w: u32, h: u32) {
     let img = image::GrayImage::from_pixel(w, h, image::Luma([7u8]));
@@ -107,6 +109,9 @@ fn a_missing_release_is_an_error_of_the_run() {
     let cfg = common::void_cfg(&dir.path().join("nowhere"), &dir.path().join("out"), 1);
     let e = prepare_void(&cfg).unwrap_err();
     assert!(e.to_string().contains("train_image.txt"), "{e}");
+    let mut zero = cfg.clone();
+    zero.offset = 0;
+    assert!(matches!(prepare_void(&zero), Err(PrepareError::Config(m)) if m.contains("offset")));
 }
 
 #[cfg(not(feature = "hdf5"))]
