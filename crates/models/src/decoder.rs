@@ -1,0 +1,86 @@
+//! KBNet's decoder: five up-sampling blocks with skips, a 3x3 output convolution (logits).
+
+use tch::{nn, Tensor};
+
+use crate::config::ModelConfig;
+use crate::encoder::{encoder_channels, EncoderOutput};
+use crate::layers::{upsample_nearest, Activation, Conv};
+
+/// One block: nearest upsample to the target size, 3x3 conv (`up_conv`), concatenate the skip (if
+/// any), 3x3 conv (`conv`). Both convolutions LeakyReLU (KBNet's `UpConv2d` + `Conv2d`).
+#[derive(Debug)]
+pub struct DecoderBlock {
+    up_conv: Conv,
+    conv: Conv,
+}
+
+impl DecoderBlock {
+    pub(crate) fn new(path: &nn::Path, c_in: i64, c_skip: i64, c_out: i64, act: Activation) -> Self {
+        DecoderBlock {
+            up_conv: Conv::new(&(path / "up_conv"), c_in, c_out, 3, 1, act),
+            conv: Conv::new(&(path / "conv"), c_out + c_skip, c_out, 3, 1, act),
+        }
+    }
+
+    pub fn forward(&self, x: &Tensor, skip: Option<&Tensor>, size: (i64, i64)) -> Tensor {
+        let up = self.up_conv.forward(&upsample_nearest(x, size));
+        match skip {
+            Some(s) => self.conv.forward(&Tensor::cat(&[&up, s], 1)),
+            None => self.conv.forward(&up),
+        }
+    }
+}
+
+/// Blocks `block4` (1/32 -> 1/16, skip 1/16) ... `block1` (-> 1/2, skip 1/2), `block0` (-> full
+/// resolution, no skip), then `output`: 3x3 f_dec[4] -> 1, linear. With the default filters:
+/// 512 -> 256 (+512 skip), 256 -> 128 (+256), 128 -> 128 (+128), 128 -> 64 (+64), 64 -> 12, 12 -> 1.
+#[derive(Debug)]
+pub struct Decoder {
+    blocks: Vec<DecoderBlock>,
+    output: Conv,
+}
+
+impl Decoder {
+    pub fn new(path: &nn::Path, cfg: &ModelConfig) -> Self {
+        let act = Activation::Leaky(cfg.leaky_relu_slope);
+        let (skips, latent) = encoder_channels(cfg);
+        let f = &cfg.decoder_filters;
+        let mut c_in = latent;
+        let blocks = (0..5)
+            .map(|i| {
+                // Block i runs at level 4 - i; its skip is encoder skip 3 - i (none for the last).
+                let c_skip = if i < 4 { skips[3 - i] } else { 0 };
+                let b = DecoderBlock::new(&(path / format!("block{}", 4 - i)), c_in, c_skip, f[i], act);
+                c_in = f[i];
+                b
+            })
+            .collect();
+        let output = Conv::new(&(path / "output"), f[4], 1, 3, 1, Activation::Identity);
+        Decoder { blocks, output }
+    }
+
+    /// Per-block outputs from 1/16 to full resolution, then the logits [B,1,H,W] last.
+    pub fn decode_all(&self, enc: &EncoderOutput, full: (i64, i64)) -> Vec<Tensor> {
+        let mut outs = Vec::with_capacity(6);
+        let mut x = enc.latent.shallow_clone();
+        for (i, block) in self.blocks.iter().enumerate() {
+            let skip = if i < 4 { Some(&enc.skips[3 - i]) } else { None };
+            let size = skip.map(crate::layers::hw).unwrap_or(full);
+            x = block.forward(&x, skip, size);
+            outs.push(x.shallow_clone());
+        }
+        outs.push(self.output.forward(&x));
+        outs
+    }
+
+    /// Logits [B,1,H,W] at full resolution.
+    pub fn decode(&self, enc: &EncoderOutput, full: (i64, i64)) -> Tensor {
+        let mut x = enc.latent.shallow_clone();
+        for (i, block) in self.blocks.iter().enumerate() {
+            let skip = if i < 4 { Some(&enc.skips[3 - i]) } else { None };
+            let size = skip.map(crate::layers::hw).unwrap_or(full);
+            x = block.forward(&x, skip, size);
+        }
+        self.output.forward(&x)
+    }
+}

@@ -1,0 +1,180 @@
+//! KBNet's encoder: calibrated back-projection blocks at levels 0-3, plain strided convolutions at level 4.
+
+use tch::{nn, Tensor};
+
+use crate::config::ModelConfig;
+use crate::layers::{hw, Activation, Conv};
+
+/// Intrinsics of a level whose input is `level` (h, w) pixels, from `k` [B,3,3] of the full `full`
+/// (h, w) image: fx and cx scale by the width ratio, fy and cy by the height ratio (KBNet's
+/// `scale_intrinsics`: an element-wise scale [[sx, 1, sx], [1, sy, sy], [1, 1, 1]], so skew is kept).
+pub fn scale_intrinsics(k: &Tensor, full: (i64, i64), level: (i64, i64)) -> Tensor {
+    let sx = level.1 as f64 / full.1 as f64;
+    let sy = level.0 as f64 / full.0 as f64;
+    let scale = Tensor::from_slice(&[sx, 1.0, sx, 1.0, sy, sy, 1.0, 1.0, 1.0])
+        .to_kind(k.kind())
+        .to_device(k.device())
+        .view([1, 3, 3]);
+    k * scale
+}
+
+/// C = K^-1 [x, y, 1]^T for every pixel of an (h, w) grid, x in 0..w-1 and y in 0..h-1 (pixel
+/// indices, as KBNet's `meshgrid`): [B, 3, h, w].
+pub fn camera_coordinates(k: &Tensor, size: (i64, i64)) -> Tensor {
+    let (h, w) = size;
+    let b = k.size()[0];
+    let opts = (k.kind(), k.device());
+    let xs = Tensor::arange(w, opts).view([1, w]).expand([h, w], false);
+    let ys = Tensor::arange(h, opts).view([h, 1]).expand([h, w], false);
+    let ones = Tensor::ones([h, w], opts);
+    let xy1 = Tensor::stack(&[xs, ys, ones], 0).view([1, 3, h * w]);
+    k.inverse().matmul(&xy1).view([b, 3, h, w])
+}
+
+/// One calibrated back-projection block (levels 0-3).
+///
+/// Inputs: image features I, depth features D, C = K_l^-1 [x, y, 1] at the block's input resolution,
+/// previous fused features F (none at level 0). Outputs at half resolution:
+/// - conv_image: 3x3/2 on I (the next level's image input);
+/// - conv_depth: 3x3/2 on [D, C];
+/// - conv_fused: 1x1/2 on [I, xyz, F] with xyz = C * z and z = proj_depth(D) (1x1 to one channel,
+///   LeakyReLU: KBNet's `Conv2d` activates every layer).
+///
+/// Level 3's conv_image output is never read (level 4 takes the fused features, as in KBNet), so that
+/// block is built without it (`with_image_branch = false`); KBNet's code constructs and computes it
+/// anyway (192 x 384 x 3 x 3 = 663,552 unused parameters with the default filters).
+#[derive(Debug)]
+pub struct CalibratedBackprojection {
+    conv_image: Option<Conv>,
+    conv_depth: Conv,
+    proj_depth: Conv,
+    conv_fused: Conv,
+}
+
+/// Outputs of one block.
+#[derive(Debug)]
+pub struct BlockOutput {
+    pub image: Option<Tensor>,
+    pub depth: Tensor,
+    pub fused: Tensor,
+}
+
+impl CalibratedBackprojection {
+    /// `c_fused_prev` is 0 at level 0 (no F).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        path: &nn::Path,
+        c_image: i64,
+        c_depth: i64,
+        c_fused_prev: i64,
+        out_image: Option<i64>,
+        out_depth: i64,
+        out_fused: i64,
+        act: Activation,
+    ) -> Self {
+        CalibratedBackprojection {
+            conv_image: out_image.map(|o| Conv::new(&(path / "conv_image"), c_image, o, 3, 2, act)),
+            conv_depth: Conv::new(&(path / "conv_depth"), c_depth + 3, out_depth, 3, 2, act),
+            proj_depth: Conv::new(&(path / "proj_depth"), c_depth, 1, 1, 1, act),
+            conv_fused: Conv::new(&(path / "conv_fused"), c_image + 3 + c_fused_prev, out_fused, 1, 2, act),
+        }
+    }
+
+    pub fn forward(&self, image: &Tensor, depth: &Tensor, coordinates: &Tensor, fused: Option<&Tensor>) -> BlockOutput {
+        let conv_image = self.conv_image.as_ref().map(|c| c.forward(image));
+        let conv_depth = self.conv_depth.forward(&Tensor::cat(&[depth, coordinates], 1));
+        let z = self.proj_depth.forward(depth);
+        let xyz = coordinates * z;
+        let mut fused_in = vec![image.shallow_clone(), xyz];
+        if let Some(f) = fused {
+            fused_in.push(f.shallow_clone());
+        }
+        let conv_fused = self.conv_fused.forward(&Tensor::cat(&fused_in, 1));
+        BlockOutput { image: conv_image, depth: conv_depth, fused: conv_fused }
+    }
+}
+
+/// What the encoder produces: skips at 1/2, 1/4, 1/8, 1/16 ([fused, depth]: 64, 128, 256, 512
+/// channels by default) and the latent at 1/32 ([image, depth]: 384 + 128).
+#[derive(Debug)]
+pub struct EncoderOutput {
+    pub skips: Vec<Tensor>,
+    pub latent: Tensor,
+}
+
+/// The KBNet encoder.
+///
+/// - stems at full resolution: 3x3 image 3 -> f_img[0], 3x3 depth n -> f_dep[0];
+/// - levels 0-3: calibrated back-projection; level l's image/depth inputs have f_img[l-1] / f_dep[l-1]
+///   channels (f[0] at level 0: the stems), its previous fused input f_img[l-1] (none at level 0);
+///   the fused filters equal the image filters (KBNet: `n_filters_encoder_fused = n_filters_encoder_image`);
+/// - level 4: 3x3/2 on the level-3 fused features f_img[3] -> f_img[4] and on the depth features
+///   f_dep[3] -> f_dep[4].
+///
+/// Every stride-2 convolution gives ceil(h / 2) rows (3x3 with padding 1 and 1x1 with padding 0 agree),
+/// so odd sizes concatenate. Variables: `stem_image`, `stem_depth`, `level{0..3}.{conv_image,
+/// conv_depth, proj_depth, conv_fused}`, `level4.{conv_image, conv_depth}`.
+#[derive(Debug)]
+pub struct KbnetEncoder {
+    stem_image: Conv,
+    stem_depth: Conv,
+    blocks: Vec<CalibratedBackprojection>,
+    level4_image: Conv,
+    level4_depth: Conv,
+}
+
+impl KbnetEncoder {
+    pub fn new(path: &nn::Path, cfg: &ModelConfig) -> Self {
+        let act = Activation::Leaky(cfg.leaky_relu_slope);
+        let fi = &cfg.encoder_image_filters;
+        let fd = &cfg.encoder_depth_filters;
+        let stem_image = Conv::new(&(path / "stem_image"), 3, fi[0], 3, 1, act);
+        let stem_depth = Conv::new(&(path / "stem_depth"), cfg.front_end_channels, fd[0], 3, 1, act);
+        let blocks = (0..4)
+            .map(|l| {
+                let (ci, cd, cf) = if l == 0 { (fi[0], fd[0], 0) } else { (fi[l - 1], fd[l - 1], fi[l - 1]) };
+                let out_image = if l < 3 { Some(fi[l]) } else { None };
+                CalibratedBackprojection::new(&(path / format!("level{l}")), ci, cd, cf, out_image, fd[l], fi[l], act)
+            })
+            .collect();
+        let level4_image = Conv::new(&(path / "level4" / "conv_image"), fi[3], fi[4], 3, 2, act);
+        let level4_depth = Conv::new(&(path / "level4" / "conv_depth"), fd[3], fd[4], 3, 2, act);
+        KbnetEncoder { stem_image, stem_depth, blocks, level4_image, level4_depth }
+    }
+
+    /// `image` [B,3,H,W], `depth_features` [B,n,H,W] (front-end output), `k` [B,3,3] of the full image.
+    pub fn encode(&self, image: &Tensor, depth_features: &Tensor, k: &Tensor) -> EncoderOutput {
+        let full = hw(image);
+        let mut img = self.stem_image.forward(image);
+        let mut dep = self.stem_depth.forward(depth_features);
+        let mut fused: Option<Tensor> = None;
+        let mut skips = Vec::with_capacity(4);
+        for block in &self.blocks {
+            let size = hw(&dep);
+            let k_l = if size == full { k.shallow_clone() } else { scale_intrinsics(k, full, size) };
+            let coords = camera_coordinates(&k_l, size);
+            let out = block.forward(&img, &dep, &coords, fused.as_ref());
+            skips.push(Tensor::cat(&[&out.fused, &out.depth], 1));
+            if let Some(next) = out.image {
+                img = next;
+            }
+            dep = out.depth;
+            fused = Some(out.fused);
+        }
+        let fused3 = fused.expect("four back-projection blocks ran");
+        let latent = Tensor::cat(&[self.level4_image.forward(&fused3), self.level4_depth.forward(&dep)], 1);
+        EncoderOutput { skips, latent }
+    }
+}
+
+/// Channel counts the encoder produces for a configuration: (skips at 1/2..1/16, latent at 1/32).
+pub fn encoder_channels(cfg: &ModelConfig) -> (Vec<i64>, i64) {
+    let fi = &cfg.encoder_image_filters;
+    let fd = &cfg.encoder_depth_filters;
+    ((0..4).map(|l| fi[l] + fd[l]).collect(), fi[4] + fd[4])
+}
+
+/// Rows/columns after `levels` stride-2 convolutions: ceil(n / 2) each time.
+pub fn downsampled(n: i64, levels: u32) -> i64 {
+    (0..levels).fold(n, |n, _| (n + 1) / 2)
+}

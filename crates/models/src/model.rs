@@ -1,0 +1,143 @@
+//! The depth completion network f(I, g(...), K) for all four ablation variants.
+
+use tch::{nn, Kind, Tensor};
+
+use crate::config::{ModelConfig, Variant};
+use crate::decoder::Decoder;
+use crate::encoder::{EncoderOutput, KbnetEncoder};
+use crate::error::ModelError;
+use crate::front_end::SparseToDensePool;
+use crate::layers::hw;
+use crate::mdr::MeshDepthRefinement;
+
+/// The front end chosen by the variant.
+#[derive(Debug)]
+pub enum FrontEnd {
+    /// KBNet's sparse-to-dense pool (P, P+L, P+L+M), variables under `front_end`.
+    Pool(SparseToDensePool),
+    /// The MDR module (P+L+M+R), variables under `mdr`.
+    Mdr(MeshDepthRefinement),
+}
+
+/// Variable-name prefixes of the modules (for parameter counts and checkpoints).
+pub const POOL_PREFIX: &str = "front_end";
+pub const MDR_PREFIX: &str = "mdr";
+pub const ENCODER_PREFIX: &str = "encoder";
+pub const DECODER_PREFIX: &str = "decoder";
+
+/// Smallest input the network takes: MDR pools twice (floor) and the encoder halves five times.
+pub const MIN_INPUT_SIZE: i64 = 8;
+
+/// KBNet (P, P+L, P+L+M) or Struct-MDC (P+L+M+R): front end, calibrated back-projection encoder,
+/// decoder, and the output head depth = d_min / (sigmoid(logits) + d_min / d_max).
+///
+/// Inputs of `forward` by variant (see [`Variant`]): P and P+L take sparse feature depth and its
+/// validity map, P+L+M takes mesh depth and the mesh mask (both through the sparse-to-dense pool),
+/// P+L+M+R takes mesh depth and RGB through MDR, which derives its mask as z_m > 0 and ignores
+/// `validity`. The image and K always feed the encoder.
+#[derive(Debug)]
+pub struct DepthCompletionModel {
+    cfg: ModelConfig,
+    front_end: FrontEnd,
+    encoder: KbnetEncoder,
+    decoder: Decoder,
+}
+
+impl DepthCompletionModel {
+    /// Builds the network's variables under `path` (usually `vs.root()`). Call
+    /// [`ModelConfig::validate`] first (or use [`DepthCompletionModel::try_new`]).
+    pub fn new(path: &nn::Path, cfg: &ModelConfig) -> Self {
+        let front_end = if cfg.variant.uses_mdr() {
+            FrontEnd::Mdr(MeshDepthRefinement::new(&(path / MDR_PREFIX), cfg))
+        } else {
+            FrontEnd::Pool(SparseToDensePool::new(&(path / POOL_PREFIX), cfg))
+        };
+        DepthCompletionModel {
+            cfg: cfg.clone(),
+            front_end,
+            encoder: KbnetEncoder::new(&(path / ENCODER_PREFIX), cfg),
+            decoder: Decoder::new(&(path / DECODER_PREFIX), cfg),
+        }
+    }
+
+    pub fn try_new(path: &nn::Path, cfg: &ModelConfig) -> Result<Self, ModelError> {
+        cfg.validate()?;
+        Ok(Self::new(path, cfg))
+    }
+
+    pub fn config(&self) -> &ModelConfig {
+        &self.cfg
+    }
+
+    pub fn variant(&self) -> Variant {
+        self.cfg.variant
+    }
+
+    /// The front end's n-channel output (the encoder's depth input).
+    pub fn front_end(&self, image: &Tensor, depth: &Tensor, validity: &Tensor) -> Tensor {
+        match &self.front_end {
+            FrontEnd::Pool(p) => p.forward(depth, validity),
+            FrontEnd::Mdr(m) => m.forward(image, depth),
+        }
+    }
+
+    /// Front end + encoder: the skips and the latent (for inspecting every level's shape).
+    pub fn encode(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> EncoderOutput {
+        let features = self.front_end(image, depth, validity);
+        self.encoder.encode(image, &features, k)
+    }
+
+    /// Decoder outputs of every block (1/16 .. full) and the logits, for shape inspection.
+    pub fn decode_all(&self, enc: &EncoderOutput, full: (i64, i64)) -> Vec<Tensor> {
+        self.decoder.decode_all(enc, full)
+    }
+
+    /// The output head: logits -> depth in (d_min d_max / (d_max + d_min), d_max).
+    pub fn depth_from_logits(&self, logits: &Tensor) -> Tensor {
+        let d_min = self.cfg.d_min;
+        (logits.sigmoid() + d_min / self.cfg.d_max).reciprocal() * d_min
+    }
+
+    /// `image` [B,3,H,W] in [0,1]; `depth` [B,1,H,W] metres (sparse depth for P/P+L, mesh depth for
+    /// P+L+M/P+L+M+R, 0 = none); `validity` [B,1,H,W] 0/1 (validity map or mesh mask; unused by
+    /// P+L+M+R); `k` [B,3,3] intrinsics of this image -> dense depth [B,1,H,W] metres.
+    ///
+    /// Inputs are not checked (libtorch panics on inconsistent shapes); [`Self::try_forward`] checks.
+    pub fn forward(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Tensor {
+        let enc = self.encode(image, depth, validity, k);
+        self.depth_from_logits(&self.decoder.decode(&enc, hw(image)))
+    }
+
+    /// `forward` after checking shapes, kinds and devices.
+    pub fn try_forward(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Result<Tensor, ModelError> {
+        check_inputs(image, depth, validity, k)?;
+        Ok(self.forward(image, depth, validity, k))
+    }
+}
+
+/// Checks the forward inputs: float32 on one device, [B,3,H,W], [B,1,H,W] twice, [B,3,3], H and W at
+/// least [`MIN_INPUT_SIZE`].
+pub fn check_inputs(image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Result<(), ModelError> {
+    let is = image.size();
+    let err = |what: &'static str, expected: String, got: &Tensor| {
+        Err(ModelError::InvalidInput { what, expected, got: format!("{:?} {:?} on {:?}", got.size(), got.kind(), got.device()) })
+    };
+    if is.len() != 4 || is[1] != 3 || is[2] < MIN_INPUT_SIZE || is[3] < MIN_INPUT_SIZE {
+        return err("image", format!("[B,3,H,W] with H, W >= {MIN_INPUT_SIZE}"), image);
+    }
+    let (b, h, w) = (is[0], is[2], is[3]);
+    for (what, t) in [("image", image), ("depth", depth), ("validity", validity), ("intrinsics", k)] {
+        if t.kind() != Kind::Float || t.device() != image.device() {
+            return err(what, format!("float32 on {:?}", image.device()), t);
+        }
+    }
+    for (what, t) in [("depth", depth), ("validity", validity)] {
+        if t.size() != [b, 1, h, w] {
+            return err(what, format!("[{b},1,{h},{w}]"), t);
+        }
+    }
+    if k.size() != [b, 3, 3] {
+        return err("intrinsics", format!("[{b},3,3]"), k);
+    }
+    Ok(())
+}

@@ -1,0 +1,203 @@
+//! Parameter counts per module and a forward-latency benchmark.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+
+use crate::config::{device_name, ModelConfig, PoseNetConfig, Variant};
+use crate::error::ModelError;
+use crate::model::{DepthCompletionModel, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX, POOL_PREFIX};
+use crate::pose::PoseNet;
+
+/// Trainable parameter counts of one variant (batch-norm running statistics are not parameters).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ParameterReport {
+    pub variant: Variant,
+    /// "sparse-to-dense pool" or "MDR".
+    pub front_end_kind: String,
+    pub front_end: usize,
+    pub encoder: usize,
+    pub decoder: usize,
+    /// front end + encoder + decoder (the depth network used at inference).
+    pub depth_network: usize,
+    /// The pose network (training only; the same for every variant).
+    pub pose_net: usize,
+}
+
+fn count_prefix(vs: &VarStore, prefix: &str) -> usize {
+    // Trainable variables require grad; batch-norm running statistics do not.
+    let dotted = format!("{prefix}.");
+    vs.variables().iter().filter(|(name, t)| name.starts_with(&dotted) && t.requires_grad()).map(|(_, t)| t.numel()).sum()
+}
+
+/// Trainable parameters of the pose network for `cfg`.
+pub fn pose_net_parameters(cfg: &PoseNetConfig) -> usize {
+    let vs = VarStore::new(Device::Cpu);
+    let _net = PoseNet::new(&(vs.root() / "pose"), cfg);
+    count_prefix(&vs, "pose")
+}
+
+/// Parameter counts per module for one configuration.
+pub fn parameter_counts(cfg: &ModelConfig, pose: &PoseNetConfig) -> Result<ParameterReport, ModelError> {
+    cfg.validate()?;
+    pose.validate()?;
+    let vs = VarStore::new(Device::Cpu);
+    let _model = DepthCompletionModel::new(&vs.root(), cfg);
+    let (kind, prefix) = if cfg.variant.uses_mdr() { ("MDR", MDR_PREFIX) } else { ("sparse-to-dense pool", POOL_PREFIX) };
+    let front_end = count_prefix(&vs, prefix);
+    let encoder = count_prefix(&vs, ENCODER_PREFIX);
+    let decoder = count_prefix(&vs, DECODER_PREFIX);
+    Ok(ParameterReport {
+        variant: cfg.variant,
+        front_end_kind: kind.to_string(),
+        front_end,
+        encoder,
+        decoder,
+        depth_network: front_end + encoder + decoder,
+        pose_net: pose_net_parameters(pose),
+    })
+}
+
+/// Parameter counts of all four variants with the spec's configuration.
+pub fn parameter_table() -> Result<Vec<ParameterReport>, ModelError> {
+    Variant::ALL.iter().map(|&v| parameter_counts(&ModelConfig::for_variant(v), &PoseNetConfig::default())).collect()
+}
+
+/// Latency of one variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LatencyEntry {
+    pub variant: Variant,
+    pub median_ms: f64,
+    pub min_ms: f64,
+    pub max_ms: f64,
+    pub iters: usize,
+    pub parameters: usize,
+}
+
+/// Forward latency (batch 1, no_grad, after warm-up) of several variants in one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    pub height: i64,
+    pub width: i64,
+    pub device: String,
+    pub threads: i32,
+    pub warmup: usize,
+    pub entries: Vec<LatencyEntry>,
+    /// median(P+L+M+R) / median(P) when both ran (paper: 32.19 / 15.46 = 2.08 on a TITAN V).
+    pub ratio_struct_mdc_over_kbnet: Option<f64>,
+}
+
+/// Synthetic inputs of the right kind for a variant: an image, sparse (about 0.5 % of pixels) or mesh
+/// depth (a filled region), its validity, and VOID-like intrinsics scaled to the size.
+pub fn synthetic_inputs(variant: Variant, height: i64, width: i64, device: Device) -> (Tensor, Tensor, Tensor, Tensor) {
+    let opts = (Kind::Float, device);
+    let image = Tensor::rand([1, 3, height, width], opts);
+    let depth_values = Tensor::rand([1, 1, height, width], opts) * 4.0 + 0.5;
+    let validity = if variant.uses_mesh_depth() {
+        // Mesh depth covers the convex hull of the features: here everything but a border band.
+        let m = Tensor::zeros([1, 1, height, width], opts);
+        let (bh, bw) = (height / 8, width / 8);
+        let _ = m.narrow(2, bh, height - 2 * bh).narrow(3, bw, width - 2 * bw).fill_(1.0);
+        m
+    } else {
+        Tensor::rand([1, 1, height, width], opts).lt(0.005).to_kind(Kind::Float)
+    };
+    let depth = depth_values * &validity;
+    let (fx, fy, cx, cy) = (514.638 * width as f64 / 640.0, 518.858 * height as f64 / 480.0, width as f64 / 2.0, height as f64 / 2.0);
+    let k = Tensor::from_slice(&[fx as f32, 0.0, cx as f32, 0.0, fy as f32, cy as f32, 0.0, 0.0, 1.0]).view([1, 3, 3]).to_device(device);
+    (image, depth, validity, k)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Times `iters` forward passes (after `warmup` untimed ones) of freshly initialised networks of
+/// each variant at `height` x `width`, batch 1, under no_grad, all in one run so they can be compared.
+pub fn bench_latency_with(
+    variants: &[Variant],
+    height: i64,
+    width: i64,
+    iters: usize,
+    warmup: usize,
+    device: Device,
+) -> Result<BenchReport, ModelError> {
+    if iters == 0 {
+        return Err(ModelError::InvalidConfig("bench: iters must be at least 1".into()));
+    }
+    let mut entries = Vec::with_capacity(variants.len());
+    for &variant in variants {
+        let cfg = ModelConfig::for_variant(variant);
+        let vs = VarStore::new(device);
+        let model = DepthCompletionModel::try_new(&vs.root(), &cfg)?;
+        let (image, depth, validity, k) = synthetic_inputs(variant, height, width, device);
+        crate::model::check_inputs(&image, &depth, &validity, &k)?;
+        let mut times = Vec::with_capacity(iters);
+        tch::no_grad(|| {
+            for i in 0..warmup + iters {
+                let start = Instant::now();
+                let out = model.forward(&image, &depth, &validity, &k);
+                // Reading one value waits for asynchronous (CUDA) work to finish.
+                let _ = out.double_value(&[0, 0, 0, 0]);
+                if i >= warmup {
+                    times.push(start.elapsed().as_secs_f64() * 1e3);
+                }
+            }
+        });
+        let parameters = vs.trainable_variables().iter().map(|t| t.numel()).sum();
+        let min_ms = times.iter().copied().fold(f64::INFINITY, f64::min);
+        let max_ms = times.iter().copied().fold(0.0, f64::max);
+        entries.push(LatencyEntry { variant, median_ms: median(&mut times), min_ms, max_ms, iters, parameters });
+    }
+    let find = |v: Variant| entries.iter().find(|e| e.variant == v).map(|e| e.median_ms);
+    let ratio = match (find(Variant::PLMR), find(Variant::P)) {
+        (Some(s), Some(k)) if k > 0.0 => Some(s / k),
+        _ => None,
+    };
+    Ok(BenchReport { height, width, device: device_name(device), threads: tch::get_num_threads(), warmup, entries, ratio_struct_mdc_over_kbnet: ratio })
+}
+
+/// [`bench_latency_with`] with 2 warm-up passes.
+pub fn bench_latency(variants: &[Variant], height: i64, width: i64, iters: usize, device: Device) -> Result<BenchReport, ModelError> {
+    bench_latency_with(variants, height, width, iters, 2, device)
+}
+
+/// Arguments for `cargo xtask bench models` (a thin clap wrapper can deserialize or build this).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchArgs {
+    pub variants: Vec<Variant>,
+    pub height: i64,
+    pub width: i64,
+    pub iters: usize,
+    pub warmup: usize,
+    /// "cpu" | "cuda" | "cuda:N".
+    pub device: String,
+    /// libtorch intra-op threads (None: libtorch's default).
+    pub threads: Option<i32>,
+}
+
+impl Default for BenchArgs {
+    fn default() -> Self {
+        BenchArgs { variants: vec![Variant::P, Variant::PLMR], height: 448, width: 608, iters: 10, warmup: 2, device: "cpu".into(), threads: None }
+    }
+}
+
+/// Runs the benchmark described by `args`.
+pub fn run_bench(args: &BenchArgs) -> Result<BenchReport, ModelError> {
+    let device = crate::config::parse_device(&args.device)?;
+    if let Some(t) = args.threads {
+        if t < 1 {
+            return Err(ModelError::InvalidConfig(format!("bench: threads {t} must be at least 1")));
+        }
+        tch::set_num_threads(t);
+    }
+    bench_latency_with(&args.variants, args.height, args.width, args.iters, args.warmup, device)
+}
