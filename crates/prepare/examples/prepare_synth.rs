@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! cargo run --release -p structmdc-prepare --example prepare_synth -- \
-//!     [--sequences 2] [--frames 20] [--width 640] [--height 480] [--threads 2] [--dir DIR]
+//!     [--sequences 2] [--frames 20] [--width 640] [--height 480] [--threads 2] [--dir DIR] [--lsd-scales 0.8,0.5]
 //! ```
 //! Generates the set (not timed), prepares it (timed, PNG I/O included) and prints frames per
 //! second, the per-stage CPU time, and the MAE of mesh depth and of the points-only scaffold.
@@ -17,6 +17,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let (mut sequences, mut frames, mut width, mut height, mut threads) = (2usize, 20usize, 640u32, 480u32, 2usize);
     let mut dir: Option<PathBuf> = None;
+    let mut scales: Option<Vec<f64>> = None;
     while let Some(a) = args.next() {
         let mut v = || args.next().ok_or_else(|| format!("{a} needs a value"));
         match a.as_str() {
@@ -26,6 +27,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--height" => height = v()?.parse()?,
             "--threads" => threads = v()?.parse()?,
             "--dir" => dir = Some(PathBuf::from(v()?)),
+            // LSD scales, comma-separated (default: structmdc-detect's).
+            "--lsd-scales" => scales = Some(v()?.split(',').map(str::parse).collect::<Result<_, _>>()?),
             other => return Err(format!("unknown argument {other}").into()),
         }
     }
@@ -46,12 +49,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     let out = dir.join("prepared");
     let _ = std::fs::remove_dir_all(&out);
-    let cfg = PrepareVoidConfig {
+    let mut cfg = PrepareVoidConfig {
         root: synth.root.clone(),
         out: out.clone(),
         run: RunOptions { threads: Some(threads), progress: false, ..RunOptions::default() },
         ..PrepareVoidConfig::default()
     };
+    if let Some(s) = scales {
+        cfg.detect.lines.scales = s;
+    }
     let report = prepare_void(&cfg)?;
     println!("{}", report.summary());
     let s = &report.timing.stage_seconds;
