@@ -15,7 +15,7 @@ fn bench(c: &mut Criterion) {
         let k = Tensor::from_slice(&[514.6f32, 0.0, 303.0, 0.0, 518.9, 223.0, 0.0, 0.0, 1.0])
             .view([1, 3, 3])
             .repeat([b, 1, 1]);
-        let mut pose = Tensor::eye(4, opts);
+        let pose = Tensor::eye(4, opts);
         let _ = pose.narrow(0, 0, 1).narrow(1, 3, 1).fill_(0.05);
         let pose = pose.view([1, 4, 4]).repeat([b, 1, 1]);
         let sparse = Tensor::rand([b, 1, h, w], opts).gt(0.995).to_kind(Kind::Float) * 3.0;
