@@ -1,0 +1,297 @@
+//! The training configuration (`configs/*.json`) and the command-line overrides.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use structmdc_losses::LossConfig;
+use structmdc_mesh::MeshConfig;
+use structmdc_metrics::MetricsConfig;
+use structmdc_models::{ModelConfig, PoseNetConfig, Variant};
+use structmdc_raster::FillMode;
+
+use crate::error::{Result, TrainError};
+
+/// Which unit the learning-rate schedule's boundaries are counted in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ScheduleUnit {
+    /// Optimiser steps (batches).
+    Steps,
+    /// Passes over the training triplets (fractional: epoch of step `s` is `s * batch / triplets`).
+    #[default]
+    Epochs,
+}
+
+/// Network sizes: the paper's, or a small network of the same topology for tests and CPU runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelSize {
+    #[default]
+    Paper,
+    Tiny,
+}
+
+/// Adam's constants (paper: beta 0.9, 0.999; PyTorch's eps 1e-8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AdamConfig {
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        Self { beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+}
+
+/// Training-time augmentation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AugmentConfig {
+    /// Random crop of `crop` size (same window for the three frames of a triplet); off: the
+    /// centre crop (or the whole image when `crop` equals the image size).
+    pub random_crop: bool,
+    /// Probability that a sample loses some of its features (paper: half of the samples).
+    pub feature_removal_probability: f64,
+    /// Fraction of the features removed from such a sample, drawn uniformly in this range
+    /// (paper: 30-60%).
+    pub feature_removal_fraction: [f64; 2],
+}
+
+impl Default for AugmentConfig {
+    fn default() -> Self {
+        Self { random_crop: true, feature_removal_probability: 0.5, feature_removal_fraction: [0.3, 0.6] }
+    }
+}
+
+/// Everything a training run needs. Serialised verbatim into every checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// The prepared layout (`docs/prepared-layout.md`); relative paths are taken from the working
+    /// directory.
+    pub data: PathBuf,
+    /// Where checkpoints, logs and the loss curve go.
+    #[serde(default = "default_out")]
+    pub out: PathBuf,
+    pub variant: Variant,
+    /// Paper-size or tiny network (ignored when `model` is given).
+    #[serde(default)]
+    pub model_size: ModelSize,
+    /// A full model configuration; its `variant` is replaced by `variant`.
+    #[serde(default)]
+    pub model: Option<ModelConfig>,
+    #[serde(default)]
+    pub pose_net: Option<PoseNetConfig>,
+    /// Length of the run: exactly one of `steps` and `epochs`.
+    #[serde(default)]
+    pub steps: Option<u64>,
+    #[serde(default)]
+    pub epochs: Option<f64>,
+    pub batch_size: usize,
+    /// Crop `[height, width]` (paper: 448x608 for VOID and NYUv2, 720x1280 for PLAD).
+    pub crop: [u32; 2],
+    /// `[[boundary, lr], ...]`: from each boundary (in `schedule_unit`) on, that learning rate.
+    /// The first boundary must be 0. Paper: `[[0, 1e-4], [20, 5e-5]]` epochs.
+    pub lr_schedule: Vec<[f64; 2]>,
+    #[serde(default)]
+    pub schedule_unit: ScheduleUnit,
+    #[serde(default)]
+    pub adam: AdamConfig,
+    /// Loss weights and outlier removal (paper weights by default).
+    #[serde(default)]
+    pub loss: LossConfig,
+    #[serde(default)]
+    pub augment: AugmentConfig,
+    /// Structural-sketch settings used when the loader recomputes mesh depth.
+    #[serde(default)]
+    pub mesh: MeshConfig,
+    #[serde(default)]
+    pub fill_mode: FillMode,
+    /// Validation metric settings (ground-truth range; paper: 0.2-5.0 m).
+    #[serde(default)]
+    pub metrics: MetricsConfig,
+    /// Steps between checkpoints (0: only the final one).
+    pub checkpoint_every: u64,
+    /// Steps between validations (0: only before and after training).
+    pub validate_every: u64,
+    /// Validate on at most this many test frames (evenly spaced over the list); `None`: all.
+    #[serde(default)]
+    pub val_max_frames: Option<usize>,
+    /// Also validate before the first step (the step-0 reference).
+    #[serde(default = "yes")]
+    pub validate_at_start: bool,
+    pub seed: u64,
+    /// libtorch intra-op threads (`None`: libtorch's default).
+    #[serde(default)]
+    pub threads: Option<usize>,
+    /// Data-loading worker threads.
+    #[serde(default = "default_loader_threads")]
+    pub loader_threads: usize,
+    /// Batches loaded ahead of the training thread.
+    #[serde(default = "default_prefetch")]
+    pub prefetch_batches: usize,
+    /// "cpu", "cuda" or "cuda:N".
+    #[serde(default = "default_device")]
+    pub device: String,
+    /// Draw the indicatif progress bar (hidden anyway when stderr is not a terminal).
+    #[serde(default = "yes")]
+    pub progress: bool,
+}
+
+fn default_out() -> PathBuf {
+    PathBuf::from("runs/train")
+}
+fn yes() -> bool {
+    true
+}
+fn default_loader_threads() -> usize {
+    2
+}
+fn default_prefetch() -> usize {
+    4
+}
+fn default_device() -> String {
+    "cpu".into()
+}
+
+/// Command-line overrides (`cargo xtask train --config FILE [--variant ..] [--data ..] [--out ..]
+/// [--steps N] [--device ..] [--resume]`).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrainOverrides {
+    pub variant: Option<Variant>,
+    pub data: Option<PathBuf>,
+    pub out: Option<PathBuf>,
+    /// Replaces `steps` / `epochs` with this many steps.
+    pub steps: Option<u64>,
+    pub device: Option<String>,
+    /// Continue from `OUT/checkpoints/latest` (an error when there is none).
+    pub resume: bool,
+}
+
+impl TrainConfig {
+    /// Reads and validates a JSON configuration file.
+    pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+        let cfg: TrainConfig =
+            serde_json::from_str(&text).map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
+        cfg.validate().map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
+        Ok(cfg)
+    }
+
+    /// The configuration with the overrides applied (and validated).
+    pub fn with_overrides(&self, o: &TrainOverrides) -> Result<Self> {
+        let mut c = self.clone();
+        if let Some(v) = o.variant {
+            c.variant = v;
+        }
+        if let Some(d) = &o.data {
+            c.data = d.clone();
+        }
+        if let Some(d) = &o.out {
+            c.out = d.clone();
+        }
+        if let Some(s) = o.steps {
+            c.steps = Some(s);
+            c.epochs = None;
+        }
+        if let Some(d) = &o.device {
+            c.device = d.clone();
+        }
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// The depth network's configuration for this run.
+    pub fn model_config(&self) -> ModelConfig {
+        let mut m = match (&self.model, self.model_size) {
+            (Some(m), _) => m.clone(),
+            (None, ModelSize::Paper) => ModelConfig::for_variant(self.variant),
+            (None, ModelSize::Tiny) => ModelConfig::tiny(self.variant),
+        };
+        m.variant = self.variant;
+        m
+    }
+
+    pub fn pose_net_config(&self) -> PoseNetConfig {
+        match (&self.pose_net, self.model_size) {
+            (Some(p), _) => p.clone(),
+            (None, ModelSize::Paper) => PoseNetConfig::default(),
+            (None, ModelSize::Tiny) => PoseNetConfig::tiny(),
+        }
+    }
+
+    /// Total optimiser steps for a training set of `triplets` samples.
+    pub fn total_steps(&self, triplets: usize) -> u64 {
+        match (self.steps, self.epochs) {
+            (Some(s), _) => s,
+            (None, Some(e)) => (e * triplets as f64 / self.batch_size as f64).ceil().max(0.0) as u64,
+            (None, None) => 0,
+        }
+    }
+
+    /// The learning rate of step `step` (0-based) with `triplets` training samples.
+    pub fn lr_at(&self, step: u64, triplets: usize) -> f64 {
+        let position = match self.schedule_unit {
+            ScheduleUnit::Steps => step as f64,
+            ScheduleUnit::Epochs => step as f64 * self.batch_size as f64 / triplets.max(1) as f64,
+        };
+        let mut lr = self.lr_schedule.first().map(|p| p[1]).unwrap_or(0.0);
+        for p in &self.lr_schedule {
+            // A small tolerance so that "epoch 20" starts at the step whose epoch rounds to 20.
+            if position + 1e-9 >= p[0] {
+                lr = p[1];
+            }
+        }
+        lr
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: String| Err(TrainError::Config(m));
+        match (self.steps, self.epochs) {
+            (Some(_), Some(_)) => return bad("give either `steps` or `epochs`, not both".into()),
+            (None, None) => return bad("give `steps` or `epochs`".into()),
+            (None, Some(e)) if !(e.is_finite() && e > 0.0) => return bad(format!("epochs {e} must be positive")),
+            _ => {}
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size must be at least 1".into());
+        }
+        let min = structmdc_models::MIN_INPUT_SIZE as u32;
+        if self.crop[0] < min || self.crop[1] < min {
+            return bad(format!("crop {:?} must be at least {min}x{min}", self.crop));
+        }
+        if self.lr_schedule.is_empty() || self.lr_schedule[0][0] != 0.0 {
+            return bad("lr_schedule must start with a [0, lr] entry".into());
+        }
+        for w in self.lr_schedule.windows(2) {
+            if !(w[1][0] > w[0][0]) {
+                return bad(format!("lr_schedule boundaries must increase: {:?}", self.lr_schedule));
+            }
+        }
+        if self.lr_schedule.iter().any(|p| !(p[1].is_finite() && p[1] >= 0.0)) {
+            return bad(format!("learning rates must be finite and >= 0: {:?}", self.lr_schedule));
+        }
+        let a = &self.adam;
+        if !(0.0..1.0).contains(&a.beta1) || !(0.0..1.0).contains(&a.beta2) || !(a.eps > 0.0) {
+            return bad(format!("adam needs 0 <= beta < 1 and eps > 0, got {a:?}"));
+        }
+        let g = &self.augment;
+        let [lo, hi] = g.feature_removal_fraction;
+        if !(0.0..=1.0).contains(&g.feature_removal_probability) || !(0.0 <= lo && lo <= hi && hi <= 1.0) {
+            return bad(format!("augment: probability and fractions must lie in [0, 1] (low <= high), got {g:?}"));
+        }
+        if self.loader_threads == 0 || self.prefetch_batches == 0 {
+            return bad("loader_threads and prefetch_batches must be at least 1".into());
+        }
+        if self.threads == Some(0) {
+            return bad("threads must be at least 1".into());
+        }
+        self.model_config().validate().map_err(|e| TrainError::Config(e.to_string()))?;
+        self.pose_net_config().validate().map_err(|e| TrainError::Config(e.to_string()))?;
+        Ok(())
+    }
+}

@@ -1,0 +1,497 @@
+//! The prepared dataset: training triplets and test frames, per-sample loading, random crops,
+//! feature-removal augmentation and the network inputs recomputed from the remaining features.
+//!
+//! Everything here is plain Rust (`Vec<f32>`), so samples can be built on worker threads; tensors
+//! are made on the training thread (see [`crate::loader`]).
+//!
+//! Why the network input is recomputed instead of read from the prepared PNGs: feature removal
+//! must change the input the network sees (sparse depth, or the structural sketch built from the
+//! remaining features), not just thin a precomputed mesh. The sketch (CDT + scan conversion) takes
+//! a few milliseconds a frame, so it fits in the loader's budget. It is built on the full image
+//! and then cropped, as the reference crops its precomputed maps: a crop never cuts triangles.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use rand::seq::index::sample as sample_indices;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use structmdc_features::{read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FrameFeatures, Intrinsics, Mask, RgbImage};
+use structmdc_mesh::{build_mesh, MeshConfig};
+use structmdc_models::Variant;
+use structmdc_raster::{rasterize, sparse_depth, FillMode, SparseOptions};
+
+use crate::config::{AugmentConfig, TrainConfig};
+use crate::error::{Result, TrainError};
+
+/// A frame of the prepared layout: `<seq>/<ts>`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct FrameRef {
+    pub sequence: String,
+    pub timestamp: String,
+}
+
+impl FrameRef {
+    fn parse(entry: &str, list: &Path, line: usize) -> Result<Self> {
+        match entry.split_once('/') {
+            Some((s, t)) if !s.is_empty() && !t.is_empty() && !t.contains('/') => {
+                Ok(FrameRef { sequence: s.to_string(), timestamp: t.to_string() })
+            }
+            _ => Err(TrainError::data(list, format!("line {line}: {entry:?} is not <sequence>/<timestamp>"))),
+        }
+    }
+    fn file(&self, root: &Path, kind: &str, ext: &str) -> PathBuf {
+        root.join(&self.sequence).join(kind).join(format!("{}.{ext}", self.timestamp))
+    }
+    pub fn image_path(&self, root: &Path) -> PathBuf {
+        self.file(root, "image", "png")
+    }
+    pub fn ground_truth_path(&self, root: &Path) -> PathBuf {
+        self.file(root, "ground_truth", "png")
+    }
+    pub fn features_path(&self, root: &Path) -> PathBuf {
+        self.file(root, "features", "json")
+    }
+}
+
+impl std::fmt::Display for FrameRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.sequence, self.timestamp)
+    }
+}
+
+/// A training sample: `(t-k, t, t+k)`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Triplet {
+    pub prev: FrameRef,
+    pub target: FrameRef,
+    pub next: FrameRef,
+}
+
+/// The prepared layout's lists and per-sequence intrinsics.
+#[derive(Debug, Clone)]
+pub struct PreparedData {
+    pub root: PathBuf,
+    pub triplets: Vec<Triplet>,
+    pub test_frames: Vec<FrameRef>,
+    intrinsics: HashMap<String, Intrinsics>,
+}
+
+fn read_lines(path: &Path) -> Result<Vec<(usize, String)>> {
+    let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
+    Ok(text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim().to_string()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+        .collect())
+}
+
+impl PreparedData {
+    /// Reads `train_triplets.txt`, `test_frames.txt` (may be missing: no validation) and the
+    /// `K.txt` of every sequence they mention.
+    pub fn open(root: impl AsRef<Path>) -> Result<Self> {
+        let root = root.as_ref().to_path_buf();
+        let list = root.join("train_triplets.txt");
+        let mut triplets = Vec::new();
+        for (line, text) in read_lines(&list)? {
+            let parts: Vec<&str> = text.split_whitespace().collect();
+            if parts.len() != 3 {
+                return Err(TrainError::data(&list, format!("line {line}: expected three frames, got {}", parts.len())));
+            }
+            let f = |i: usize| FrameRef::parse(parts[i], &list, line);
+            let t = Triplet { prev: f(0)?, target: f(1)?, next: f(2)? };
+            if t.prev.sequence != t.target.sequence || t.next.sequence != t.target.sequence {
+                return Err(TrainError::data(&list, format!("line {line}: the three frames must be of one sequence")));
+            }
+            triplets.push(t);
+        }
+        let test_list = root.join("test_frames.txt");
+        let mut test_frames = Vec::new();
+        if test_list.exists() {
+            for (line, text) in read_lines(&test_list)? {
+                test_frames.push(FrameRef::parse(&text, &test_list, line)?);
+            }
+        }
+        let mut intrinsics = HashMap::new();
+        for seq in triplets.iter().map(|t| &t.target.sequence).chain(test_frames.iter().map(|f| &f.sequence)) {
+            if !intrinsics.contains_key(seq) {
+                intrinsics.insert(seq.clone(), read_intrinsics(root.join(seq).join("K.txt"))?);
+            }
+        }
+        Ok(PreparedData { root, triplets, test_frames, intrinsics })
+    }
+
+    pub fn intrinsics(&self, sequence: &str) -> Option<Intrinsics> {
+        self.intrinsics.get(sequence).copied()
+    }
+}
+
+/// How the network input and the sparse-loss target are made from a frame's features.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InputSpec {
+    pub variant: Variant,
+    pub mesh: MeshConfig,
+    pub fill_mode: FillMode,
+}
+
+impl InputSpec {
+    pub fn from_config(cfg: &TrainConfig) -> Self {
+        InputSpec { variant: cfg.variant, mesh: cfg.mesh, fill_mode: cfg.fill_mode }
+    }
+}
+
+/// Full-image network input `(depth, validity)` and sparse-loss target `(depth, validity)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameInputs {
+    pub input_depth: DepthMap,
+    pub input_validity: Mask,
+    pub sparse_depth: DepthMap,
+    pub sparse_validity: Mask,
+}
+
+/// Computes the variant's network input from the features: sparse depth of the points (P), of
+/// points and line pixels (P+L), or the structural sketch's mesh depth and mask (P+L+M,
+/// P+L+M+R). The sparse-loss target is always the points and line pixels with their validity.
+pub fn frame_inputs(ff: &FrameFeatures, spec: &InputSpec) -> Result<FrameInputs> {
+    let (sparse, sparse_valid) = sparse_depth(ff, SparseOptions { lines: true, validation: spec.mesh });
+    let (input_depth, input_validity) = match spec.variant {
+        Variant::P => sparse_depth(ff, SparseOptions { lines: false, validation: spec.mesh }),
+        Variant::PL => (sparse.clone(), sparse_valid.clone()),
+        Variant::PLM | Variant::PLMR => {
+            let mesh = build_mesh(ff, &spec.mesh)?;
+            let md = rasterize(&mesh, ff.width, ff.height, spec.fill_mode);
+            (md.depth, md.mask)
+        }
+    };
+    Ok(FrameInputs { input_depth, input_validity, sparse_depth: sparse, sparse_validity: sparse_valid })
+}
+
+/// Removes `round(fraction * n)` of the `n` features (points and lines together), chosen
+/// uniformly without replacement. Returns how many were removed.
+pub fn remove_features(ff: &mut FrameFeatures, fraction: f64, rng: &mut impl Rng) -> usize {
+    let n = ff.points.len() + ff.lines.len();
+    let k = ((fraction.clamp(0.0, 1.0) * n as f64).round() as usize).min(n);
+    if k == 0 {
+        return 0;
+    }
+    let mut drop = vec![false; n];
+    for i in sample_indices(rng, n, k).into_iter() {
+        drop[i] = true;
+    }
+    let np = ff.points.len();
+    let mut i = 0;
+    ff.points.retain(|_| {
+        i += 1;
+        !drop[i - 1]
+    });
+    let mut j = np;
+    ff.lines.retain(|_| {
+        j += 1;
+        !drop[j - 1]
+    });
+    k
+}
+
+/// The feature-removal augmentation for one sample: with `probability`, removes a fraction drawn
+/// uniformly from `fraction`. Returns the number removed.
+pub fn augment_features(ff: &mut FrameFeatures, aug: &AugmentConfig, rng: &mut impl Rng) -> usize {
+    // Both draws always happen, so the random stream does not depend on the outcome.
+    let apply = rng.gen::<f64>() < aug.feature_removal_probability;
+    let [lo, hi] = aug.feature_removal_fraction;
+    let fraction = lo + (hi - lo) * rng.gen::<f64>();
+    if apply {
+        remove_features(ff, fraction, rng)
+    } else {
+        0
+    }
+}
+
+/// A crop window: top-left corner and size, in pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Crop {
+    pub left: u32,
+    pub top: u32,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Crop {
+    /// A random (or centred) `height x width` window of a `img_w x img_h` image.
+    pub fn choose(img_w: u32, img_h: u32, height: u32, width: u32, random: bool, rng: &mut impl Rng) -> Option<Crop> {
+        if width > img_w || height > img_h {
+            return None;
+        }
+        let (left, top) = if random {
+            (rng.gen_range(0..=img_w - width), rng.gen_range(0..=img_h - height))
+        } else {
+            ((img_w - width) / 2, (img_h - height) / 2)
+        };
+        Some(Crop { left, top, width, height })
+    }
+}
+
+/// `[3, H, W]` values in [0, 1] of the crop of an RGB image.
+pub fn image_chw(img: &RgbImage, crop: &Crop, out: &mut Vec<f32>) {
+    let (w, h) = (crop.width as usize, crop.height as usize);
+    let start = out.len();
+    out.resize(start + 3 * w * h, 0.0);
+    let dst = &mut out[start..];
+    for y in 0..h {
+        for x in 0..w {
+            let p = img.get_pixel(crop.left + x as u32, crop.top + y as u32).0;
+            for c in 0..3 {
+                dst[c * w * h + y * w + x] = p[c] as f32 / 255.0;
+            }
+        }
+    }
+}
+
+/// Appends the crop of a row-major `width`-wide map.
+fn crop_map<T: Copy>(data: &[T], width: u32, crop: &Crop, mut f: impl FnMut(T) -> f32, out: &mut Vec<f32>) {
+    for y in crop.top..crop.top + crop.height {
+        let row = y as usize * width as usize;
+        out.extend(data[row + crop.left as usize..row + (crop.left + crop.width) as usize].iter().map(|&v| f(v)));
+    }
+}
+
+/// One training sample as plain arrays (crop size `h x w`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// `[3, h, w]` each: I_t, I_{t-k}, I_{t+k}.
+    pub image: Vec<f32>,
+    pub image_prev: Vec<f32>,
+    pub image_next: Vec<f32>,
+    /// `[1, h, w]` each.
+    pub input_depth: Vec<f32>,
+    pub input_validity: Vec<f32>,
+    pub sparse_depth: Vec<f32>,
+    pub sparse_validity: Vec<f32>,
+    /// Row-major 3x3 K of the crop.
+    pub k: [f32; 9],
+    pub crop: Crop,
+    pub features_kept: usize,
+    pub features_removed: usize,
+}
+
+fn k_row_major(k: &Intrinsics) -> [f32; 9] {
+    [k.fx as f32, 0.0, k.cx as f32, 0.0, k.fy as f32, k.cy as f32, 0.0, 0.0, 1.0]
+}
+
+fn check_size(path: &Path, img: &RgbImage, w: u32, h: u32) -> Result<()> {
+    if img.dimensions() != (w, h) {
+        return Err(TrainError::data(path, format!("image is {:?}, the target frame is {w}x{h}", img.dimensions())));
+    }
+    Ok(())
+}
+
+/// Loads and augments one training triplet. All randomness comes from `rng`.
+pub fn load_sample(
+    data: &PreparedData,
+    t: &Triplet,
+    crop_hw: [u32; 2],
+    spec: &InputSpec,
+    aug: &AugmentConfig,
+    rng: &mut impl Rng,
+) -> Result<Sample> {
+    let root = &data.root;
+    let target_path = t.target.image_path(root);
+    let img = read_rgb(&target_path)?;
+    let (w, h) = img.dimensions();
+    let prev = read_rgb(t.prev.image_path(root))?;
+    check_size(&t.prev.image_path(root), &prev, w, h)?;
+    let next = read_rgb(t.next.image_path(root))?;
+    check_size(&t.next.image_path(root), &next, w, h)?;
+    let k = data
+        .intrinsics(&t.target.sequence)
+        .ok_or_else(|| TrainError::data(root, format!("no K.txt for sequence {}", t.target.sequence)))?;
+    let features_path = t.target.features_path(root);
+    let mut ff = read_features_json(&features_path)?;
+    if (ff.width, ff.height) != (w, h) {
+        return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", ff.width, ff.height)));
+    }
+    let crop = Crop::choose(w, h, crop_hw[0], crop_hw[1], aug.random_crop, rng).ok_or_else(|| {
+        TrainError::data(&target_path, format!("crop {}x{} (h x w) does not fit the {w}x{h} image", crop_hw[0], crop_hw[1]))
+    })?;
+    let features_removed = augment_features(&mut ff, aug, rng);
+    let features_kept = ff.len();
+    let inputs = frame_inputs(&ff, spec)?;
+    let mut s = Sample {
+        image: Vec::new(),
+        image_prev: Vec::new(),
+        image_next: Vec::new(),
+        input_depth: Vec::new(),
+        input_validity: Vec::new(),
+        sparse_depth: Vec::new(),
+        sparse_validity: Vec::new(),
+        k: k_row_major(&k.cropped(crop.left as f64, crop.top as f64)),
+        crop,
+        features_kept,
+        features_removed,
+    };
+    image_chw(&img, &crop, &mut s.image);
+    image_chw(&prev, &crop, &mut s.image_prev);
+    image_chw(&next, &crop, &mut s.image_next);
+    crop_map(&inputs.input_depth.data, w, &crop, |v| v, &mut s.input_depth);
+    crop_map(&inputs.input_validity.data, w, &crop, |v| v as u8 as f32, &mut s.input_validity);
+    crop_map(&inputs.sparse_depth.data, w, &crop, |v| v, &mut s.sparse_depth);
+    crop_map(&inputs.sparse_validity.data, w, &crop, |v| v as u8 as f32, &mut s.sparse_validity);
+    Ok(s)
+}
+
+/// A test frame at full size: image `[3, H, W]`, network input, K, ground truth.
+#[derive(Debug, Clone)]
+pub struct ValFrame {
+    pub width: u32,
+    pub height: u32,
+    pub image: Vec<f32>,
+    pub input_depth: Vec<f32>,
+    pub input_validity: Vec<f32>,
+    pub k: [f32; 9],
+    pub ground_truth: DepthMap,
+}
+
+/// Loads a test frame without augmentation or crop.
+pub fn load_val_frame(data: &PreparedData, f: &FrameRef, spec: &InputSpec) -> Result<ValFrame> {
+    let root = &data.root;
+    let img = read_rgb(f.image_path(root))?;
+    let (w, h) = img.dimensions();
+    let gt_path = f.ground_truth_path(root);
+    let ground_truth = read_depth_png(&gt_path)?;
+    if (ground_truth.width, ground_truth.height) != (w, h) {
+        return Err(TrainError::data(&gt_path, format!("ground truth is {}x{}, the image {w}x{h}", ground_truth.width, ground_truth.height)));
+    }
+    let features_path = f.features_path(root);
+    let ff = read_features_json(&features_path)?;
+    if (ff.width, ff.height) != (w, h) {
+        return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", ff.width, ff.height)));
+    }
+    let k = data.intrinsics(&f.sequence).ok_or_else(|| TrainError::data(root, format!("no K.txt for sequence {}", f.sequence)))?;
+    let inputs = frame_inputs(&ff, spec)?;
+    let full = Crop { left: 0, top: 0, width: w, height: h };
+    let mut image = Vec::new();
+    image_chw(&img, &full, &mut image);
+    Ok(ValFrame {
+        width: w,
+        height: h,
+        image,
+        input_depth: inputs.input_depth.data,
+        input_validity: inputs.input_validity.data.iter().map(|&b| b as u8 as f32).collect(),
+        k: k_row_major(&k),
+        ground_truth,
+    })
+}
+
+/// SplitMix64 finaliser: decorrelates seeds built from small integers.
+pub(crate) fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// A generator seeded by `(seed, a, b)`.
+pub(crate) fn rng_for(seed: u64, a: u64, b: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(mix(mix(mix(seed) ^ a) ^ b))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use structmdc_features::{LineFeature, PointFeature};
+
+    fn frame(n_points: usize, n_lines: usize) -> FrameFeatures {
+        let mut ff = FrameFeatures::new(64, 48, Intrinsics { fx: 50.0, fy: 50.0, cx: 32.0, cy: 24.0 });
+        for i in 0..n_points {
+            ff.points.push(PointFeature::new(1.0 + i as f64, 2.0, 1.0 + i as f64 * 0.01));
+        }
+        for i in 0..n_lines {
+            let y = 5.0 + i as f64;
+            ff.lines.push(LineFeature::new(PointFeature::new(3.0, y, 2.0), PointFeature::new(40.0, y, 2.5)));
+        }
+        ff
+    }
+
+    #[test]
+    fn removal_removes_the_requested_share() {
+        let mut rng = rng_for(1, 2, 3);
+        for (np, nl, frac, expect) in [(10, 10, 0.3, 6), (10, 0, 0.6, 6), (0, 0, 0.5, 0), (3, 1, 1.0, 4), (7, 3, 0.0, 0)] {
+            let mut ff = frame(np, nl);
+            let removed = remove_features(&mut ff, frac, &mut rng);
+            assert_eq!(removed, expect);
+            assert_eq!(ff.len(), np + nl - expect);
+        }
+        // The kept features are a subset, in their original order.
+        let mut ff = frame(20, 5);
+        let orig = ff.clone();
+        remove_features(&mut ff, 0.5, &mut rng);
+        let mut it = orig.points.iter();
+        for p in &ff.points {
+            assert!(it.any(|q| q == p));
+        }
+    }
+
+    #[test]
+    fn augmentation_applies_to_about_half_and_within_range() {
+        let aug = AugmentConfig::default();
+        let mut rng = rng_for(9, 0, 0);
+        let mut applied = 0;
+        for _ in 0..400 {
+            let mut ff = frame(50, 50);
+            let r = augment_features(&mut ff, &aug, &mut rng);
+            if r > 0 {
+                applied += 1;
+                assert!((30..=60).contains(&r), "removed {r} of 100");
+            }
+        }
+        assert!((160..=240).contains(&applied), "applied to {applied} of 400");
+    }
+
+    #[test]
+    fn crop_fits_and_centre_is_centred() {
+        let mut rng = rng_for(0, 0, 0);
+        for _ in 0..100 {
+            let c = Crop::choose(104, 80, 64, 96, true, &mut rng).unwrap();
+            assert!(c.left + c.width <= 104 && c.top + c.height <= 80);
+        }
+        assert_eq!(Crop::choose(104, 80, 64, 96, false, &mut rng).unwrap(), Crop { left: 4, top: 8, width: 96, height: 64 });
+        assert!(Crop::choose(104, 80, 81, 96, true, &mut rng).is_none());
+        assert_eq!(Crop::choose(10, 10, 10, 10, true, &mut rng).unwrap().left, 0);
+    }
+
+    #[test]
+    fn inputs_per_variant() {
+        let ff = frame(6, 2);
+        let mk = |variant| InputSpec { variant, mesh: MeshConfig::default(), fill_mode: FillMode::Plane };
+        let p = frame_inputs(&ff, &mk(Variant::P)).unwrap();
+        let pl = frame_inputs(&ff, &mk(Variant::PL)).unwrap();
+        let m = frame_inputs(&ff, &mk(Variant::PLMR)).unwrap();
+        let count = |m: &Mask| m.data.iter().filter(|&&b| b).count();
+        // Points only: at most one pixel each (two points may share none here: x differs).
+        assert_eq!(count(&p.input_validity), 6);
+        // Lines add their pixels (38 px long each).
+        assert!(count(&pl.input_validity) > 6 + 2 * 30);
+        // The sparse target is points + lines for every variant.
+        assert_eq!(p.sparse_validity, pl.input_validity);
+        assert_eq!(m.sparse_depth, pl.sparse_depth);
+        // The mesh covers the hull: many more pixels than the features.
+        assert!(count(&m.input_validity) > count(&pl.input_validity));
+        for (d, v) in m.input_depth.data.iter().zip(&m.input_validity.data) {
+            assert_eq!(*d > 0.0, *v);
+        }
+    }
+
+    #[test]
+    fn image_crop_layout_is_chw() {
+        let mut img = RgbImage::new(4, 3);
+        img.put_pixel(2, 1, image::Rgb([255, 51, 0]));
+        let mut out = Vec::new();
+        image_chw(&img, &Crop { left: 1, top: 1, width: 2, height: 2 }, &mut out);
+        assert_eq!(out.len(), 12);
+        // Pixel (2,1) is crop (1,0): index y*w + x = 1 in each plane.
+        assert_eq!(out[1], 1.0);
+        assert!((out[4 + 1] - 0.2).abs() < 1e-6);
+        assert_eq!(out[8 + 1], 0.0);
+        assert_eq!(out.iter().filter(|&&v| v != 0.0).count(), 2);
+    }
+}

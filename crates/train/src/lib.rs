@@ -1,0 +1,46 @@
+//! # structmdc-train
+//!
+//! Unsupervised training of the Struct-MDC depth-completion networks (paper Sec. IV-A, spec
+//! Sec. 4-5): the depth network of one ablation variant and the pose network are trained
+//! together on triplets `(t-k, t, t+k)` of the prepared layout with the photometric, sparse and
+//! smoothness losses of `structmdc-losses`; no ground truth is used except for validation.
+//!
+//! Entry point: [`run_training`]`(&TrainConfig, &TrainOverrides) -> Result<TrainReport>`.
+//! A run writes into `OUT`:
+//! - `checkpoints/step-<N>/` (depth network `model.safetensors` + `config.json` loadable by the
+//!   models crate, `pose_net.safetensors`, `adam.safetensors`, `state.json`) written atomically,
+//!   and `checkpoints/latest` naming the newest ([`checkpoint`]);
+//! - `train_log.jsonl` (one [`TrainRecord`] a step: lr, every loss term, time split into loading,
+//!   forward and backward), `val_log.jsonl` ([`ValRecord`]: MAE, RMSE, iMAE, iRMSE, deltas on the
+//!   test list at full image size), `loss_curve.png` ([`plot`]), `train_config.json`.
+//!
+//! Data ([`data`], [`loader`]): random crops shared by the three frames (K's principal point
+//! shifted), feature-removal augmentation (half of the samples lose 30-60% of their features),
+//! and the network input recomputed from the remaining features (sparse depth of points for P,
+//! points and line pixels for P+L, the structural sketch's mesh depth and mask for P+L+M and
+//! P+L+M+R). The sparse-loss target is the sparse depth of the remaining points and line pixels.
+//! Batches are built on worker threads, deterministically from `(seed, batch index)`, so a
+//! resumed run sees exactly the batches an uninterrupted one would.
+//!
+//! Written by hand: Adam ([`adam`]; tch's optimiser state cannot be saved, and a resume must
+//! keep the moments), the loader (a bounded job channel and reordering is all it takes; no crate
+//! gives determinism independent of the number of workers), the checkpoint layout, and the
+//! loss-curve plot (a few polylines; a plotting crate would bring a font stack).
+
+pub mod adam;
+pub mod checkpoint;
+pub mod config;
+pub mod data;
+pub mod error;
+pub mod loader;
+pub mod plot;
+mod train;
+
+pub use adam::Adam;
+pub use checkpoint::{latest_checkpoint, list_checkpoints, read_state, verify_checkpoint, TrainState};
+pub use config::{AdamConfig, AugmentConfig, ModelSize, ScheduleUnit, TrainConfig, TrainOverrides};
+pub use error::{Result, TrainError};
+pub use train::{
+    read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord, TrainReport, Trainer, ValRecord,
+    CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,
+};

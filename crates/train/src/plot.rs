@@ -1,0 +1,279 @@
+//! The loss-curve PNG, drawn by hand with the `image` crate (a plotting crate would pull in a
+//! font stack and a large dependency tree for two panels of polylines).
+//!
+//! Top panel: training loss terms against step on a log10 axis (black total, blue photometric,
+//! red sparse, green smoothness; thin raw curve under a moving average). Bottom panel:
+//! validation MAE (mm, orange, linear axis) against step. Both have axes, tick marks, and tick
+//! labels in a built-in 3x5 bitmap font (digits, '.', '-', 'e').
+
+use std::path::Path;
+
+use image::{Rgb, RgbImage};
+
+use crate::error::Result;
+
+/// One curve: `(step, value)` points and its colour.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub points: Vec<(f64, f64)>,
+    pub color: [u8; 3],
+}
+
+pub const TOTAL_COLOR: [u8; 3] = [0, 0, 0];
+pub const PHOTOMETRIC_COLOR: [u8; 3] = [30, 90, 220];
+pub const SPARSE_COLOR: [u8; 3] = [210, 30, 30];
+pub const SMOOTHNESS_COLOR: [u8; 3] = [20, 150, 40];
+pub const VAL_COLOR: [u8; 3] = [240, 140, 0];
+
+const W: u32 = 900;
+const PANEL_H: u32 = 300;
+const MARGIN_L: i64 = 60;
+const MARGIN_R: i64 = 20;
+const MARGIN_T: i64 = 15;
+const MARGIN_B: i64 = 30;
+
+/// 3x5 glyphs, rows top to bottom, 3 bits each (MSB = left).
+fn glyph(c: char) -> Option<[u8; 5]> {
+    Some(match c {
+        '0' => [7, 5, 5, 5, 7],
+        '1' => [2, 6, 2, 2, 7],
+        '2' => [7, 1, 7, 4, 7],
+        '3' => [7, 1, 7, 1, 7],
+        '4' => [5, 5, 7, 1, 1],
+        '5' => [7, 4, 7, 1, 7],
+        '6' => [7, 4, 7, 5, 7],
+        '7' => [7, 1, 1, 1, 1],
+        '8' => [7, 5, 7, 5, 7],
+        '9' => [7, 5, 7, 1, 7],
+        '.' => [0, 0, 0, 0, 2],
+        '-' => [0, 0, 7, 0, 0],
+        'e' => [0, 7, 7, 4, 7],
+        _ => return None,
+    })
+}
+
+struct Canvas {
+    img: RgbImage,
+}
+
+impl Canvas {
+    fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
+        if x >= 0 && y >= 0 && (x as u32) < self.img.width() && (y as u32) < self.img.height() {
+            self.img.put_pixel(x as u32, y as u32, Rgb(c));
+        }
+    }
+
+    fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: [u8; 3]) {
+        let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as i64).max(1);
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            self.put((x0 + t * (x1 - x0)).round() as i64, (y0 + t * (y1 - y0)).round() as i64, c);
+        }
+    }
+
+    /// Text at 2x scale, top-left at `(x, y)`; unknown characters are skipped.
+    fn text(&mut self, x: i64, y: i64, s: &str, c: [u8; 3]) {
+        let mut cx = x;
+        for ch in s.chars() {
+            if let Some(g) = glyph(ch) {
+                for (row, bits) in g.iter().enumerate() {
+                    for col in 0..3 {
+                        if bits & (4 >> col) != 0 {
+                            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                                self.put(cx + col * 2 + dx, y + row as i64 * 2 + dy, c);
+                            }
+                        }
+                    }
+                }
+            }
+            cx += 8;
+        }
+    }
+}
+
+fn text_width(s: &str) -> i64 {
+    s.chars().count() as i64 * 8
+}
+
+/// "Nice" tick positions covering `[lo, hi]` (about `n` of them).
+fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
+    if !(hi > lo) {
+        return vec![lo];
+    }
+    let raw = (hi - lo) / n.max(1) as f64;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let mut t = (lo / step).ceil() * step;
+    let mut v = Vec::new();
+    while t <= hi + step * 1e-9 {
+        v.push(if t.abs() < step * 1e-9 { 0.0 } else { t });
+        t += step;
+    }
+    v
+}
+
+fn label(v: f64) -> String {
+    if v == 0.0 {
+        return "0".into();
+    }
+    let a = v.abs();
+    if (1e-2..1e5).contains(&a) {
+        let s = if a >= 100.0 { format!("{v:.0}") } else if a >= 1.0 { format!("{v:.1}") } else { format!("{v:.2}") };
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        let e = (a.log10() + 1e-9).floor() as i32;
+        let m = v / 10f64.powi(e);
+        if (m.abs() - 1.0).abs() < 1e-6 {
+            format!("{}1e{e}", if v < 0.0 { "-" } else { "" })
+        } else {
+            format!("{m:.0}e{e}")
+        }
+    }
+}
+
+fn moving_average(p: &[(f64, f64)], window: usize) -> Vec<(f64, f64)> {
+    if window <= 1 {
+        return p.to_vec();
+    }
+    let mut out = Vec::with_capacity(p.len());
+    let mut sum = 0.0;
+    for i in 0..p.len() {
+        sum += p[i].1;
+        if i >= window {
+            sum -= p[i - window].1;
+        }
+        let n = (i + 1).min(window) as f64;
+        out.push((p[i].0, sum / n));
+    }
+    out
+}
+
+fn lighten(c: [u8; 3]) -> [u8; 3] {
+    c.map(|v| (v as u16 + (255 - v as u16) * 2 / 3) as u8)
+}
+
+/// Draws one panel into rows `[y0, y0 + PANEL_H)`.
+fn panel(cv: &mut Canvas, y0: i64, series: &[Series], x_range: (f64, f64), log_y: bool, smooth: bool) {
+    let (x_lo, x_hi) = x_range;
+    let tf = |v: f64| if log_y { v.max(1e-12).log10() } else { v };
+    let vals: Vec<f64> = series.iter().flat_map(|s| s.points.iter().map(|p| tf(p.1))).filter(|v| v.is_finite()).collect();
+    let axis = [60, 60, 60];
+    let (px0, px1) = (MARGIN_L, W as i64 - MARGIN_R);
+    let (py0, py1) = (y0 + MARGIN_T, y0 + PANEL_H as i64 - MARGIN_B);
+    cv.line((px0 as f64, py0 as f64), (px0 as f64, py1 as f64), axis);
+    cv.line((px0 as f64, py1 as f64), (px1 as f64, py1 as f64), axis);
+    let (mut y_lo, mut y_hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    if !y_lo.is_finite() {
+        (y_lo, y_hi) = (0.0, 1.0);
+    }
+    if log_y {
+        y_lo = y_lo.floor();
+        y_hi = y_hi.ceil().max(y_lo + 1.0);
+    } else {
+        let pad = ((y_hi - y_lo) * 0.08).max(y_hi.abs() * 0.05).max(1e-9);
+        y_lo -= pad;
+        y_hi += pad;
+    }
+    let x_span = (x_hi - x_lo).max(1e-9);
+    let sx = |x: f64| px0 as f64 + (x - x_lo) / x_span * (px1 - px0) as f64;
+    let sy = |y: f64| py1 as f64 - (y - y_lo) / (y_hi - y_lo) * (py1 - py0) as f64;
+    // x ticks.
+    for t in nice_ticks(x_lo, x_hi, 8) {
+        let x = sx(t);
+        cv.line((x, py1 as f64), (x, py1 as f64 + 5.0), axis);
+        let s = label(t);
+        cv.text(x.round() as i64 - text_width(&s) / 2, py1 + 9, &s, axis);
+    }
+    // y ticks: decades on a log axis, nice numbers otherwise.
+    let y_ticks: Vec<f64> = if log_y { (y_lo as i64..=y_hi as i64).map(|d| d as f64).collect() } else { nice_ticks(y_lo, y_hi, 5) };
+    for t in y_ticks {
+        let y = sy(t);
+        cv.line((px0 as f64 - 5.0, y), (px0 as f64, y), axis);
+        for xx in (px0 + 2..px1).step_by(6) {
+            cv.put(xx, y.round() as i64, [225, 225, 225]);
+        }
+        let s = if log_y { label(10f64.powf(t)) } else { label(t) };
+        cv.text(px0 - 8 - text_width(&s), y.round() as i64 - 5, &s, axis);
+    }
+    let window = if smooth { (series.iter().map(|s| s.points.len()).max().unwrap_or(0) / 30).max(1) } else { 1 };
+    for s in series {
+        let pts: Vec<(f64, f64)> = s.points.iter().filter(|p| tf(p.1).is_finite()).map(|&(x, y)| (x, tf(y))).collect();
+        let mut layers = vec![(pts.clone(), if window > 1 { lighten(s.color) } else { s.color })];
+        if window > 1 {
+            layers.push((moving_average(&pts, window), s.color));
+        }
+        for (p, c) in layers {
+            for w in p.windows(2) {
+                cv.line((sx(w[0].0), sy(w[0].1)), (sx(w[1].0), sy(w[1].1)), c);
+            }
+            if p.len() <= 40 {
+                for &(x, y) in &p {
+                    for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
+                        cv.put(sx(x).round() as i64 + dx, sy(y).round() as i64 + dy, c);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Renders the two panels (training terms, validation MAE) into an image.
+pub fn render_loss_curve(train: &[Series], val: &[Series]) -> RgbImage {
+    let mut cv = Canvas { img: RgbImage::from_pixel(W, 2 * PANEL_H, Rgb([255, 255, 255])) };
+    let xs = train.iter().chain(val).flat_map(|s| s.points.iter().map(|p| p.0));
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let range = if lo.is_finite() { (lo.min(0.0), hi.max(lo + 1.0)) } else { (0.0, 1.0) };
+    panel(&mut cv, 0, train, range, true, true);
+    panel(&mut cv, PANEL_H as i64, val, range, false, false);
+    cv.img
+}
+
+/// Renders and writes the PNG atomically.
+pub fn write_loss_curve(path: &Path, train: &[Series], val: &[Series]) -> Result<()> {
+    let img = render_loss_curve(train, val);
+    structmdc_features::write_rgb(path, &img)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ticks_are_nice_and_cover_the_range() {
+        assert_eq!(nice_ticks(0.0, 100.0, 5), vec![0.0, 20.0, 40.0, 60.0, 80.0, 100.0]);
+        assert_eq!(nice_ticks(3.0, 9.0, 3), vec![4.0, 6.0, 8.0]);
+        assert_eq!(label(0.05), "0.05");
+        assert_eq!(label(1e-4), "1e-4");
+        assert_eq!(label(250.0), "250");
+        assert_eq!(label(2.5), "2.5");
+    }
+
+    #[test]
+    fn curves_land_in_their_panels() {
+        let train = vec![Series { points: (0..50).map(|i| (i as f64, 1.0 / (1.0 + i as f64))).collect(), color: PHOTOMETRIC_COLOR }];
+        let val = vec![Series { points: vec![(0.0, 300.0), (49.0, 200.0)], color: VAL_COLOR }];
+        let img = render_loss_curve(&train, &val);
+        assert_eq!(img.dimensions(), (W, 2 * PANEL_H));
+        let count = |c: [u8; 3], y0: u32, y1: u32| {
+            (y0..y1).flat_map(|y| (0..W).map(move |x| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 == c).count()
+        };
+        assert!(count(PHOTOMETRIC_COLOR, 0, PANEL_H) > 100);
+        assert_eq!(count(PHOTOMETRIC_COLOR, PANEL_H, 2 * PANEL_H), 0);
+        assert!(count(VAL_COLOR, PANEL_H, 2 * PANEL_H) > 100);
+        assert_eq!(count(VAL_COLOR, 0, PANEL_H), 0);
+        // A falling curve: its left end sits higher (smaller y) than its right end.
+        let rows = |x0: u32, x1: u32| {
+            let ys: Vec<u32> = (0..PANEL_H).filter(|&y| (x0..x1).any(|x| img.get_pixel(x, y).0 == PHOTOMETRIC_COLOR)).collect();
+            ys.iter().sum::<u32>() as f64 / ys.len().max(1) as f64
+        };
+        assert!(rows(MARGIN_L as u32 + 1, MARGIN_L as u32 + 20) < rows(W - MARGIN_R as u32 - 20, W - MARGIN_R as u32));
+    }
+
+    #[test]
+    fn empty_and_degenerate_input_do_not_panic() {
+        let _ = render_loss_curve(&[], &[]);
+        let one = vec![Series { points: vec![(5.0, f64::NAN), (5.0, 0.0), (5.0, -1.0)], color: TOTAL_COLOR }];
+        let _ = render_loss_curve(&one, &one);
+    }
+}

@@ -1,0 +1,454 @@
+//! The training loop: [`run_training`].
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
+use structmdc_losses::{total_loss, LossInputs, Neighbour};
+use structmdc_metrics::{evaluate_image, DepthErrors, MetricsAccumulator};
+use structmdc_models::{parse_device, DepthCompletionModel, PoseNet};
+use tch::nn::VarStore;
+use tch::{Device, Tensor};
+
+use crate::adam::Adam;
+use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState};
+use crate::config::{TrainConfig, TrainOverrides};
+use crate::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
+use crate::error::{Result, TrainError};
+use crate::loader::{Loader, LoaderSpec};
+use crate::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
+
+pub const TRAIN_LOG: &str = "train_log.jsonl";
+pub const VAL_LOG: &str = "val_log.jsonl";
+pub const LOSS_CURVE: &str = "loss_curve.png";
+pub const CONFIG_COPY: &str = "train_config.json";
+
+/// Seconds spent per step, by stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepTimes {
+    /// Waiting for the loader plus building tensors on the training thread.
+    pub loading_s: f64,
+    /// Depth network, pose network and loss.
+    pub forward_s: f64,
+    /// Backward pass and optimiser step.
+    pub backward_s: f64,
+    /// A worker's time to build the batch (overlaps training when the loader keeps up).
+    pub worker_build_s: f64,
+}
+
+/// One line of `train_log.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainRecord {
+    /// Steps done after this one (1 for the first step).
+    pub step: u64,
+    pub epoch: f64,
+    pub lr: f64,
+    pub loss: f64,
+    pub photometric: f64,
+    pub color: f64,
+    pub structure: f64,
+    pub sparse: f64,
+    pub smoothness: f64,
+    pub feature_pixels: i64,
+    pub outliers_removed: i64,
+    pub valid_fraction: f64,
+    pub features_kept: usize,
+    pub features_removed: usize,
+    pub time: StepTimes,
+}
+
+/// One line of `val_log.jsonl`: the test-list metrics after `step` steps.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValRecord {
+    pub step: u64,
+    pub frames: usize,
+    pub frames_without_valid_pixels: u64,
+    pub metrics: Option<DepthErrors>,
+    pub seconds: f64,
+}
+
+impl ValRecord {
+    pub fn mae_mm(&self) -> Option<f64> {
+        self.metrics.as_ref().map(|m| m.mae_mm)
+    }
+}
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainReport {
+    pub out: PathBuf,
+    pub variant: String,
+    pub device: String,
+    /// Step the run started from (0, or the resumed checkpoint's).
+    pub start_step: u64,
+    pub final_step: u64,
+    pub total_steps: u64,
+    pub triplets: usize,
+    pub trainable_parameters: i64,
+    /// The last checkpoint written (or loaded, if no step ran).
+    pub final_checkpoint: Option<PathBuf>,
+    /// Every validation of this run (the resumed part only).
+    pub validations: Vec<ValRecord>,
+    /// First and last training records of this run.
+    pub first: Option<TrainRecord>,
+    pub last: Option<TrainRecord>,
+    pub steps_per_second: f64,
+    /// Mean seconds per step over this run.
+    pub mean_times: StepTimes,
+    pub seconds: f64,
+}
+
+/// Keeps the lines of a JSON-lines log whose `step` is at most `max_step` (a resumed run rewrites
+/// the steps after its checkpoint). Missing file: nothing to do.
+fn truncate_log(path: &Path, max_step: u64) -> Result<()> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(TrainError::io(path, e)),
+    };
+    let mut kept = String::new();
+    for line in text.lines() {
+        let step = serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v.get("step").and_then(|s| s.as_u64()));
+        // A half-written last line of a killed run has no parsable step: dropped.
+        if matches!(step, Some(s) if s <= max_step) {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    structmdc_features::atomic_write_bytes(path, kept.as_bytes())?;
+    Ok(())
+}
+
+fn append_json<T: Serialize>(file: &mut std::fs::File, path: &Path, v: &T) -> Result<()> {
+    let mut line = serde_json::to_string(v).map_err(|e| TrainError::data(path, e.to_string()))?;
+    line.push('\n');
+    // One write per record, so a kill leaves at most one partial line.
+    file.write_all(line.as_bytes()).map_err(|e| TrainError::io(path, e))
+}
+
+fn open_append(path: &Path) -> Result<std::fs::File> {
+    std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| TrainError::io(path, e))
+}
+
+/// Reads a JSON-lines log, skipping unparsable lines.
+pub fn read_log<T: for<'de> Deserialize<'de>>(path: &Path) -> Vec<T> {
+    std::fs::read_to_string(path).map(|t| t.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()).unwrap_or_default()
+}
+
+/// Redraws `loss_curve.png` from the logs.
+pub fn redraw_loss_curve(out: &Path) -> Result<()> {
+    let train: Vec<TrainRecord> = read_log(&out.join(TRAIN_LOG));
+    let val: Vec<ValRecord> = read_log(&out.join(VAL_LOG));
+    let series = |f: fn(&TrainRecord) -> f64, color| Series { points: train.iter().map(|r| (r.step as f64, f(r))).collect(), color };
+    let t = vec![
+        series(|r| r.loss, TOTAL_COLOR),
+        series(|r| r.photometric, PHOTOMETRIC_COLOR),
+        series(|r| r.sparse, SPARSE_COLOR),
+        series(|r| r.smoothness, SMOOTHNESS_COLOR),
+    ];
+    let v = vec![Series { points: val.iter().filter_map(|r| r.mae_mm().map(|m| (r.step as f64, m))).collect(), color: VAL_COLOR }];
+    write_loss_curve(&out.join(LOSS_CURVE), &t, &v)
+}
+
+/// Test frames used for validation: all, or `max` evenly spaced ones.
+pub fn validation_subset(frames: &[FrameRef], max: Option<usize>) -> Vec<FrameRef> {
+    match max {
+        Some(m) if m < frames.len() => (0..m).map(|i| frames[i * frames.len() / m].clone()).collect(),
+        _ => frames.to_vec(),
+    }
+}
+
+/// Runs the depth network on every frame at its full prepared size (no crop) and scores it
+/// against ground truth with the metrics crate.
+pub fn validate(
+    model: &DepthCompletionModel,
+    data: &PreparedData,
+    frames: &[FrameRef],
+    spec: &InputSpec,
+    metrics: &structmdc_metrics::MetricsConfig,
+    device: Device,
+    step: u64,
+) -> Result<ValRecord> {
+    let start = Instant::now();
+    let mut acc = MetricsAccumulator::new();
+    // Frames load on a helper thread one ahead of the network.
+    let (tx, rx) = std::sync::mpsc::sync_channel(2);
+    let result = std::thread::scope(|s| -> Result<()> {
+        s.spawn(|| {
+            for f in frames {
+                if tx.send(load_val_frame(data, f, spec)).is_err() {
+                    return;
+                }
+            }
+        });
+        for f in frames {
+            let v = rx.recv().map_err(|_| TrainError::Loader("validation loader stopped".into()))??;
+            let (h, w) = (v.height as i64, v.width as i64);
+            let pred = tch::no_grad(|| {
+                let image = Tensor::from_slice(&v.image).view([1, 3, h, w]).to_device(device);
+                let depth = Tensor::from_slice(&v.input_depth).view([1, 1, h, w]).to_device(device);
+                let valid = Tensor::from_slice(&v.input_validity).view([1, 1, h, w]).to_device(device);
+                let k = Tensor::from_slice(&v.k).view([1, 3, 3]).to_device(device);
+                model.try_forward(&image, &depth, &valid, &k)
+            })?;
+            let pred: Vec<f32> = Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?;
+            let m = evaluate_image(&pred, &v.ground_truth.data, None, metrics)
+                .map_err(|e| TrainError::data(f.ground_truth_path(&data.root), e.to_string()))?;
+            acc.add(&m);
+        }
+        Ok(())
+    });
+    drop(rx);
+    result?;
+    let agg = acc.finish();
+    Ok(ValRecord {
+        step,
+        frames: frames.len(),
+        frames_without_valid_pixels: agg.images_without_valid_pixels,
+        metrics: agg.mean,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Everything `run_training` builds before the loop (exposed for tests and benches).
+pub struct Trainer {
+    pub cfg: TrainConfig,
+    pub device: Device,
+    pub data: Arc<PreparedData>,
+    pub model_vs: VarStore,
+    pub model: DepthCompletionModel,
+    pub pose_vs: VarStore,
+    pub pose: PoseNet,
+    pub adam: Adam,
+    pub input: InputSpec,
+    pub step: u64,
+}
+
+impl Trainer {
+    /// Builds networks (seeded by `cfg.seed`) and the optimiser; loads the data lists.
+    pub fn new(cfg: &TrainConfig) -> Result<Self> {
+        cfg.validate()?;
+        let device = parse_device(&cfg.device)?;
+        if let Some(t) = cfg.threads {
+            tch::set_num_threads(t as i32);
+        }
+        let data = Arc::new(PreparedData::open(&cfg.data)?);
+        if data.triplets.is_empty() {
+            return Err(TrainError::data(cfg.data.join("train_triplets.txt"), "no training triplets"));
+        }
+        tch::manual_seed(cfg.seed as i64);
+        let model_cfg = cfg.model_config();
+        let model_vs = VarStore::new(device);
+        let model = DepthCompletionModel::try_new(&model_vs.root(), &model_cfg)?;
+        let pose_vs = VarStore::new(device);
+        let pose = PoseNet::new(&pose_vs.root(), &cfg.pose_net_config());
+        let adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
+        Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: InputSpec::from_config(cfg), step: 0 })
+    }
+
+    pub fn state(&self) -> TrainState {
+        TrainState {
+            step: self.step,
+            next_batch: self.step,
+            seed: self.cfg.seed,
+            model: self.model.config().clone(),
+            pose_net: self.cfg.pose_net_config(),
+            config: self.cfg.clone(),
+        }
+    }
+
+    pub fn loader_spec(&self) -> LoaderSpec {
+        LoaderSpec {
+            data: Arc::clone(&self.data),
+            batch_size: self.cfg.batch_size,
+            crop: self.cfg.crop,
+            input: self.input,
+            augment: self.cfg.augment,
+            seed: self.cfg.seed,
+        }
+    }
+
+    /// Restores a checkpoint folder.
+    pub fn load(&mut self, dir: &Path) -> Result<TrainState> {
+        let model_cfg = self.model.config().clone();
+        let state = load_training_checkpoint(dir, &mut self.model_vs, &mut self.pose_vs, &mut self.adam, &model_cfg)?;
+        if state.seed != self.cfg.seed {
+            return Err(TrainError::checkpoint(dir, format!("seed {} differs from the configuration's {}", state.seed, self.cfg.seed)));
+        }
+        self.step = state.step;
+        Ok(state)
+    }
+
+    /// One optimiser step on `batch`; returns its record.
+    pub fn train_step(&mut self, batch: &crate::loader::Batch, load_start: Instant) -> Result<TrainRecord> {
+        let t = batch.to_tensors(self.device);
+        let loading_s = load_start.elapsed().as_secs_f64();
+        let lr = self.cfg.lr_at(self.step, self.data.triplets.len());
+        let t0 = Instant::now();
+        let depth = self.model.try_forward(&t.image, &t.input_depth, &t.input_validity, &t.k)?;
+        let pose_prev = self.pose.forward_t(&t.image, &t.image_prev, true);
+        let pose_next = self.pose.forward_t(&t.image, &t.image_next, true);
+        let neighbours = [
+            Neighbour { image: &t.image_prev, pose_target_to_source: &pose_prev },
+            Neighbour { image: &t.image_next, pose_target_to_source: &pose_next },
+        ];
+        let inputs = LossInputs {
+            image: &t.image,
+            depth: &depth,
+            sparse_depth: &t.sparse_depth,
+            validity: Some(&t.sparse_validity),
+            intrinsics: &t.k,
+            neighbours: &neighbours,
+        };
+        let terms = total_loss(&inputs, &self.cfg.loss)?;
+        let loss = terms.total.double_value(&[]);
+        let forward_s = t0.elapsed().as_secs_f64();
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged { step: self.step, loss });
+        }
+        let t1 = Instant::now();
+        self.adam.zero_grad();
+        terms.total.backward();
+        self.adam.step(lr);
+        let backward_s = t1.elapsed().as_secs_f64();
+        self.step += 1;
+        Ok(TrainRecord {
+            step: self.step,
+            epoch: self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64,
+            lr,
+            loss,
+            photometric: terms.photometric,
+            color: terms.color,
+            structure: terms.structure,
+            sparse: terms.sparse,
+            smoothness: terms.smoothness,
+            feature_pixels: terms.feature_pixels,
+            outliers_removed: terms.outliers_removed,
+            valid_fraction: terms.valid_fraction,
+            features_kept: batch.features_kept,
+            features_removed: batch.features_removed,
+            time: StepTimes { loading_s, forward_s, backward_s, worker_build_s: batch.build_seconds },
+        })
+    }
+}
+
+/// Trains as configured (with the overrides applied): see the crate docs for what is written.
+pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<TrainReport> {
+    let cfg = cfg.with_overrides(overrides)?;
+    let run_start = Instant::now();
+    let out = cfg.out.clone();
+    std::fs::create_dir_all(&out).map_err(|e| TrainError::io(&out, e))?;
+    let mut tr = Trainer::new(&cfg)?;
+    let triplets = tr.data.triplets.len();
+    let total_steps = cfg.total_steps(triplets);
+
+    let mut final_checkpoint = None;
+    if overrides.resume {
+        let dir = latest_checkpoint(&out)?
+            .ok_or_else(|| TrainError::checkpoint(out.join("checkpoints"), "--resume given but there is no checkpoint"))?;
+        tr.load(&dir)?;
+        final_checkpoint = Some(dir);
+        truncate_log(&out.join(TRAIN_LOG), tr.step)?;
+        truncate_log(&out.join(VAL_LOG), tr.step)?;
+    } else {
+        // A fresh run starts fresh logs.
+        for f in [TRAIN_LOG, VAL_LOG] {
+            structmdc_features::atomic_write_bytes(out.join(f), b"")?;
+        }
+    }
+    let json = serde_json::to_string_pretty(&cfg).map_err(|e| TrainError::Config(e.to_string()))?;
+    structmdc_features::atomic_write_bytes(out.join(CONFIG_COPY), (json + "\n").as_bytes())?;
+
+    let val_frames = validation_subset(&tr.data.test_frames, cfg.val_max_frames);
+    let mut train_log = open_append(&out.join(TRAIN_LOG))?;
+    let mut val_log = open_append(&out.join(VAL_LOG))?;
+    let mut validations = Vec::new();
+    let start_step = tr.step;
+    let do_validate = |tr: &Trainer, validations: &mut Vec<ValRecord>, val_log: &mut std::fs::File| -> Result<()> {
+        if val_frames.is_empty() {
+            return Ok(());
+        }
+        let r = validate(&tr.model, &tr.data, &val_frames, &tr.input, &cfg.metrics, tr.device, tr.step)?;
+        append_json(val_log, &out.join(VAL_LOG), &r)?;
+        validations.push(r);
+        Ok(())
+    };
+    if start_step == 0 && cfg.validate_at_start {
+        do_validate(&tr, &mut validations, &mut val_log)?;
+    }
+
+    let bar = if cfg.progress { ProgressBar::new(total_steps) } else { ProgressBar::hidden() };
+    if !cfg.progress {
+        bar.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} {per_sec} eta {eta} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    bar.set_position(start_step);
+
+    let mut loader = (start_step < total_steps)
+        .then(|| Loader::start(tr.loader_spec(), start_step, cfg.loader_threads, cfg.prefetch_batches));
+    let (mut first, mut last) = (None, None);
+    let mut sums = StepTimes::default();
+    while tr.step < total_steps {
+        let load_start = Instant::now();
+        let batch = loader.as_mut().ok_or_else(|| TrainError::Loader("no loader".into()))?.next_batch()?;
+        let rec = tr.train_step(&batch, load_start)?;
+        append_json(&mut train_log, &out.join(TRAIN_LOG), &rec)?;
+        sums.loading_s += rec.time.loading_s;
+        sums.forward_s += rec.time.forward_s;
+        sums.backward_s += rec.time.backward_s;
+        sums.worker_build_s += rec.time.worker_build_s;
+        bar.set_message(format!(
+            "loss {:.4} photo {:.4} sparse {:.4} smooth {:.4} lr {:.1e}",
+            rec.loss, rec.photometric, rec.sparse, rec.smoothness, rec.lr
+        ));
+        bar.set_position(tr.step);
+        if first.is_none() {
+            first = Some(rec.clone());
+        }
+        last = Some(rec);
+        let at_end = tr.step == total_steps;
+        if (cfg.validate_every > 0 && tr.step % cfg.validate_every == 0) || at_end {
+            do_validate(&tr, &mut validations, &mut val_log)?;
+        }
+        if (cfg.checkpoint_every > 0 && tr.step % cfg.checkpoint_every == 0) || at_end {
+            final_checkpoint = Some(save_training_checkpoint(&out, &tr.state(), &tr.model_vs, &tr.pose_vs, &tr.adam)?);
+            redraw_loss_curve(&out)?;
+        }
+    }
+    drop(loader);
+    bar.finish_and_clear();
+    redraw_loss_curve(&out)?;
+    let steps_run = tr.step - start_step;
+    let n = steps_run.max(1) as f64;
+    Ok(TrainReport {
+        out: out.clone(),
+        variant: cfg.variant.name().to_string(),
+        device: structmdc_models::device_name(tr.device),
+        start_step,
+        final_step: tr.step,
+        total_steps,
+        triplets,
+        trainable_parameters: tr.adam.sizes().1,
+        final_checkpoint,
+        validations,
+        first,
+        last,
+        // Training time only (validation and checkpoints excluded).
+        steps_per_second: {
+            let busy = sums.loading_s + sums.forward_s + sums.backward_s;
+            if busy > 0.0 { steps_run as f64 / busy } else { 0.0 }
+        },
+        mean_times: StepTimes {
+            loading_s: sums.loading_s / n,
+            forward_s: sums.forward_s / n,
+            backward_s: sums.backward_s / n,
+            worker_build_s: sums.worker_build_s / n,
+        },
+        seconds: run_start.elapsed().as_secs_f64(),
+    })
+}

@@ -1,0 +1,102 @@
+//! Every shipped configuration parses and validates, and the paper's hyperparameters are the
+//! ones in the files.
+
+use std::path::PathBuf;
+
+use structmdc_losses::LossWeights;
+use structmdc_models::Variant;
+use structmdc_train::{ModelSize, ScheduleUnit, TrainConfig, TrainOverrides};
+
+fn configs_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+fn load(name: &str) -> TrainConfig {
+    TrainConfig::from_file(configs_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn every_config_file_parses_and_validates() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(configs_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().and_then(|e| e.to_str()) == Some("json") {
+            TrainConfig::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 7, "expected at least 7 configs, found {n}");
+}
+
+#[test]
+fn paper_hyperparameters() {
+    for (name, batch, crop) in [("void", 4, [448, 608]), ("nyu", 4, [448, 608]), ("plad", 2, [720, 1280])] {
+        for released in [false, true] {
+            let file = if released { format!("{name}-released.json") } else { format!("{name}.json") };
+            let c = load(&file);
+            assert_eq!(c.batch_size, batch, "{file}");
+            assert_eq!(c.crop, crop, "{file}");
+            assert_eq!(c.epochs, Some(30.0), "{file}");
+            assert_eq!(c.schedule_unit, ScheduleUnit::Epochs, "{file}");
+            assert_eq!(c.lr_schedule, vec![[0.0, 1e-4], [20.0, 5e-5]], "{file}");
+            assert_eq!((c.adam.beta1, c.adam.beta2), (0.9, 0.999), "{file}");
+            assert_eq!(c.variant, Variant::PLMR, "{file}");
+            assert_eq!(c.model_size, ModelSize::Paper, "{file}");
+            assert_eq!(c.augment.feature_removal_probability, 0.5);
+            assert_eq!(c.augment.feature_removal_fraction, [0.3, 0.6]);
+            let expect = if released { LossWeights::released() } else { LossWeights::paper() };
+            assert_eq!(c.loss.weights, expect, "{file}");
+            // lr 1e-4 up to epoch 20, 5e-5 after; 30 epochs of 1000 triplets at this batch size.
+            let per_epoch = 1000.0 / batch as f64;
+            assert_eq!(c.lr_at((19.9 * per_epoch) as u64, 1000), 1e-4);
+            assert_eq!(c.lr_at((20.0 * per_epoch) as u64, 1000), 5e-5);
+            assert_eq!(c.total_steps(1000), (30.0 * per_epoch).ceil() as u64);
+        }
+    }
+}
+
+#[test]
+fn synth_tiny_is_small_and_overrides_apply() {
+    let c = load("synth-tiny.json");
+    assert_eq!(c.model_size, ModelSize::Tiny);
+    assert_eq!(c.device, "cpu");
+    assert!(c.steps.unwrap() <= 1000 && c.crop[0] * c.crop[1] <= 160 * 120);
+    let o = TrainOverrides {
+        variant: Some(Variant::P),
+        data: Some("elsewhere".into()),
+        out: Some("out2".into()),
+        steps: Some(7),
+        device: Some("cpu".into()),
+        resume: false,
+    };
+    let d = c.with_overrides(&o).unwrap();
+    assert_eq!((d.variant, d.steps, d.epochs), (Variant::P, Some(7), None));
+    assert_eq!(d.model_config().variant, Variant::P);
+    assert_eq!(d.data, PathBuf::from("elsewhere"));
+    assert_eq!(d.out, PathBuf::from("out2"));
+    // An override of epochs by steps on a paper config.
+    let v = load("void.json").with_overrides(&TrainOverrides { steps: Some(5), ..Default::default() }).unwrap();
+    assert_eq!(v.total_steps(123_456), 5);
+}
+
+#[test]
+fn bad_configs_are_rejected_with_a_reason() {
+    let good = load("synth-tiny.json");
+    let check = |mutate: &dyn Fn(&mut TrainConfig), needle: &str| {
+        let mut c = good.clone();
+        mutate(&mut c);
+        let e = c.validate().expect_err(needle).to_string();
+        assert!(e.contains(needle), "{e:?} should mention {needle:?}");
+    };
+    check(&|c| c.epochs = Some(3.0), "not both");
+    check(&|c| c.steps = None, "give `steps` or `epochs`");
+    check(&|c| c.batch_size = 0, "batch_size");
+    check(&|c| c.crop = [4, 100], "crop");
+    check(&|c| c.lr_schedule = vec![[5.0, 1e-3]], "start with");
+    check(&|c| c.lr_schedule = vec![[0.0, 1e-3], [0.0, 1e-4]], "increase");
+    check(&|c| c.augment.feature_removal_fraction = [0.7, 0.3], "augment");
+    check(&|c| c.adam.beta2 = 1.0, "adam");
+    // Unknown fields are an error (a typo must not silently fall back to a default).
+    let text = std::fs::read_to_string(configs_dir().join("synth-tiny.json")).unwrap().replacen('{', "{\"bach_size\": 3,", 1);
+    assert!(serde_json::from_str::<TrainConfig>(&text).is_err());
+}
