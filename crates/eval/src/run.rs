@@ -1,0 +1,382 @@
+//! [`run_eval`]: the model rows and the classical rows over a split, then the output files.
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures};
+use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
+use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
+use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
+use structmdc_raster::{rasterize, FillMode};
+use structmdc_train::checkpoint::STATE_FILE;
+use structmdc_train::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
+use structmdc_train::{latest_checkpoint, read_state, validation_subset};
+use tch::{Device, Tensor};
+
+use crate::config::{EvalConfig, EvalSplit, FigureSelect, TableFormat};
+use crate::error::{EvalError, Result};
+use crate::figures::{slug, write_figure, FigureInputs};
+use crate::report::{Coverage, EvalReport, FrameResult, MethodKind, MethodReport, Scaffold};
+use crate::table::{paper_name, render_ablation_table, render_table};
+
+/// The frames of a split: `test_frames.txt`, or the distinct middle frames of the training triplets.
+pub fn split_frames(data: &PreparedData, split: EvalSplit) -> Vec<FrameRef> {
+    match split {
+        EvalSplit::Test => data.test_frames.clone(),
+        EvalSplit::Train => {
+            let mut seen = std::collections::HashSet::new();
+            data.triplets.iter().map(|t| t.target.clone()).filter(|f| seen.insert(f.clone())).collect()
+        }
+    }
+}
+
+/// The frames to draw: named frames (which must be evaluated) and counts of evenly spaced ones.
+pub fn figure_frames(frames: &[FrameRef], select: &[FigureSelect]) -> Result<Vec<FrameRef>> {
+    let mut out: Vec<FrameRef> = Vec::new();
+    for s in select {
+        let add: Vec<FrameRef> = match s {
+            FigureSelect::Count(n) => validation_subset(frames, Some(*n)).into_iter().take(*n).collect(),
+            FigureSelect::Frame(name) => match frames.iter().find(|f| &f.to_string() == name) {
+                Some(f) => vec![f.clone()],
+                None => return Err(EvalError::Config(format!("figure frame {name:?} is not among the evaluated frames"))),
+            },
+        };
+        for f in add {
+            if !out.contains(&f) {
+                out.push(f);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A training run folder resolves to its latest checkpoint; anything else is taken as given.
+pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
+    if path.join(structmdc_train::checkpoint::CHECKPOINTS_DIR).is_dir() {
+        return latest_checkpoint(path)?
+            .ok_or_else(|| EvalError::data(path, "a training run folder without checkpoints/latest"));
+    }
+    Ok(path.to_path_buf())
+}
+
+/// Short label of a checkpoint: its folder name, with the run's name for `run/checkpoints/step-N`.
+pub fn checkpoint_label(path: &Path) -> String {
+    let dir = if path.extension().is_some_and(|e| e == "safetensors") { path.parent().unwrap_or(path) } else { path };
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
+    let parent = dir.parent();
+    if parent.and_then(|p| p.file_name()).is_some_and(|n| n == "checkpoints") {
+        if let Some(run) = parent.and_then(|p| p.parent()).and_then(|r| r.file_name()) {
+            return format!("{}/{name}", run.to_string_lossy());
+        }
+    }
+    name
+}
+
+/// A frame's features and ground truth, checked against each other's size.
+fn read_frame(data: &PreparedData, f: &FrameRef) -> Result<(FrameFeatures, DepthMap)> {
+    let fp = f.features_path(&data.root);
+    let ff = read_features_json(&fp)?;
+    let gp = f.ground_truth_path(&data.root);
+    let gt = read_depth_png(&gp)?;
+    if (ff.width, ff.height) != (gt.width, gt.height) {
+        return Err(EvalError::data(&fp, format!("features are for {}x{}, the ground truth is {}x{}", ff.width, ff.height, gt.width, gt.height)));
+    }
+    Ok((ff, gt))
+}
+
+fn score(pred: &[f32], gt: &DepthMap, mask: Option<&[bool]>, m: &MetricsConfig, gt_path: &Path) -> Result<ImageMetrics> {
+    evaluate_image(pred, &gt.data, mask, m).map_err(|source| EvalError::Metrics { path: gt_path.to_path_buf(), source })
+}
+
+struct Row {
+    name: String,
+    kind: MethodKind,
+    per_frame: Vec<FrameResult>,
+}
+
+impl Row {
+    fn finish(self) -> MethodReport {
+        let mut acc = MetricsAccumulator::new();
+        for r in &self.per_frame {
+            acc.add(&ImageMetrics { valid_pixels: r.valid_pixels, errors: r.errors });
+        }
+        let n = self.per_frame.len().max(1) as f64;
+        let ms_per_frame = self.per_frame.iter().map(|r| r.ms).sum::<f64>() / n;
+        let cov: Vec<f64> = self.per_frame.iter().filter_map(|r| r.covered_percent).collect();
+        let mean_covered_percent = (!cov.is_empty()).then(|| cov.iter().sum::<f64>() / cov.len() as f64);
+        MethodReport {
+            slug: slug(&self.name),
+            name: self.name,
+            kind: self.kind,
+            metrics: acc.finish(),
+            ms_per_frame,
+            mean_covered_percent,
+            per_frame: self.per_frame,
+        }
+    }
+}
+
+/// The classical rows' scaffolds and fill modes, and their names.
+pub const CLASSICAL: [(Scaffold, FillMode, &str); 3] = [
+    (Scaffold::PointDelaunay, FillMode::Plane, "Delaunay of points, plane"),
+    (Scaffold::Cdt, FillMode::Plane, "CDT, plane"),
+    (Scaffold::Cdt, FillMode::ImageLinear, "CDT, image-linear"),
+];
+
+/// The name of a classical row.
+pub fn classical_name(base: &str, coverage: Coverage) -> String {
+    match coverage {
+        Coverage::Covered => format!("{base} [covered pixels]"),
+        Coverage::All => format!("{base} [all pixels, 0 outside]"),
+    }
+}
+
+fn mesh_of(scaffold: Scaffold, ff: &FrameFeatures, cfg: &MeshConfig) -> Result<Mesh> {
+    Ok(match scaffold {
+        Scaffold::PointDelaunay => build_point_delaunay(ff, cfg)?,
+        Scaffold::Cdt => build_mesh(ff, cfg)?,
+    })
+}
+
+fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m: &MetricsConfig) -> Result<Vec<Row>> {
+    let mut rows: Vec<Row> = Vec::new();
+    for (scaffold, fill_mode, base) in CLASSICAL {
+        for coverage in [Coverage::Covered, Coverage::All] {
+            rows.push(Row { name: classical_name(base, coverage), kind: MethodKind::Classical { scaffold, fill_mode, coverage }, per_frame: Vec::new() });
+        }
+    }
+    for f in frames {
+        let (ff, gt) = read_frame(data, f)?;
+        let gp = f.ground_truth_path(&data.root);
+        for (k, (scaffold, mode, _)) in CLASSICAL.iter().enumerate() {
+            let start = Instant::now();
+            let mesh = mesh_of(*scaffold, &ff, &cfg.mesh)?;
+            let md = rasterize(&mesh, ff.width, ff.height, *mode);
+            let ms = start.elapsed().as_secs_f64() * 1e3;
+            let covered = score(&md.depth.data, &gt, Some(&md.mask.data), m, &gp)?;
+            let all = score(&md.depth.data, &gt, None, m, &gp)?;
+            let pct = (all.valid_pixels > 0).then(|| 100.0 * covered.valid_pixels as f64 / all.valid_pixels as f64);
+            for (r, im) in [(2 * k, covered), (2 * k + 1, all)] {
+                rows[r].per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: pct });
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// Runs one checkpoint over the frames; keeps the predictions of `keep` frames.
+fn model_row(
+    data: &PreparedData,
+    frames: &[FrameRef],
+    checkpoint: &Path,
+    cfg: &EvalConfig,
+    m: &MetricsConfig,
+    device: Device,
+    keep: &[FrameRef],
+    kept: &mut HashMap<FrameRef, Vec<(String, DepthMap)>>,
+) -> Result<Row> {
+    let path = resolve_checkpoint(checkpoint)?;
+    let (_vs, model_cfg, model) = load_checkpoint(&path, device).map_err(|e| EvalError::model(&path, e))?;
+    // A training checkpoint records the sketch settings its inputs were made with.
+    let dir = weights_path(&path).map_err(|e| EvalError::model(&path, e))?.parent().map(Path::to_path_buf).unwrap_or_default();
+    let (mut mesh, mut fill_mode, mut step) = (cfg.mesh, cfg.fill_mode, None);
+    if dir.join(STATE_FILE).is_file() {
+        let state = read_state(&dir)?;
+        mesh = state.config.mesh;
+        fill_mode = state.config.fill_mode;
+        step = Some(state.step);
+    }
+    let variant = model_cfg.variant;
+    let spec = InputSpec { variant, mesh, fill_mode };
+    let name = format!("{} [{}]", paper_name(variant), checkpoint_label(&path));
+    let mut per_frame = Vec::new();
+    let mut warmed = false;
+    for f in frames {
+        let v = load_val_frame(data, f, &spec)?;
+        let (h, w) = (v.height as i64, v.width as i64);
+        let forward = || -> Result<Vec<f32>> {
+            let pred = tch::no_grad(|| {
+                let image = Tensor::from_slice(&v.image).view([1, 3, h, w]).to_device(device);
+                let depth = Tensor::from_slice(&v.input_depth).view([1, 1, h, w]).to_device(device);
+                let valid = Tensor::from_slice(&v.input_validity).view([1, 1, h, w]).to_device(device);
+                let k = Tensor::from_slice(&v.k).view([1, 3, 3]).to_device(device);
+                model.try_forward(&image, &depth, &valid, &k)
+            })
+            .map_err(|e| EvalError::model(&path, e))?;
+            // Copying back to the CPU waits for the device, so the time covers the whole forward.
+            Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?)
+        };
+        if !warmed {
+            // One untimed forward: the first call pays for allocation and kernel selection.
+            forward()?;
+            warmed = true;
+        }
+        let start = Instant::now();
+        let pred = forward()?;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        let im = score(&pred, &v.ground_truth, None, m, &f.ground_truth_path(&data.root))?;
+        per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: None });
+        if keep.contains(f) {
+            kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.width, v.height, pred)));
+        }
+    }
+    Ok(Row { name, kind: MethodKind::Model { variant, checkpoint: path, step, fill_mode }, per_frame })
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|source| EvalError::Json { path: path.to_path_buf(), source })?;
+    Ok(atomic_write_bytes(path, (text + "\n").as_bytes())?)
+}
+
+/// Evaluates every checkpoint's variant and (with `classical`) the classical rows on the split,
+/// at the full prepared image size, without gradients. With `out`, writes
+/// `per_frame/<method-slug>.jsonl` (one [`FrameResult`] a line), `summary.json` (the report),
+/// `table.md`, `table.tex`, `ablation.md` and `ablation.tex` (when model rows exist) and
+/// `figures/` (see [`crate::figures`]).
+pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
+    let start = Instant::now();
+    cfg.validate()?;
+    let metrics = MetricsConfig { min_depth_m: cfg.min_depth, max_depth_m: cfg.max_depth, ..MetricsConfig::default() };
+    metrics.validate().map_err(|e| EvalError::Config(e.to_string()))?;
+    let device = parse_device(&cfg.device).map_err(|e| EvalError::Config(e.to_string()))?;
+    if let Some(t) = cfg.threads {
+        tch::set_num_threads(t as i32);
+    }
+    let data = PreparedData::open(&cfg.data)?;
+    let all = split_frames(&data, cfg.split);
+    let frames = validation_subset(&all, cfg.limit);
+    if frames.is_empty() {
+        return Err(EvalError::data(&cfg.data, format!("the {} split has no frames", cfg.split)));
+    }
+    let figure_refs = figure_frames(&frames, &cfg.figures)?;
+    let mut kept: HashMap<FrameRef, Vec<(String, DepthMap)>> = HashMap::new();
+    let mut rows = Vec::new();
+    for ckpt in &cfg.checkpoints {
+        let mut row = model_row(&data, &frames, ckpt, cfg, &metrics, device, &figure_refs, &mut kept)?;
+        // Two checkpoints with one label keep distinct names (and files).
+        let base = row.name.clone();
+        let mut n = 2;
+        while rows.iter().any(|r: &Row| r.name == row.name) {
+            row.name = format!("{base} #{n}");
+            n += 1;
+        }
+        if row.name != base {
+            for preds in kept.values_mut() {
+                if let Some(last) = preds.last_mut().filter(|p| p.0 == base) {
+                    last.0 = row.name.clone();
+                }
+            }
+        }
+        rows.push(row);
+    }
+    if cfg.classical {
+        rows.extend(classical_rows(&data, &frames, cfg, &metrics)?);
+    }
+    let methods: Vec<MethodReport> = rows.into_iter().map(Row::finish).collect();
+    let (fw, fh) = read_frame(&data, &frames[0]).map(|(ff, _)| (ff.width, ff.height))?;
+    let mut report = EvalReport {
+        data: cfg.data.clone(),
+        split: cfg.split,
+        frames: frames.iter().map(|f| f.to_string()).collect(),
+        image_size: [fw, fh],
+        device: device_name(device),
+        metrics,
+        methods,
+        figures: Vec::new(),
+        files: Vec::new(),
+        seconds: 0.0,
+    };
+    if let Some(out) = &cfg.out {
+        write_outputs(&data, cfg, out, &figure_refs, &kept, &mut report)?;
+        report.seconds = start.elapsed().as_secs_f64();
+        write_json(&out.join("summary.json"), &report)?;
+    } else {
+        report.seconds = start.elapsed().as_secs_f64();
+    }
+    Ok(report)
+}
+
+/// The model row with the lowest mean MAE (ties: the first).
+pub fn best_model(report: &EvalReport) -> Option<&MethodReport> {
+    report
+        .methods
+        .iter()
+        .filter(|m| m.variant().is_some())
+        .filter_map(|m| m.metrics.mean.map(|e| (m, e.mae_mm)))
+        .fold(None, |best: Option<(&MethodReport, f64)>, (m, v)| match best {
+            Some((_, b)) if b <= v => best,
+            _ => Some((m, v)),
+        })
+        .map(|(m, _)| m)
+}
+
+fn write_outputs(
+    data: &PreparedData,
+    cfg: &EvalConfig,
+    out: &Path,
+    figure_refs: &[FrameRef],
+    kept: &HashMap<FrameRef, Vec<(String, DepthMap)>>,
+    report: &mut EvalReport,
+) -> Result<()> {
+    let mut files = Vec::new();
+    for m in &report.methods {
+        let path = out.join("per_frame").join(format!("{}.jsonl", m.slug));
+        atomic_write(&path, |w| {
+            for r in &m.per_frame {
+                let line = serde_json::to_string(r).map_err(std::io::Error::other)?;
+                writeln!(w, "{line}")?;
+            }
+            Ok(())
+        })?;
+        files.push(path);
+    }
+    for (name, format) in [("table.md", TableFormat::Md), ("table.tex", TableFormat::Latex)] {
+        let path = out.join(name);
+        atomic_write_bytes(&path, render_table(report, format).as_bytes())?;
+        files.push(path);
+    }
+    for (name, format) in [("ablation.md", TableFormat::Md), ("ablation.tex", TableFormat::Latex)] {
+        if let Some(t) = render_ablation_table(report, format) {
+            let path = out.join(name);
+            atomic_write_bytes(&path, t.as_bytes())?;
+            files.push(path);
+        }
+    }
+    let best = best_model(report).map(|m| m.name.clone());
+    let fig_dir = out.join("figures");
+    for f in figure_refs {
+        let (ff, gt) = read_frame(data, f)?;
+        let image = read_rgb(f.image_path(&data.root))?;
+        let k = data.intrinsics(&f.sequence).ok_or_else(|| EvalError::data(&data.root, format!("no K.txt for {}", f.sequence)))?;
+        let mesh = build_mesh(&ff, &cfg.mesh)?;
+        let md = rasterize(&mesh, ff.width, ff.height, cfg.fill_mode);
+        let predictions = kept.get(f).cloned().unwrap_or_default();
+        let best_idx = best.as_ref().and_then(|b| predictions.iter().position(|(n, _)| n == b));
+        let name = f.to_string();
+        let fig = write_figure(
+            &fig_dir,
+            &FigureInputs {
+                frame: &name,
+                image: &image,
+                features: &ff,
+                intrinsics: k,
+                mesh: &mesh,
+                mesh_depth: &md.depth,
+                ground_truth: &gt,
+                predictions: &predictions,
+                best: best_idx,
+                min_depth: cfg.min_depth,
+                max_depth: cfg.max_depth,
+            },
+            cfg.ply_format,
+        )?;
+        files.push(fig.grid.clone());
+        files.extend(fig.point_clouds.iter().map(|p| p.path.clone()));
+        report.figures.push(fig);
+    }
+    files.push(out.join("summary.json"));
+    report.files = files;
+    Ok(())
+}

@@ -1,0 +1,286 @@
+//! End-to-end evaluation on a hand-written prepared layout whose ground truth is a known slanted
+//! plane: classical rows checked against explicit per-pixel loops, and tiny real checkpoints of two
+//! variants through tables, figures and point clouds.
+
+use std::path::{Path, PathBuf};
+
+use image::{Rgb, RgbImage};
+use structmdc_eval::*;
+use structmdc_features::{
+    read_depth_png, read_features_json, write_depth_png, write_features_json, write_intrinsics, write_rgb, DepthMap, FrameFeatures,
+    Intrinsics, LineFeature, PointFeature,
+};
+use structmdc_mesh::{build_mesh, MeshConfig};
+use structmdc_models::{save_checkpoint, DepthCompletionModel, ModelConfig, Variant};
+use structmdc_raster::{rasterize, FillMode};
+use tch::nn::VarStore;
+
+const W: u32 = 96;
+const H: u32 = 64;
+const K: Intrinsics = Intrinsics { fx: 80.0, fy: 80.0, cx: 47.5, cy: 31.5 };
+
+/// Depth of the plane `0.3 x - 0.2 y + z = d` seen through `K` at pixel `(u, v)`.
+fn plane_depth(d: f64, u: f64, v: f64) -> f64 {
+    d / (0.3 * (u - K.cx) / K.fx - 0.2 * (v - K.cy) / K.fy + 1.0)
+}
+
+/// One sequence `s0` of three frames (planes at d = 2.0, 2.5, 3.0), all in the test list, one
+/// training triplet. Ground truth has holes (0) and a far pixel (6 m) the range filter drops.
+fn prepared(dir: &Path) -> PathBuf {
+    let root = dir.join("prepared");
+    let seq = root.join("s0");
+    write_intrinsics(seq.join("K.txt"), &K).unwrap();
+    for (i, d) in [2.0, 2.5, 3.0].into_iter().enumerate() {
+        let ts = format!("00{i}");
+        let mut gt = DepthMap::zeros(W, H);
+        for y in 0..H {
+            for x in 0..W {
+                gt.set(x, y, plane_depth(d, x as f64, y as f64) as f32);
+            }
+        }
+        gt.set(3, 3, 0.0);
+        gt.set(50, 40, 0.0);
+        gt.set(4, 60, 6.0);
+        write_depth_png(seq.join("ground_truth").join(format!("{ts}.png")), &gt).unwrap();
+        let img = RgbImage::from_fn(W, H, |x, y| Rgb([(x * 2) as u8, (y * 3) as u8, ((x * y + 40 * i as u32) % 251) as u8]));
+        write_rgb(seq.join("image").join(format!("{ts}.png")), &img).unwrap();
+        let mut ff = FrameFeatures::new(W, H, K);
+        for (u, v) in [(10.0, 8.0), (85.0, 9.0), (12.0, 55.0), (86.0, 56.0), (48.0, 30.0), (30.0, 20.0), (62.0, 44.0), (40.0, 50.0)] {
+            ff.points.push(PointFeature::new(u, v, plane_depth(d, u, v)));
+        }
+        let (a, b) = ((18.0, 40.0), (75.0, 16.0));
+        ff.lines.push(LineFeature::new(
+            PointFeature::new(a.0, a.1, plane_depth(d, a.0, a.1)),
+            PointFeature::new(b.0, b.1, plane_depth(d, b.0, b.1)),
+        ));
+        write_features_json(seq.join("features").join(format!("{ts}.json")), &ff).unwrap();
+    }
+    std::fs::write(root.join("test_frames.txt"), "s0/000\ns0/001\ns0/002\n").unwrap();
+    std::fs::write(root.join("train_triplets.txt"), "s0/000 s0/001 s0/002\n").unwrap();
+    root
+}
+
+fn per_frame(out: &Path, slug: &str) -> Vec<FrameResult> {
+    let text = std::fs::read_to_string(out.join("per_frame").join(format!("{slug}.jsonl"))).unwrap();
+    text.lines().map(|l| serde_json::from_str(l).unwrap()).collect()
+}
+
+fn rel_close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300)
+}
+
+#[test]
+fn classical_rows_match_a_hand_computed_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = prepared(dir.path());
+    let out = dir.path().join("eval");
+    let cfg = EvalConfig { data: data.clone(), out: Some(out.clone()), ..EvalConfig::default() };
+    let report = run_eval(&cfg).unwrap();
+    assert_eq!(report.frames, ["s0/000", "s0/001", "s0/002"]);
+    assert_eq!(report.image_size, [W, H]);
+    assert_eq!(report.methods.len(), 6);
+
+    // Hand check of s0/001, CDT plane: explicit loops over the pixels.
+    let gt = read_depth_png(data.join("s0/ground_truth/001.png")).unwrap();
+    let ff = read_features_json(data.join("s0/features/001.json")).unwrap();
+    let md = rasterize(&build_mesh(&ff, &MeshConfig::default()).unwrap(), W, H, FillMode::Plane);
+    let (mut sum_cov, mut n_cov, mut sum_all, mut n_all) = (0.0f64, 0u64, 0.0f64, 0u64);
+    for y in 0..H {
+        for x in 0..W {
+            let g = gt.get(x, y);
+            if !(g > 0.2 && g < 5.0) {
+                continue;
+            }
+            let p = md.depth.get(x, y) as f64;
+            let e = (p - g as f64).abs();
+            sum_all += e;
+            n_all += 1;
+            if md.mask.get(x, y) {
+                sum_cov += e;
+                n_cov += 1;
+            }
+        }
+    }
+    let mae_cov = 1000.0 * sum_cov / n_cov as f64;
+    let mae_all = 1000.0 * sum_all / n_all as f64;
+    // Holes and the far pixel are out: 3 of W*H.
+    assert_eq!(n_all, (W * H) as u64 - 3);
+    let cov = report.method(&classical_name("CDT, plane", Coverage::Covered)).unwrap();
+    let all = report.method(&classical_name("CDT, plane", Coverage::All)).unwrap();
+    let from_file = per_frame(&out, &cov.slug);
+    assert_eq!(from_file.len(), 3);
+    assert_eq!(from_file[1].frame, "s0/001");
+    assert_eq!(from_file[1].valid_pixels, n_cov);
+    assert!(rel_close(from_file[1].errors.unwrap().mae_mm, mae_cov, 1e-9), "{:?} vs {mae_cov}", from_file[1]);
+    let from_file_all = per_frame(&out, &all.slug);
+    assert_eq!(from_file_all[1].valid_pixels, n_all);
+    assert!(rel_close(from_file_all[1].errors.unwrap().mae_mm, mae_all, 1e-9));
+    let pct = 100.0 * n_cov as f64 / n_all as f64;
+    assert!(rel_close(from_file[1].covered_percent.unwrap(), pct, 1e-12));
+    // The aggregate is the image-weighted mean of the per-frame values.
+    let mean: f64 = from_file.iter().map(|r| r.errors.unwrap().mae_mm).sum::<f64>() / 3.0;
+    assert!(rel_close(cov.metrics.mean.unwrap().mae_mm, mean, 1e-12));
+    // The JSON lines hold the report's values (serde_json's float parsing may round the last bit).
+    for (a, b) in cov.per_frame.iter().zip(&from_file) {
+        assert_eq!((&a.frame, a.valid_pixels), (&b.frame, b.valid_pixels));
+        assert!(rel_close(a.errors.unwrap().rmse_mm, b.errors.unwrap().rmse_mm, 1e-14));
+    }
+
+    // What the rows say about the plane: the perspective-correct fill is exact up to the
+    // ground truth's 1/256 m quantisation; z linear in pixels is not; the hull misses pixels.
+    let mae = |name: &str, c| report.method(&classical_name(name, c)).unwrap().metrics.mean.unwrap().mae_mm;
+    assert!(mae("CDT, plane", Coverage::Covered) < 2.5, "{}", mae("CDT, plane", Coverage::Covered));
+    assert!(mae("Delaunay of points, plane", Coverage::Covered) < 2.5);
+    assert!(mae("CDT, image-linear", Coverage::Covered) > 2.0 * mae("CDT, plane", Coverage::Covered));
+    assert!(mae("CDT, plane", Coverage::All) > 10.0 * mae("CDT, plane", Coverage::Covered));
+    assert!(cov.mean_covered_percent.unwrap() > 50.0 && cov.mean_covered_percent.unwrap() < 100.0);
+    for m in &report.methods {
+        assert!(m.ms_per_frame > 0.0, "{}", m.name);
+    }
+
+    // Tables and files.
+    let md_table = render_table(&report, TableFormat::Md);
+    let tex = render_table(&report, TableFormat::Latex);
+    for m in &report.methods {
+        assert!(md_table.contains(&m.name), "{md_table}");
+        assert!(tex.contains(&m.name), "{tex}");
+    }
+    assert!(md_table.starts_with("| Method | MAE [mm] | RMSE [mm] | δ<1.05 [%] | δ<1.10 [%] | δ<1.25³ [%] | iMAE"));
+    assert_eq!(md_table.lines().filter(|l| l.starts_with('|')).count(), 2 + 6);
+    assert!(tex.contains("\\begin{tabular}{lcccccccc}") && tex.contains("\\end{tabular}"));
+    assert_eq!(tex.matches("\\textbf{").count() >= 7, true);
+    assert!(render_ablation_table(&report, TableFormat::Md).is_none());
+    assert_eq!(std::fs::read_to_string(out.join("table.md")).unwrap(), md_table);
+    assert!(!out.join("ablation.md").exists());
+    let summary: EvalReport = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary.methods.len(), 6);
+    assert_eq!(summary.methods[2].metrics, report.methods[2].metrics);
+    for f in &report.files {
+        assert!(f.exists(), "{}", f.display());
+    }
+
+    // Train split = middle frames of the triplets; limit picks evenly spaced frames.
+    let r = run_eval(&EvalConfig { data: data.clone(), split: EvalSplit::Train, ..EvalConfig::default() }).unwrap();
+    assert_eq!(r.frames, ["s0/001"]);
+    assert!(rel_close(r.methods[2].metrics.mean.unwrap().mae_mm, mae_cov, 1e-12));
+    let r = run_eval(&EvalConfig { data, limit: Some(2), ..EvalConfig::default() }).unwrap();
+    assert_eq!(r.frames, ["s0/000", "s0/001"]);
+}
+
+fn tiny_checkpoint(path: &Path, variant: Variant, seed: i64) {
+    tch::manual_seed(seed);
+    let vs = VarStore::new(tch::Device::Cpu);
+    let cfg = ModelConfig::tiny(variant);
+    let _model = DepthCompletionModel::new(&vs.root(), &cfg);
+    save_checkpoint(path, &vs, &cfg).unwrap();
+}
+
+#[test]
+fn two_variants_tables_figures_and_point_clouds() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = prepared(dir.path());
+    let p = dir.path().join("p");
+    tiny_checkpoint(&p, Variant::P, 1);
+    // A training-run folder: resolved through checkpoints/latest.
+    let run = dir.path().join("run_plmr");
+    tiny_checkpoint(&run.join("checkpoints/step-0"), Variant::PLMR, 2);
+    std::fs::write(run.join("checkpoints/latest"), "step-0\n").unwrap();
+    let out = dir.path().join("eval");
+    let cfg = EvalConfig {
+        data: data.clone(),
+        checkpoints: vec![run.clone(), p.clone()],
+        out: Some(out.clone()),
+        figures: vec!["1".parse().unwrap(), "s0/002".parse().unwrap()],
+        ..EvalConfig::default()
+    };
+    let report = run_eval(&cfg).unwrap();
+    assert_eq!(report.methods.len(), 8);
+    let names: Vec<&str> = report.methods.iter().map(|m| m.name.as_str()).collect();
+    assert_eq!(names[0], "P+L+M+R (Struct-MDC) [run_plmr/step-0]");
+    assert_eq!(names[1], "P (KBNet) [p]");
+    for m in &report.methods[..2] {
+        let e = m.metrics.mean.unwrap();
+        assert!(e.mae_mm.is_finite() && e.mae_mm > 0.0);
+        assert!(m.ms_per_frame > 0.0);
+        assert_eq!(m.metrics.total_valid_pixels, 3 * ((W * H) as u64 - 3));
+        assert_eq!(per_frame(&out, &m.slug).len(), 3);
+    }
+    assert!(matches!(&report.methods[0].kind, MethodKind::Model { variant: Variant::PLMR, checkpoint, step: None, .. } if checkpoint.ends_with("step-0")));
+
+    // Both formats, both tables.
+    let md_table = render_table(&report, TableFormat::Md);
+    let tex = render_table(&report, TableFormat::Latex);
+    for n in &names {
+        assert!(md_table.contains(n) && tex.contains(&table::latex_escape(n)), "{n}");
+    }
+    assert!(tex.contains("run\\_plmr"), "{tex}");
+    let abl = render_ablation_table(&report, TableFormat::Md).unwrap();
+    let rows: Vec<&str> = abl.lines().filter(|l| l.starts_with("| P")).collect();
+    assert_eq!(rows.len(), 2, "{abl}");
+    assert!(rows[0].starts_with("| P (KBNet) |") && rows[1].starts_with("| P+L+M+R (Struct-MDC) |"), "{abl}");
+    let abl_tex = render_ablation_table(&report, TableFormat::Latex).unwrap();
+    assert!(abl_tex.find("P (KBNet) &").unwrap() < abl_tex.find("P+L+M+R (Struct-MDC) &").unwrap());
+    assert!(out.join("ablation.tex").is_file());
+
+    // Figures: frame 0 (count 1) and s0/002; grid decodes; one point cloud per model whose
+    // vertex count is the number of pixels with a valid (finite, positive) prediction: all.
+    assert_eq!(report.figures.len(), 2);
+    let best = best_model(&report).unwrap().name.clone();
+    for (fig, frame) in report.figures.iter().zip(["s0/000", "s0/002"]) {
+        assert_eq!(fig.frame, frame);
+        assert_eq!(fig.best_method.as_deref(), Some(best.as_str()));
+        let grid = image::open(&fig.grid).unwrap();
+        assert!(grid.width() > 4 * W && grid.height() > 2 * H, "{}x{}", grid.width(), grid.height());
+        assert_eq!(fig.tiles.len(), 4 + 2 + 1 + 2);
+        assert!(fig.depth_range[0] > 1.0 && fig.depth_range[1] < 5.0 && fig.depth_range[0] < fig.depth_range[1]);
+        assert!(fig.error_range[1] > 0.0);
+        assert_eq!(fig.point_clouds.len(), 2);
+        for pc in &fig.point_clouds {
+            let header = std::fs::read(&pc.path).unwrap();
+            let text = String::from_utf8_lossy(&header[..200]);
+            let count: usize = text.lines().find_map(|l| l.strip_prefix("element vertex ")).unwrap().trim().parse().unwrap();
+            assert_eq!(count, (W * H) as usize);
+            assert_eq!(pc.vertices, count);
+            let v = read_ply(&pc.path).unwrap();
+            assert_eq!(v.len(), count);
+            // Vertex 0 is pixel (0, 0): x / z = (0 - cx) / fx.
+            let (xyz, _) = v[0];
+            assert!(((xyz[0] / xyz[2]) as f64 - (-K.cx / K.fx)).abs() < 1e-5);
+        }
+    }
+    assert!(out.join("figures/s0-002.png").is_file());
+}
+
+#[test]
+fn bad_input_is_an_error_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = prepared(dir.path());
+    let missing = dir.path().join("nope");
+    let e = run_eval(&EvalConfig { data: data.clone(), checkpoints: vec![missing.clone()], ..EvalConfig::default() }).unwrap_err();
+    assert!(e.to_string().contains("nope"), "{e}");
+    let e = run_eval(&EvalConfig { data: missing, ..EvalConfig::default() }).unwrap_err();
+    assert!(e.to_string().contains("nope"), "{e}");
+    let e = run_eval(&EvalConfig { data: data.clone(), classical: false, ..EvalConfig::default() }).unwrap_err();
+    assert!(matches!(e, EvalError::Config(_)));
+    let e = run_eval(&EvalConfig { data: data.clone(), min_depth: 5.0, max_depth: 1.0, ..EvalConfig::default() }).unwrap_err();
+    assert!(matches!(e, EvalError::Config(_)));
+    let e = run_eval(&EvalConfig { data: data.clone(), figures: vec![FigureSelect::Count(1)], ..EvalConfig::default() }).unwrap_err();
+    assert!(matches!(e, EvalError::Config(_)), "figures without out");
+    let e = run_eval(&EvalConfig {
+        data: data.clone(),
+        out: Some(dir.path().join("o")),
+        figures: vec![FigureSelect::Frame("s9/123".into())],
+        ..EvalConfig::default()
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("s9/123"), "{e}");
+    // A truncated ground truth names the file.
+    std::fs::write(data.join("s0/ground_truth/001.png"), b"\x89PNG broken").unwrap();
+    let e = run_eval(&EvalConfig { data, ..EvalConfig::default() }).unwrap_err();
+    assert!(e.to_string().contains("001.png"), "{e}");
+    assert!("x/y/z".parse::<FigureSelect>().is_err());
+    assert_eq!("s0/1".parse::<FigureSelect>().unwrap(), FigureSelect::Frame("s0/1".into()));
+    assert_eq!("latex".parse::<TableFormat>().unwrap(), TableFormat::Latex);
+    assert!("html".parse::<TableFormat>().is_err());
+    assert_eq!("train".parse::<EvalSplit>().unwrap(), EvalSplit::Train);
+}
