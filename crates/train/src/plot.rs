@@ -119,7 +119,11 @@ fn label(v: f64) -> String {
     let a = v.abs();
     if (1e-2..1e5).contains(&a) {
         let s = if a >= 100.0 { format!("{v:.0}") } else if a >= 1.0 { format!("{v:.1}") } else { format!("{v:.2}") };
-        s.trim_end_matches('0').trim_end_matches('.').to_string()
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
     } else {
         let e = (a.log10() + 1e-9).floor() as i32;
         let m = v / 10f64.powi(e);
