@@ -5,8 +5,10 @@
 //! before libtorch exists; commands that need libtorch run the `structmdc` binary after `setup`.
 
 mod data;
+mod demo;
 mod setup;
 mod test;
+mod torch;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -38,6 +40,40 @@ enum Cmd {
     PrepareNyu(data::PrepareDirArgs),
     /// Prepare PLAD (the authors' release: its SLAM sparse depth and mesh_uv triangles).
     PreparePlad(data::PrepareDirArgs),
+    /// Train one variant (`structmdc train`): --config FILE [--variant P|P+L|P+L+M|P+L+M+R] [--data DIR] [--out DIR]
+    /// [--steps N] [--device cpu|cuda] [--resume].
+    #[command(disable_help_flag = true)]
+    Train {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// Evaluate checkpoints and the classical rows (`structmdc eval`): --data DIR [--split test] --checkpoints DIR...
+    /// [--table] [--format md|latex] [--out DIR].
+    #[command(disable_help_flag = true)]
+    Eval {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// Benchmarks: `bench models` (forward latency of KBNet vs Struct-MDC, parameter counts), `bench sketch`
+    /// (criterion: structural sketch vs a locate-every-pixel rasteriser).
+    Bench {
+        #[command(subcommand)]
+        what: Bench,
+    },
+    /// The quick start: synthetic data -> preparation -> training of Struct-MDC and KBNet -> evaluation tables and figures.
+    Demo(demo::DemoArgs),
+}
+
+#[derive(Subcommand)]
+enum Bench {
+    /// `structmdc bench-models` (flags: --height --width --iters --threads --device --json).
+    #[command(disable_help_flag = true)]
+    Models {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// `cargo bench -p structmdc-raster --bench sketch`.
+    Sketch,
 }
 
 fn main() -> Result<()> {
@@ -49,5 +85,19 @@ fn main() -> Result<()> {
         Cmd::PrepareVoid(a) => data::prepare_void(a),
         Cmd::PrepareNyu(a) => data::prepare_nyu(a),
         Cmd::PreparePlad(a) => data::prepare_plad(a),
+        Cmd::Train { args } => torch::structmdc(std::iter::once("train".to_string()).chain(args)),
+        Cmd::Eval { args } => torch::structmdc(std::iter::once("eval".to_string()).chain(args)),
+        Cmd::Bench { what: Bench::Models { args } } => torch::structmdc(std::iter::once("bench-models".to_string()).chain(args)),
+        Cmd::Bench { what: Bench::Sketch } => bench_sketch(),
+        Cmd::Demo(a) => demo::run(a),
     }
+}
+
+fn bench_sketch() -> Result<()> {
+    let status = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .args(["bench", "-p", "structmdc-raster", "--bench", "sketch"])
+        .current_dir(setup::project_root())
+        .status()?;
+    anyhow::ensure!(status.success(), "cargo bench failed ({status})");
+    Ok(())
 }

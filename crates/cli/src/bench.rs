@@ -1,0 +1,130 @@
+//! `structmdc bench-models`: forward latency of KBNet (P) and Struct-MDC (P+L+M+R) side by side in
+//! one run, the structural sketch's cost for Struct-MDC measured in the same run, and parameter
+//! counts per module.
+
+use anyhow::Result;
+use std::time::Instant;
+use structmdc_features::{FrameFeatures, Intrinsics, LineFeature, PointFeature};
+use structmdc_models::{parameter_table, run_bench, BenchArgs, Variant};
+
+#[derive(clap::Args)]
+pub struct BenchModelsArgs {
+    #[arg(long, default_value_t = 448)]
+    height: i64,
+    #[arg(long, default_value_t = 608)]
+    width: i64,
+    #[arg(long, default_value_t = 10)]
+    iters: usize,
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// cpu or cuda.
+    #[arg(long, default_value = "cpu")]
+    device: String,
+    /// libtorch intra-op threads.
+    #[arg(long)]
+    threads: Option<i32>,
+    /// Features of the frame whose sketch is timed (about two thirds points, one third lines).
+    #[arg(long, default_value_t = 150)]
+    features: usize,
+    /// Write the report as JSON here too.
+    #[arg(long)]
+    json: Option<std::path::PathBuf>,
+}
+
+/// A deterministic frame of `n` features on a slanted plane (a stand-in for a VOID frame's budget).
+fn bench_frame(n: usize, width: u32, height: u32) -> FrameFeatures {
+    let k = Intrinsics::VOID.scaled(width as f64 / 640.0, height as f64 / 480.0);
+    let mut ff = FrameFeatures::new(width, height, k);
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut rnd = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    // Inverse depth affine in pixels: a planar scene, 1-4 m.
+    let z = |x: f64, y: f64| 1.0 / (0.3 + 0.5 * x / width as f64 + 0.2 * y / height as f64);
+    let lines = n / 3;
+    for _ in 0..n - lines {
+        let (x, y) = (rnd() * (width - 1) as f64, rnd() * (height - 1) as f64);
+        ff.points.push(PointFeature::new(x, y, z(x, y)));
+    }
+    for _ in 0..lines {
+        let (x, y) = (rnd() * (width - 1) as f64, rnd() * (height - 1) as f64);
+        let a = rnd() * std::f64::consts::TAU;
+        let len = 20.0 + 60.0 * rnd();
+        let (x2, y2) = ((x + len * a.cos()).clamp(0.0, (width - 1) as f64), (y + len * a.sin()).clamp(0.0, (height - 1) as f64));
+        ff.lines.push(LineFeature::new(PointFeature::new(x, y, z(x, y)), PointFeature::new(x2, y2, z(x2, y2))));
+    }
+    ff
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+pub fn run(a: BenchModelsArgs) -> Result<()> {
+    let args = BenchArgs {
+        variants: vec![Variant::P, Variant::PLMR],
+        height: a.height,
+        width: a.width,
+        iters: a.iters,
+        warmup: a.warmup,
+        device: a.device.clone(),
+        threads: a.threads,
+    };
+    eprintln!("bench-models: {}x{} batch 1, {} iterations after {} warm-up, on {}", a.width, a.height, a.iters, a.warmup, a.device);
+    let report = run_bench(&args)?;
+
+    let ff = bench_frame(a.features, a.width as u32, a.height as u32);
+    let mesh_cfg = structmdc_mesh::MeshConfig::default();
+    let mut sketch_ms = Vec::new();
+    for _ in 0..a.iters.max(5) * 4 {
+        let t = Instant::now();
+        let mesh = structmdc_mesh::build_mesh(&ff, &mesh_cfg)?;
+        let md = structmdc_raster::rasterize(&mesh, ff.width, ff.height, structmdc_raster::FillMode::Plane);
+        std::hint::black_box(&md);
+        sketch_ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let sketch = median(sketch_ms);
+
+    println!("| model | forward median ms | min | max | parameters |");
+    println!("|---|---|---|---|---|");
+    for e in &report.entries {
+        println!("| {} | {:.2} | {:.2} | {:.2} | {} |", e.variant.name(), e.median_ms, e.min_ms, e.max_ms, e.parameters);
+    }
+    println!("| structural sketch ({} features, mesh + raster) | {:.2} | | | 0 |", a.features, sketch);
+    let p = report.entries.iter().find(|e| e.variant == Variant::P).map(|e| e.median_ms);
+    let s = report.entries.iter().find(|e| e.variant == Variant::PLMR).map(|e| e.median_ms);
+    let mut summary = serde_json::json!({ "bench": report, "sketch_ms": sketch, "features": a.features });
+    if let (Some(p), Some(s)) = (p, s) {
+        println!();
+        println!("Struct-MDC / KBNet forward ratio: {:.3}", s / p);
+        println!("Struct-MDC (sketch + forward) / KBNet ratio: {:.3}   (paper, TITAN V: 32.19 / 15.46 = 2.08)", (s + sketch) / p);
+        summary["ratio_forward"] = serde_json::json!(s / p);
+        summary["ratio_with_sketch"] = serde_json::json!((s + sketch) / p);
+    }
+    println!();
+    println!("| variant | front end | front-end params | encoder | decoder | depth network | pose net |");
+    println!("|---|---|---|---|---|---|---|");
+    let params = parameter_table()?;
+    for r in &params {
+        println!(
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            r.variant.name(),
+            r.front_end_kind,
+            r.front_end,
+            r.encoder,
+            r.decoder,
+            r.depth_network,
+            r.pose_net
+        );
+    }
+    summary["parameters"] = serde_json::to_value(&params)?;
+    if let Some(path) = a.json {
+        structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
+        eprintln!("bench-models: wrote {}", path.display());
+    }
+    Ok(())
+}
