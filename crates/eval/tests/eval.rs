@@ -207,6 +207,29 @@ fn two_variants_tables_figures_and_point_clouds() {
     }
     assert!(matches!(&report.methods[0].kind, MethodKind::Model { variant: Variant::PLMR, checkpoint, step: None, .. } if checkpoint.ends_with("step-0")));
 
+    // The model row's frame s0/001 is what a direct forward of that checkpoint on the training
+    // crate's validation input scores.
+    let (_vs, mcfg, model) = structmdc_models::load_checkpoint(&p, tch::Device::Cpu).unwrap();
+    let prepared = structmdc_train::data::PreparedData::open(&data).unwrap();
+    let frame = prepared.test_frames[1].clone();
+    let spec = structmdc_train::data::InputSpec { variant: mcfg.variant, mesh: MeshConfig::default(), fill_mode: FillMode::Plane };
+    let v = structmdc_train::data::load_val_frame(&prepared, &frame, &spec).unwrap();
+    let (h, w) = (H as i64, W as i64);
+    let pred = tch::no_grad(|| {
+        model.forward(
+            &tch::Tensor::from_slice(&v.image).view([1, 3, h, w]),
+            &tch::Tensor::from_slice(&v.input_depth).view([1, 1, h, w]),
+            &tch::Tensor::from_slice(&v.input_validity).view([1, 1, h, w]),
+            &tch::Tensor::from_slice(&v.k).view([1, 3, 3]),
+        )
+    });
+    let pred = Vec::<f32>::try_from(pred.flatten(0, -1)).unwrap();
+    let direct = structmdc_metrics::evaluate_image(&pred, &v.ground_truth.data, None, &report.metrics).unwrap();
+    let row = &report.methods[1].per_frame[1];
+    assert_eq!(row.frame, "s0/001");
+    assert!(rel_close(row.errors.unwrap().mae_mm, direct.errors.unwrap().mae_mm, 1e-9));
+    assert!(rel_close(row.errors.unwrap().irmse_per_km, direct.errors.unwrap().irmse_per_km, 1e-9));
+
     // Both formats, both tables.
     let md_table = render_table(&report, TableFormat::Md);
     let tex = render_table(&report, TableFormat::Latex);
@@ -276,8 +299,15 @@ fn bad_input_is_an_error_naming_the_problem() {
     assert!(e.to_string().contains("s9/123"), "{e}");
     // A truncated ground truth names the file.
     std::fs::write(data.join("s0/ground_truth/001.png"), b"\x89PNG broken").unwrap();
-    let e = run_eval(&EvalConfig { data, ..EvalConfig::default() }).unwrap_err();
+    let e = run_eval(&EvalConfig { data: data.clone(), ..EvalConfig::default() }).unwrap_err();
     assert!(e.to_string().contains("001.png"), "{e}");
+    // A run folder without `checkpoints/latest`.
+    let run = dir.path().join("run");
+    std::fs::create_dir_all(run.join("checkpoints")).unwrap();
+    let e = run_eval(&EvalConfig { data: data.clone(), checkpoints: vec![run.clone()], ..EvalConfig::default() }).unwrap_err();
+    assert!(e.to_string().contains("latest"), "{e}");
+    assert_eq!(checkpoint_label(&run.join("checkpoints/step-7")), "run/step-7");
+    assert_eq!(checkpoint_label(Path::new("a/b/model.safetensors")), "b");
     assert!("x/y/z".parse::<FigureSelect>().is_err());
     assert_eq!("s0/1".parse::<FigureSelect>().unwrap(), FigureSelect::Frame("s0/1".into()));
     assert_eq!("latex".parse::<TableFormat>().unwrap(), TableFormat::Latex);
