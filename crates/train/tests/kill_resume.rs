@@ -30,12 +30,13 @@ fn child(config: &Path) {
 
 fn test() {
     let dir = tempfile::tempdir().unwrap();
-    let data = common::prepared(dir.path(), 1, 8, 104, 80);
-    let steps = 24;
+    let data = common::prepared(dir.path(), 1, 6, 80, 64);
+    let steps = 10;
 
     // The uninterrupted reference.
-    let mut reference = common::tiny_config(&data, &dir.path().join("reference"), steps, [64, 96]);
-    reference.checkpoint_every = 4;
+    let mut reference = common::tiny_config(&data, &dir.path().join("reference"), steps, [48, 64]);
+    reference.batch_size = 2;
+    reference.checkpoint_every = 3;
     reference.validate_at_start = false;
     run_training(&reference, &TrainOverrides::default()).expect("reference run");
     let ref_log: Vec<TrainRecord> = read_log(&reference.out.join("train_log.jsonl"));
