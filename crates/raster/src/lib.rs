@@ -34,3 +34,8 @@ pub use error::RasterError;
 pub use raster::{rasterize, rasterize_by_locate, rasterize_with, FillMode, MeshDepth, RasterOptions};
 pub use sketch::{run_sketch, SketchJob, SketchReport};
 pub use sparse::{draw_line_pixels, sparse_depth, SparseOptions};
+
+// The README's example of using the sketch from another project runs as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+pub struct ReadmeDoctests;
