@@ -18,6 +18,49 @@ fn main() {
     let k = intrinsics_for(640, 480);
     let pose = spec.trajectory.pose(7.0);
     let reps = 5;
+    // `timing profile N`: only N renders (for `perf record`).
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("profile") {
+        let n: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(10);
+        let c = cpu_ns();
+        for _ in 0..n {
+            std::hint::black_box(render_frame(&spec.scene, &pose, &k, 640, 480));
+        }
+        println!("render_frame: {:.1} ms CPU", (cpu_ns() - c) / 1e6 / n as f64);
+        return;
+    }
+    // `timing digest`: a hash of a few rendered frames (colour, depth, surface ids, lines,
+    // corners), to check that a speed-up leaves the output bit-identical.
+    if args.get(1).map(String::as_str) == Some("digest") {
+        use std::hash::{Hash, Hasher};
+        for seq in 0..3u64 {
+            let spec = random_sequence(seq, seq);
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            for frame in [0.0, 13.0, 31.0] {
+                let f = render_frame(&spec.scene, &spec.trajectory.pose(frame), &k, 320, 240);
+                f.rgb.as_raw().hash(&mut h);
+                f.depth.data.iter().for_each(|z| z.to_bits().hash(&mut h));
+                f.surface.hash(&mut h);
+                for l in f.lines.iter().flat_map(|l| [l.x_s, l.y_s, l.z_s, l.x_e, l.y_e, l.z_e]).chain(f.corners.iter().flat_map(|p| [p.x, p.y, p.z])) {
+                    l.to_bits().hash(&mut h);
+                }
+            }
+            println!("sequence {seq}: {:016x}", h.finish());
+        }
+        return;
+    }
+    // `timing generate N`: render + write N frames at 640x480 (what the 10 frames/s target is about).
+    if args.get(1).map(String::as_str) == Some("generate") {
+        let n: usize = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(16);
+        let dir = std::env::temp_dir().join(format!("synth_timing_{}", std::process::id()));
+        let cfg = structmdc_synth::SynthConfig { out: dir.clone(), sequences: 1, frames: n, ..Default::default() };
+        let (t, c) = (Instant::now(), cpu_ns());
+        let report = structmdc_synth::generate(&cfg).expect("generate");
+        let (wall, cpu) = (t.elapsed().as_secs_f64(), (cpu_ns() - c) / 1e9);
+        println!("generate {n} frames: {:.2} frames/s wall, {:.1} ms CPU/frame, {:.2} frames/s per 2 cores of CPU", report.frames_written as f64 / wall, cpu * 1e3 / n as f64, 2.0 * n as f64 / cpu);
+        let _ = std::fs::remove_dir_all(&dir);
+        return;
+    }
     let t = Instant::now();
     let c = cpu_ns();
     let mut f = None;

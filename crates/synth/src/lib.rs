@@ -25,6 +25,7 @@
 //! `(seed, sequence)`, per-frame randomness (sensor noise, point selection) from
 //! `(seed, sequence, frame)`, and files are written in a fixed order.
 
+mod cull;
 mod generate_scene;
 mod render;
 mod scene;
@@ -149,12 +150,25 @@ pub fn add_sensor_noise(image: &mut RgbImage, sigma: f32, rng: &mut impl Rng) {
     if sigma <= 0.0 {
         return;
     }
-    for v in image.iter_mut() {
-        // Box-Muller; one normal per channel value.
+    // Box-Muller gives two independent normals per pair of uniforms: use both (one pair per two
+    // channel values), which halves the logarithms, square roots and random draws.
+    let scale = sigma * 255.0;
+    // Round to nearest without a libm call (`round` is one on baseline x86-64); the value is
+    // clamped to [0, 255] first, where `+ 0.5` then truncation rounds exactly as `round` does.
+    let noisy = |v: u8, n: f32| ((v as f32 + n * scale).clamp(0.0, 255.0) + 0.5) as u8;
+    let mut values = image.chunks_exact_mut(2);
+    for pair in &mut values {
         let u1: f32 = rng.gen_range(f32::EPSILON..1.0);
         let u2: f32 = rng.gen();
-        let n = (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos();
-        *v = (*v as f32 + n * sigma * 255.0).round().clamp(0.0, 255.0) as u8;
+        let radius = (-2.0 * u1.ln()).sqrt();
+        let (sin, cos) = (std::f32::consts::TAU * u2).sin_cos();
+        pair[0] = noisy(pair[0], radius * cos);
+        pair[1] = noisy(pair[1], radius * sin);
+    }
+    for v in values.into_remainder() {
+        let u1: f32 = rng.gen_range(f32::EPSILON..1.0);
+        let u2: f32 = rng.gen();
+        *v = noisy(*v, (-2.0 * u1.ln()).sqrt() * (std::f32::consts::TAU * u2).cos());
     }
 }
 

@@ -9,7 +9,8 @@ use image::RgbImage;
 use rayon::prelude::*;
 use structmdc_features::{DepthMap, Intrinsics, LineFeature, PointFeature, Pose};
 
-use crate::scene::{Hit, Scene};
+use crate::cull::{self, Cone};
+use crate::scene::{Hit, Scene, SHADOW_T_MAX};
 
 /// Subsample offsets (pixels) of the 2x2 grid.
 const SUBSAMPLES: [(f64, f64); 4] = [(-0.25, -0.25), (0.25, -0.25), (-0.25, 0.25), (0.25, 0.25)];
@@ -61,26 +62,86 @@ impl Camera {
     }
 }
 
+/// Side (pixels) of the square tiles rays are culled by (see [`crate::cull`]).
+const TILE: usize = 16;
+
 /// Renders `scene` from `pose` (camera to world, OpenCV axes: x right, y down, z forward).
 pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: u32, height: u32) -> RenderedFrame {
     let cam = Camera::new(pose, intrinsics);
     let (w, h) = (width as usize, height as usize);
 
-    // Pass 1: pixel-centre rays -> depth, surface id, shadow and centre colour.
-    let centre: Vec<(Option<Hit>, f32, Vec3)> = (0..w * h)
-        .into_par_iter()
-        .with_min_len(w)
-        .map(|i| {
-            let d = cam.ray((i % w) as f64, (i / w) as f64);
-            match scene.trace(cam.eye, d) {
-                Some(hit) => {
-                    let shadow = scene.shadow_factor(cam.eye, d, &hit);
-                    (Some(hit), shadow, scene.shade(cam.eye, d, &hit, shadow))
-                }
-                None => (None, 1.0, Vec3::ZERO),
-            }
+    // Per frame: every primitive's bounding sphere, and per tile the primitives its camera rays
+    // (centres and subsamples, so the tile's rectangle grown by half a pixel) may hit. Tracing
+    // only those returns exactly what tracing all of them does (see `cull`), at a fraction of
+    // the cost: most objects cover a few tiles.
+    let spheres: Vec<Option<(DVec3, f64)>> = scene.primitives.iter().map(|p| p.bounding_sphere()).collect();
+    let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
+    let tile_rect = |t: usize| {
+        let (x0, y0) = ((t % tiles_x) * TILE, (t / tiles_x) * TILE);
+        (x0, y0, (x0 + TILE).min(w), (y0 + TILE).min(h))
+    };
+    let tile_prims: Vec<Vec<u32>> = (0..tiles_x * tiles_y)
+        .map(|t| {
+            let (x0, y0, x1, y1) = tile_rect(t);
+            let (xa, ya, xb, yb) = (x0 as f64 - 0.5, y0 as f64 - 0.5, x1 as f64 - 0.5, y1 as f64 - 0.5);
+            let cone = Cone::around(cam.eye, &[cam.ray(xa, ya), cam.ray(xb, ya), cam.ray(xa, yb), cam.ray(xb, yb)]);
+            cull::candidates(&cone, &spheres, |_| true)
         })
         .collect();
+    let tile_of = |x: usize, y: usize| (y / TILE) * tiles_x + x / TILE;
+
+    // Pass 1, tile by tile: pixel-centre rays -> depth, surface id, shadow and centre colour.
+    // Shadow rays of a tile start within a small ball round its hit points, so they too are
+    // traced against the casters a cone from the light round that ball may meet.
+    let casts = |i: usize| scene.primitives[i].casts_shadow;
+    let per_tile: Vec<Vec<(Option<Hit>, f32, Vec3)>> = (0..tiles_x * tiles_y)
+        .into_par_iter()
+        .map(|t| {
+            let (x0, y0, x1, y1) = tile_rect(t);
+            let pixels: Vec<(DVec3, Option<Hit>)> = (y0..y1)
+                .flat_map(|y| (x0..x1).map(move |x| (x, y)))
+                .map(|(x, y)| {
+                    let d = cam.ray(x as f64, y as f64);
+                    (d, scene.trace_among(cam.eye, d, &tile_prims[t], &spheres))
+                })
+                .collect();
+            let rays: Vec<Option<(DVec3, DVec3)>> =
+                pixels.iter().map(|(d, hit)| hit.as_ref().and_then(|hit| scene.shadow_ray(cam.eye, *d, hit))).collect();
+            let starts = || rays.iter().flatten().map(|r| r.0);
+            let count = starts().count();
+            let shadow_prims = if count == 0 {
+                Vec::new()
+            } else {
+                let m = starts().sum::<DVec3>() / count as f64;
+                let rho = starts().map(|p| (p - m).length()).fold(0.0, f64::max) * (1.0 + 1e-9) + 1e-9;
+                cull::shadow_candidates(scene.light.position, m, rho, &spheres, casts)
+            };
+            pixels
+                .iter()
+                .zip(&rays)
+                .map(|(&(d, hit), ray)| match hit {
+                    Some(hit) => {
+                        let shadow = match ray {
+                            Some((start, to_light)) if scene.occluded_among(*start, *to_light, SHADOW_T_MAX, &shadow_prims, &spheres) => {
+                                scene.light.shadow_floor
+                            }
+                            _ => 1.0,
+                        };
+                        (Some(hit), shadow, scene.shade(cam.eye, d, &hit, shadow))
+                    }
+                    None => (None, 1.0, Vec3::ZERO),
+                })
+                .collect()
+        })
+        .collect();
+    let mut centre: Vec<(Option<Hit>, f32, Vec3)> = vec![(None, 1.0, Vec3::ZERO); w * h];
+    for (t, samples) in per_tile.into_iter().enumerate() {
+        let (x0, y0, x1, _) = tile_rect(t);
+        for (k, sample) in samples.into_iter().enumerate() {
+            let (x, y) = (x0 + k % (x1 - x0), y0 + k / (x1 - x0));
+            centre[y * w + x] = sample;
+        }
+    }
     let surface: Vec<u32> = centre.iter().map(|c| c.0.map_or(0, |h| h.surface_id())).collect();
     let depth = DepthMap::from_vec(width, height, centre.iter().map(|c| c.0.map_or(0.0, |h| h.t as f32)).collect());
 
@@ -110,17 +171,18 @@ pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: 
                 colour0
             } else {
                 count += 1;
+                let prims = &tile_prims[tile_of(x, y)];
                 let mut acc = Vec3::ZERO;
                 for (ox, oy) in SUBSAMPLES {
                     let d = cam.ray(x as f64 + ox, y as f64 + oy);
                     // Inside one surface only that primitive can be hit (and it shares the
                     // centre's shadow); on geometric edges trace the whole scene.
                     let hit = match hit0 {
-                        Some(c) if same_surface => match scene.primitives[c.primitive as usize].intersect(cam.eye, d) {
+                        Some(c) if same_surface => match scene.primitives[c.primitive as usize].intersect_bounded(cam.eye, d, spheres[c.primitive as usize]) {
                             Some((t, face)) if face == c.face => Some(Hit { t, ..c }),
-                            _ => scene.trace(cam.eye, d),
+                            _ => scene.trace_among(cam.eye, d, prims, &spheres),
                         },
-                        _ => scene.trace(cam.eye, d),
+                        _ => scene.trace_among(cam.eye, d, prims, &spheres),
                     };
                     if let Some(hit) = hit {
                         let shadow = if same_surface { shadow0 } else { scene.shadow_factor(cam.eye, d, &hit) };
@@ -130,7 +192,8 @@ pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: 
                 acc * 0.25
             };
             for ch in 0..3 {
-                row[3 * x + ch] = (c[ch].clamp(0.0, 1.0) * 255.0).round() as u8;
+                // `+ 0.5` and truncation: `round` for values >= 0, without a libm call.
+                row[3 * x + ch] = (c[ch].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
             }
         }
         count

@@ -11,6 +11,8 @@ use crate::texture::{hash01, rgb, value_noise, Texture};
 
 /// Smallest hit parameter accepted (avoids self-hits of shadow rays).
 pub(crate) const T_MIN: f64 = 1e-6;
+/// Shadow rays run from the surface to just short of the light (`t = 1` is the light).
+pub(crate) const SHADOW_T_MAX: f64 = 1.0 - 1e-6;
 
 /// A flat picture on a face, in that face's `(u, v)` coordinates (metres).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -276,9 +278,15 @@ impl Primitive {
 
     /// Nearest intersection with `t > T_MIN`: `(t, face)`.
     pub fn intersect(&self, o: DVec3, d: DVec3) -> Option<(f64, u32)> {
+        self.intersect_bounded(o, d, self.bounding_sphere())
+    }
+
+    /// [`Primitive::intersect`] with the bounding sphere computed by the caller (the renderer
+    /// computes every primitive's once per frame instead of once per ray).
+    pub(crate) fn intersect_bounded(&self, o: DVec3, d: DVec3, sphere: Option<(DVec3, f64)>) -> Option<(f64, u32)> {
         // Most rays miss most objects: reject them with the bounding sphere (a few flops)
         // before the exact test. Slightly inflated so grazing hits are never lost.
-        if let Some((c, r)) = self.bounding_sphere() {
+        if let Some((c, r)) = sphere {
             let oc = c - o;
             let proj = oc.dot(d);
             let oc2 = oc.length_squared();
@@ -517,6 +525,29 @@ impl Scene {
         best
     }
 
+    /// [`Scene::trace`] over the primitives `candidates` only (ascending indices, so ties resolve
+    /// as in `trace`), with their precomputed bounding spheres (`spheres[i]` of primitive `i`).
+    /// Equals `trace` whenever every primitive left out cannot be hit by this ray.
+    pub(crate) fn trace_among(&self, o: DVec3, d: DVec3, candidates: &[u32], spheres: &[Option<(DVec3, f64)>]) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        for &i in candidates {
+            if let Some((t, face)) = self.primitives[i as usize].intersect_bounded(o, d, spheres[i as usize]) {
+                if best.is_none_or(|b| t < b.t) {
+                    best = Some(Hit { t, primitive: i, face });
+                }
+            }
+        }
+        best
+    }
+
+    /// [`Scene::occluded`] over the shadow casters `candidates` only (see [`Scene::trace_among`]).
+    pub(crate) fn occluded_among(&self, o: DVec3, d: DVec3, t_max: f64, candidates: &[u32], spheres: &[Option<(DVec3, f64)>]) -> bool {
+        candidates.iter().any(|&i| {
+            let p = &self.primitives[i as usize];
+            p.casts_shadow && p.intersect_bounded(o, d, spheres[i as usize]).is_some_and(|(t, _)| t < t_max)
+        })
+    }
+
     /// Whether a shadow-casting primitive blocks `o + t d` for `T_MIN < t < t_max`.
     pub fn occluded(&self, o: DVec3, d: DVec3, t_max: f64) -> bool {
         self.primitives.iter().any(|p| p.casts_shadow && p.intersect(o, d).is_some_and(|(t, _)| t < t_max))
@@ -551,8 +582,17 @@ impl Scene {
 
     /// Fraction of direct light at the point hit by `o + t d`.
     pub fn shadow_factor(&self, o: DVec3, d: DVec3, hit: &Hit) -> f32 {
+        match self.shadow_ray(o, d, hit) {
+            Some((start, to_light)) if self.occluded(start, to_light, SHADOW_T_MAX) => self.light.shadow_floor,
+            _ => 1.0,
+        }
+    }
+
+    /// The shadow ray `start + t to_light`, `t < SHADOW_T_MAX`, of the point hit by `o + t d`;
+    /// `None` where no shadow can fall (shadows off, or the surface faces away from the light).
+    pub(crate) fn shadow_ray(&self, o: DVec3, d: DVec3, hit: &Hit) -> Option<(DVec3, DVec3)> {
         if !self.light.shadows {
-            return 1.0;
+            return None;
         }
         let prim = &self.primitives[hit.primitive as usize];
         let p = o + d * hit.t;
@@ -562,15 +602,8 @@ impl Scene {
         }
         let start = p + n * 1e-4;
         let to_light = self.light.position - start;
-        if n.dot(to_light) <= 0.0 {
-            // Facing away from the light: no direct term to shadow.
-            return 1.0;
-        }
-        if self.occluded(start, to_light, 1.0 - 1e-6) {
-            self.light.shadow_floor
-        } else {
-            1.0
-        }
+        // Facing away from the light: no direct term to shadow.
+        (n.dot(to_light) > 0.0).then_some((start, to_light))
     }
 
     /// View-independent 3D line segments of the geometry: box edges, room corners, decal

@@ -63,7 +63,9 @@ fn row_hash(iy: i32, seed: u32) -> u32 {
     h ^ (h >> 13)
 }
 
-/// Value noise in [0, 1] on the integer lattice, smoothly interpolated.
+/// Value noise in [0, 1] on the integer lattice, smoothly interpolated. Inlined: textures call
+/// it several times per sample, and inlining lets the octave loops of `fbm` interleave.
+#[inline(always)]
 pub(crate) fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
     let (ix, iy) = (floor_i(x), floor_i(y));
     let (tx, ty) = (smooth(x - ix as f32), smooth(y - iy as f32));
@@ -78,6 +80,7 @@ pub(crate) fn value_noise(x: f32, y: f32, seed: u32) -> f32 {
 }
 
 /// Fractal value noise in [0, 1]: `octaves` octaves, each twice the frequency and half the weight.
+#[inline]
 pub(crate) fn fbm(x: f32, y: f32, seed: u32, octaves: u32) -> f32 {
     let (mut sum, mut weight, mut total, mut f) = (0.0, 1.0, 0.0, 1.0);
     for o in 0..octaves {
