@@ -19,11 +19,12 @@ pub enum EvalError {
     #[error(transparent)]
     Mesh(#[from] structmdc_mesh::MeshError),
 
+    // Boxed: the model and training errors are large, and every `Result` here would carry them.
     #[error("{path}: {source}")]
-    Model { path: PathBuf, source: structmdc_models::ModelError },
+    Model { path: PathBuf, source: Box<structmdc_models::ModelError> },
 
     #[error(transparent)]
-    Train(#[from] structmdc_train::TrainError),
+    Train(Box<structmdc_train::TrainError>),
 
     #[error("{path}: metrics: {source}")]
     Metrics { path: PathBuf, source: structmdc_metrics::MetricsError },
@@ -43,7 +44,13 @@ impl EvalError {
         EvalError::Data { path: path.as_ref().to_path_buf(), message: message.into() }
     }
     pub fn model(path: impl AsRef<Path>, source: structmdc_models::ModelError) -> Self {
-        EvalError::Model { path: path.as_ref().to_path_buf(), source }
+        EvalError::Model { path: path.as_ref().to_path_buf(), source: Box::new(source) }
+    }
+}
+
+impl From<structmdc_train::TrainError> for EvalError {
+    fn from(e: structmdc_train::TrainError) -> Self {
+        EvalError::Train(Box::new(e))
     }
 }
 

@@ -167,6 +167,7 @@ fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m:
 }
 
 /// Runs one checkpoint over the frames; keeps the predictions of `keep` frames.
+#[allow(clippy::too_many_arguments)]
 fn model_row(
     data: &PreparedData,
     frames: &[FrameRef],

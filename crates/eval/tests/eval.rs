@@ -148,7 +148,7 @@ fn classical_rows_match_a_hand_computed_frame() {
     assert!(md_table.starts_with("| Method | MAE [mm] | RMSE [mm] | δ<1.05 [%] | δ<1.10 [%] | δ<1.25³ [%] | iMAE"));
     assert_eq!(md_table.lines().filter(|l| l.starts_with('|')).count(), 2 + 6);
     assert!(tex.contains("\\begin{tabular}{lcccccccc}") && tex.contains("\\end{tabular}"));
-    assert_eq!(tex.matches("\\textbf{").count() >= 7, true);
+    assert!(tex.matches("\\textbf{").count() >= 7);
     assert!(render_ablation_table(&report, TableFormat::Md).is_none());
     assert_eq!(std::fs::read_to_string(out.join("table.md")).unwrap(), md_table);
     assert!(!out.join("ablation.md").exists());
