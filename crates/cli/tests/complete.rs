@@ -1,0 +1,146 @@
+//! `structmdc complete` end to end through the real binary: a frame of a known slanted plane, a
+//! freshly initialised checkpoint, the outputs, and each kind of bad input ending with a clear
+//! message and a non-zero exit code.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use structmdc_features::{
+    read_depth_png, write_features_json, write_intrinsics, write_rgb, FrameFeatures, Intrinsics, LineFeature,
+    PointFeature, RgbImage,
+};
+use structmdc_models::{save_checkpoint, DepthCompletionModel, ModelConfig, Variant};
+use tch::{nn::VarStore, Device};
+
+const W: u32 = 64;
+const H: u32 = 48;
+
+struct Frame {
+    _dir: tempfile::TempDir,
+    root: PathBuf,
+}
+
+impl Frame {
+    fn path(&self, name: &str) -> PathBuf {
+        self.root.join(name)
+    }
+}
+
+fn checkpoint(dir: &Path, variant: Variant) -> PathBuf {
+    let cfg = ModelConfig::tiny(variant);
+    let vs = VarStore::new(Device::Cpu);
+    let _model = DepthCompletionModel::new(&vs.root(), &cfg);
+    save_checkpoint(dir, &vs, &cfg).unwrap();
+    dir.to_path_buf()
+}
+
+fn frame() -> Frame {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().to_path_buf();
+    let k = Intrinsics::VOID.scaled(W as f64 / 640.0, H as f64 / 480.0);
+    let img = RgbImage::from_fn(W, H, |x, y| image::Rgb([(x * 4) as u8, (y * 5) as u8, ((x ^ y) * 8) as u8]));
+    write_rgb(root.join("frame.png"), &img).unwrap();
+    write_intrinsics(root.join("K.txt"), &k).unwrap();
+    // A slanted plane: inverse depth affine in pixels.
+    let z = |x: f64, y: f64| 1.0 / (0.3 + 0.004 * x + 0.002 * y);
+    let p = |x: f64, y: f64| PointFeature::new(x, y, z(x, y));
+    let mut ff = FrameFeatures::new(W, H, k);
+    ff.points = vec![p(0.0, 0.0), p(63.0, 0.0), p(0.0, 47.0), p(63.0, 47.0), p(30.0, 20.0)];
+    ff.lines = vec![LineFeature::new(p(5.0, 30.0), p(55.0, 35.0))];
+    write_features_json(root.join("frame.json"), &ff).unwrap();
+    let mut outside = ff.clone();
+    outside.points.push(p(200.0, 10.0));
+    write_features_json(root.join("outside.json"), &outside).unwrap();
+    std::fs::write(root.join("bad_K.txt"), "518.8 0 320\n0 519 240\n").unwrap();
+    checkpoint(&root.join("ckpt-plmr"), Variant::PLMR);
+    Frame { _dir: dir, root }
+}
+
+fn complete(f: &Frame, args: &[(&str, PathBuf)], extra: &[&str]) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_structmdc"));
+    cmd.arg("complete");
+    for (flag, value) in args {
+        cmd.arg(flag).arg(value);
+    }
+    cmd.args(extra).current_dir(&f.root);
+    cmd.output().unwrap()
+}
+
+fn standard(f: &Frame) -> Vec<(&'static str, PathBuf)> {
+    vec![
+        ("--image", f.path("frame.png")),
+        ("--features", f.path("frame.json")),
+        ("--intrinsics", f.path("K.txt")),
+        ("--checkpoint", f.path("ckpt-plmr")),
+        ("--out", f.path("out/depth.png")),
+    ]
+}
+
+fn replace(mut args: Vec<(&'static str, PathBuf)>, flag: &str, value: PathBuf) -> Vec<(&'static str, PathBuf)> {
+    for a in &mut args {
+        if a.0 == flag {
+            a.1 = value.clone();
+        }
+    }
+    args
+}
+
+fn fails_with(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, got success; stderr:\n{stderr}");
+    assert!(stderr.contains(needle), "stderr lacks {needle:?}:\n{stderr}");
+}
+
+#[test]
+fn writes_depth_exr_npy_and_preview() {
+    let f = frame();
+    let out = complete(&f, &standard(&f), &["--exr", "--npy", "--preview", "--variant", "P+L+M+R"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let depth = read_depth_png(f.path("out/depth.png")).unwrap();
+    assert_eq!((depth.width, depth.height), (W, H));
+    // The network's output head keeps every prediction inside (d_min d_max / (d_min + d_max), d_max).
+    assert!(depth.data.iter().all(|&z| z > 0.09 && z <= 8.0), "depth out of the head's range");
+    let exr = structmdc_features::read_depth_exr(f.path("out/depth.exr")).unwrap();
+    for (a, b) in exr.data.iter().zip(&depth.data) {
+        assert!((a - b).abs() <= 1.0 / 512.0 + 1e-6);
+    }
+    let npy = std::fs::read(f.path("out/depth.npy")).unwrap();
+    assert_eq!(&npy[..6], b"\x93NUMPY");
+    let header_len = u16::from_le_bytes([npy[8], npy[9]]) as usize;
+    assert_eq!(npy.len(), 10 + header_len + (W * H * 4) as usize);
+    let preview = structmdc_features::read_rgb(f.path("out/depth.preview.png")).unwrap();
+    assert_eq!(preview.dimensions(), (2 * W, H));
+}
+
+#[test]
+fn missing_file_is_named() {
+    let f = frame();
+    fails_with(&complete(&f, &replace(standard(&f), "--image", f.path("nope.png")), &[]), "nope.png");
+    fails_with(&complete(&f, &replace(standard(&f), "--features", f.path("nope.json")), &[]), "nope.json");
+}
+
+#[test]
+fn features_outside_the_image_are_refused() {
+    let f = frame();
+    fails_with(&complete(&f, &replace(standard(&f), "--features", f.path("outside.json")), &[]), "outside the 64x48 image");
+}
+
+#[test]
+fn wrong_intrinsics_file_is_named() {
+    let f = frame();
+    fails_with(&complete(&f, &replace(standard(&f), "--intrinsics", f.path("bad_K.txt")), &[]), "bad_K.txt");
+}
+
+#[test]
+fn checkpoint_of_another_variant_is_refused() {
+    let f = frame();
+    // Asked for KBNet, given Struct-MDC.
+    fails_with(&complete(&f, &standard(&f), &["--variant", "P"]), "checkpoint is of variant P+L+M+R");
+    // A P+L+M+R checkpoint whose config.json was swapped for a P one: the weights do not match.
+    let swapped = f.path("ckpt-swapped");
+    std::fs::create_dir_all(&swapped).unwrap();
+    std::fs::copy(f.path("ckpt-plmr/model.safetensors"), swapped.join("model.safetensors")).unwrap();
+    let p_cfg = serde_json::to_string(&ModelConfig::tiny(Variant::P)).unwrap();
+    std::fs::write(swapped.join("config.json"), p_cfg).unwrap();
+    fails_with(&complete(&f, &replace(standard(&f), "--checkpoint", swapped), &[]), "loading checkpoint");
+}
