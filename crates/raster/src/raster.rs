@@ -67,31 +67,181 @@ fn owned(dx: f64, dy: f64) -> bool {
     dx > 0.0 || (dx == 0.0 && dy < 0.0)
 }
 
+/// Which side of an edge's crossing with a pixel row is inside the triangle.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Side {
+    /// Inside right of the crossing: the edge bounds the row's run from the left.
+    Left,
+    /// Inside left of the crossing: the edge bounds the run from the right.
+    Right,
+    /// A horizontal edge: the whole row is in or out.
+    Row,
+}
+
+/// One triangle edge in canonical form: origin at its lower-index vertex, so the two triangles
+/// sharing it compute the same numbers bit for bit and only `sign` and `owned` differ
+/// (complementary). That makes coverage watertight: every pixel centre on a shared edge goes to
+/// exactly one side.
 struct Edge {
-    // Canonical origin (the lower vertex index) and direction.
     ox: f64,
     oy: f64,
     dx: f64,
     dy: f64,
-    // Sign turning the canonical edge function into this triangle's (interior > 0).
+    // Sign turning the canonical edge function `dx (py - oy) - dy (px - ox)` into this
+    // triangle's (interior > 0).
     sign: f64,
+    // Whether pixel centres exactly on the edge are this triangle's (top-left rule, or hull).
     owned: bool,
+    side: Side,
+    // `1 / dy`, for the row crossing (only a first guess, see `clip_run`).
+    inv_dy: f64,
+}
+
+/// `floor(c + 0.5)` of a small finite value (the caller clamps it to the image row), without a
+/// libm call (baseline x86-64 has no rounding instruction).
+#[inline(always)]
+fn round_small(c: f64) -> i32 {
+    let c = c + 0.5;
+    let t = c as i32;
+    t - (f64::from(t) > c) as i32
 }
 
 impl Edge {
-    // The canonical edge function `dx (py - oy) - dy (px - ox)` is bit-identical for both
-    // triangles sharing the edge; `sign` only flips it.
-    /// The row term `dx (py - oy)` of the canonical edge function.
-    #[inline(always)]
-    fn row(&self, py: f64) -> f64 {
-        self.dx * (py - self.oy)
-    }
-    /// The exact inside test, given the row term: same operations as the canonical edge function.
+    /// The exact inside test at pixel `(px, py)`, given the row term `dx (py - oy)`: this is
+    /// what decides coverage; the evaluation is the same for both triangles of the edge.
     #[inline(always)]
     fn inside_row(&self, row: f64, px: f64) -> bool {
         let e = self.sign * (row - self.dy * (px - self.ox));
-        e > 0.0 || (e == 0.0 && self.owned)
+        (e > 0.0) | ((e == 0.0) & self.owned)
     }
+
+    /// Where row `py`'s run of covered pixels ends on this edge's side, without testing every
+    /// pixel: for a [`Side::Left`] edge the first pixel inside it, for [`Side::Right`] the last,
+    /// clamped to `[lo - 1, hi + 1]` (only whether the bound falls outside the triangle's pixel
+    /// range `[lo, hi]` matters there); for [`Side::Row`], `lo` if the row is inside, else `hi + 1`.
+    ///
+    /// The edge crosses the row at `c = ox + dx (py - oy) / dy`; the exact test agrees with `c` to
+    /// far below half a pixel, so the bound is `r = round(c)` or its neighbour and one exact test
+    /// at `r` decides. `c` and `r` are canonical too, so the two triangles of a shared edge split
+    /// the row at the same place even where that agreement failed (watertight either way); at a
+    /// pixel exactly on an edge or a shared vertex the exact test (top-left rule) decides, as it
+    /// would per pixel. The three edges' bounds are independent, so their latencies overlap.
+    #[inline(always)]
+    fn row_bound(&self, py: f64, lo: i32, hi: i32) -> i32 {
+        let row = self.dx * (py - self.oy);
+        if self.side == Side::Row {
+            // The test does not depend on px.
+            return if self.inside_row(row, self.ox) { lo } else { hi + 1 };
+        }
+        // `max` first maps NaN to `lo - 1`.
+        let c = (self.ox + row * self.inv_dy).max(f64::from(lo - 1)).min(f64::from(hi + 1));
+        let r = round_small(c);
+        let out = !self.inside_row(row, f64::from(r)) as i32;
+        if self.side == Side::Left {
+            r + out
+        } else {
+            r - out
+        }
+    }
+}
+
+/// `z` clamped to `[zmin, zmax]`, NaN to `zmin`. Written as compare-and-select rather than
+/// `f32::max`/`min` so that it vectorises to plain `maxps`/`minps` (no NaN fix-up per pixel).
+#[inline(always)]
+fn clamp_depth(z: f32, zmin: f32, zmax: f32) -> f32 {
+    let z = if z > zmin { z } else { zmin };
+    if z < zmax {
+        z
+    } else {
+        zmax
+    }
+}
+
+/// Writes one run of a row: depth from the attribute `q = qa + ga k` at its `k`-th pixel (`1/q` in
+/// [`FillMode::Plane`], `q` in [`FillMode::ImageLinear`]), clamped to the triangle's depth range,
+/// and the mask. Whole blocks of 4 pixels (vectorised), the last block overlapping the one before
+/// (same pixels, same values) instead of a scalar tail; an `f64` index times `ga`, not a running
+/// sum, so no error accumulates along the row; f32 division (2^-24 relative, far inside the
+/// 1e-4 the tests ask of planar facets) on an f64 `q`.
+#[inline(always)]
+fn fill_run(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32, mode: FillMode) {
+    let n = out.len();
+    let value = |k: usize| {
+        let q = qa + ga * k as f64;
+        match mode {
+            FillMode::Plane => clamp_depth(1.0 / q as f32, zmin, zmax),
+            FillMode::ImageLinear => clamp_depth(q as f32, zmin, zmax),
+        }
+    };
+    if n < 4 {
+        for (k, d) in out.iter_mut().enumerate() {
+            *d = value(k);
+        }
+        mask.fill(true);
+        return;
+    }
+    let block = |k0: usize, out: &mut [f32], mask: &mut [bool]| {
+        let q: [f64; 4] = std::array::from_fn(|j| qa + ga * (k0 + j) as f64);
+        let z: [f32; 4] = match mode {
+            FillMode::Plane => q.map(|q| clamp_depth(1.0 / q as f32, zmin, zmax)),
+            FillMode::ImageLinear => q.map(|q| clamp_depth(q as f32, zmin, zmax)),
+        };
+        out[k0..k0 + 4].copy_from_slice(&z);
+        mask[k0..k0 + 4].copy_from_slice(&[true; 4]);
+    };
+    let mut k0 = 0;
+    while k0 + 4 < n {
+        block(k0, out, mask);
+        k0 += 4;
+    }
+    block(n - 4, out, mask);
+}
+
+/// For each triangle edge slot `3 t + k` (edge `k` is opposite vertex `k`), whether no other
+/// slot has the same vertex pair: an edge of one triangle only is on the hull. Edges are bucketed
+/// by their lower vertex (counting sort, no hashing), and a bucket holds only that vertex's few
+/// edges.
+fn hull_edge_slots(triangles: &[[u32; 3]], nv: usize) -> Vec<bool> {
+    let key = |t: &[u32; 3], k: usize| {
+        let (a, b) = (t[(k + 1) % 3], t[(k + 2) % 3]);
+        (a.min(b) as usize, a.max(b))
+    };
+    // An edge with an out-of-range vertex belongs to no drawable triangle: leave it out.
+    let mut start = vec![0u32; nv + 1];
+    for t in triangles {
+        for k in 0..3 {
+            let (lo, hi) = key(t, k);
+            if (hi as usize) < nv {
+                start[lo + 1] += 1;
+            }
+        }
+    }
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    let mut next = start.clone();
+    let mut bucket = vec![(0u32, 0u32); start[nv] as usize];
+    for (ti, t) in triangles.iter().enumerate() {
+        for k in 0..3 {
+            let (lo, hi) = key(t, k);
+            if (hi as usize) < nv {
+                bucket[next[lo] as usize] = (hi, (3 * ti + k) as u32);
+                next[lo] += 1;
+            }
+        }
+    }
+    let mut hull = vec![false; 3 * triangles.len()];
+    for v in 0..nv {
+        let b = &mut bucket[start[v] as usize..start[v + 1] as usize];
+        b.sort_unstable();
+        // Runs of one `hi` are the edge's uses.
+        for run in b.chunk_by(|x, y| x.0 == y.0) {
+            if let [(_, slot)] = run {
+                hull[*slot as usize] = true;
+            }
+        }
+    }
+    hull
 }
 
 /// Scan-converts every triangle of `mesh` into a `width` x `height` depth map.
@@ -102,25 +252,23 @@ impl Edge {
 /// on a hull vertex may then be written by two triangles, with the same vertex depth). Triangles with out-of-range indices or
 /// non-finite vertices are skipped; depth is clamped to the triangle's vertex range, so the
 /// output is finite and `>= 0` for any input, and `mask == (depth > 0)`.
+///
+/// Per row of a triangle, the run of covered pixels is found from the three edges' crossings
+/// (exact test at the run's ends only) and filled with the depth attribute stepped along the row
+/// (affine in `x`), writing depth and mask in the same pass.
 pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions) -> MeshDepth {
     let mut depth = DepthMap::zeros(width, height);
+    let mut mask = Mask::empty(width, height);
     if width == 0 || height == 0 {
-        return MeshDepth::from_depth(depth);
+        return MeshDepth { depth, mask };
     }
     let w = width as usize;
     let nv = mesh.vertices.len();
-    // Edge use counts: an edge of one triangle only is on the hull.
-    let mut uses: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
-    if opts.inclusive_hull {
-        for t in &mesh.triangles {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                *uses.entry((a.min(b), a.max(b))).or_default() += 1;
-            }
-        }
-    }
+    let hull = if opts.inclusive_hull { hull_edge_slots(&mesh.triangles, nv) } else { Vec::new() };
+    // Per-row run ends of the current triangle, allocated once per call.
+    let (mut run_lo, mut run_hi) = (vec![0i32; height as usize], vec![0i32; height as usize]);
     let valid_z = |z: f64| z.is_finite() && z > 0.0 && (z as f32).is_finite() && z as f32 > 0.0;
-    for tri in &mesh.triangles {
+    for (ti, tri) in mesh.triangles.iter().enumerate() {
         if tri.iter().any(|&i| i as usize >= nv) {
             continue;
         }
@@ -140,15 +288,25 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
             let (lo, hi, s) = if tri[a] <= tri[b] { (a, b, 1.0) } else { (b, a, -1.0) };
             let (dx, dy) = (v[hi].x - v[lo].x, v[hi].y - v[lo].y);
             let sign = s * orient;
-            let hull = opts.inclusive_hull && uses.get(&(tri[lo], tri[hi])) == Some(&1);
-            Edge { ox: v[lo].x, oy: v[lo].y, dx, dy, sign, owned: hull || owned(sign * dx, sign * dy) }
+            let on_hull = opts.inclusive_hull && hull[3 * ti + k];
+            // The test `sign (row - dy (px - ox)) > 0` falls with px where sign * dy > 0.
+            let side = if dy == 0.0 {
+                Side::Row
+            } else if sign * dy > 0.0 {
+                Side::Right
+            } else {
+                Side::Left
+            };
+            Edge { ox: v[lo].x, oy: v[lo].y, dx, dy, sign, owned: on_hull || owned(sign * dx, sign * dy), side, inv_dy: 1.0 / dy }
         });
-        // Attribute q (1/z or z) as an affine function of the pixel, clamped to the vertex range.
+        // Attribute q (1/z or z) as an affine function of the pixel; the written depth is clamped
+        // to the triangle's vertex range (in f32, so it is finite and > 0 whatever rounding does).
         let q = v.map(|p| match opts.mode {
             FillMode::Plane => 1.0 / p.z,
             FillMode::ImageLinear => p.z,
         });
-        let (qmin, qmax) = (q[0].min(q[1]).min(q[2]), q[0].max(q[1]).max(q[2]));
+        let zf = v.map(|p| p.z as f32);
+        let (zmin, zmax) = (zf[0].min(zf[1]).min(zf[2]), zf[0].max(zf[1]).max(zf[2]));
         let ga = ((q[1] - q[0]) * (v[2].y - v[0].y) - (q[2] - q[0]) * (v[1].y - v[0].y)) / area2;
         let gb = ((q[2] - q[0]) * (v[1].x - v[0].x) - (q[1] - q[0]) * (v[2].x - v[0].x)) / area2;
         let (x0, y0, q0) = (v[0].x, v[0].y, q[0]);
@@ -162,75 +320,41 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
         if ylo > yhi || bx_lo > bx_hi {
             continue;
         }
-        for yi in ylo as u32..=yhi as u32 {
-            let py = yi as f64;
-            // Conservative span of the row inside the triangle; the exact test decides.
-            let mut xl = f64::INFINITY;
-            let mut xr = f64::NEG_INFINITY;
-            for k in 0..3 {
-                let (a, b) = (v[(k + 1) % 3], v[(k + 2) % 3]);
-                if py < a.y.min(b.y) || py > a.y.max(b.y) {
-                    continue;
-                }
-                if a.y == b.y {
-                    xl = xl.min(a.x.min(b.x));
-                    xr = xr.max(a.x.max(b.x));
-                } else {
-                    let x = a.x + (py - a.y) * (b.x - a.x) / (b.y - a.y);
-                    xl = xl.min(x);
-                    xr = xr.max(x);
-                }
+        let (bx_lo, bx_hi) = (bx_lo as i32, bx_hi as i32);
+        let (y_first, rows) = (ylo as u32, (yhi - ylo) as usize + 1);
+        // The run of each row, edge by edge: the rows are independent, so one edge's loop over
+        // them pipelines (no chain through the three edges, no per-row branching on the side).
+        let (run_lo, run_hi) = (&mut run_lo[..rows], &mut run_hi[..rows]);
+        run_lo.fill(bx_lo);
+        run_hi.fill(bx_hi);
+        for e in &edges {
+            let runs = if e.side == Side::Right { &mut *run_hi } else { &mut *run_lo };
+            for (i, r) in runs.iter_mut().enumerate() {
+                let x = e.row_bound(f64::from(y_first + i as u32), bx_lo, bx_hi);
+                *r = if e.side == Side::Right { (*r).min(x) } else { (*r).max(x) };
             }
-            if !(xl <= xr) {
+        }
+        for (i, (&a, &b)) in run_lo.iter().zip(run_hi.iter()).enumerate() {
+            if a > b {
                 continue;
             }
-            let xs = (xl.floor() - 1.0).max(bx_lo);
-            let xe = (xr.ceil() + 1.0).min(bx_hi);
-            if xs > xe {
-                continue;
-            }
-            let row = yi as usize * w;
-            let qrow = q0 + gb * (py - y0);
-            // Each edge's test is monotone along the row (the canonical edge function is monotone
-            // in px even with rounding), so the covered pixels form one run: find its ends with
-            // the exact test, then fill without testing.
-            let rows = [edges[0].row(py), edges[1].row(py), edges[2].row(py)];
-            let inside = |px: f64| rows.iter().zip(&edges).all(|(r, e)| e.inside_row(*r, px));
-            let (mut a, mut b) = (xs as u32, xe as u32);
-            while a <= b && !inside(a as f64) {
-                a += 1;
-            }
-            while b > a && !inside(b as f64) {
-                b -= 1;
-            }
-            if a > b || !inside(a as f64) {
-                continue;
-            }
-            let out = &mut depth.data[row + a as usize..=row + b as usize];
-            match opts.mode {
-                FillMode::Plane => {
-                    for (k, d) in out.iter_mut().enumerate() {
-                        let qv = (qrow + ga * ((a as usize + k) as f64 - x0)).clamp(qmin, qmax);
-                        *d = (1.0 / qv) as f32;
-                    }
-                }
-                FillMode::ImageLinear => {
-                    for (k, d) in out.iter_mut().enumerate() {
-                        *d = (qrow + ga * ((a as usize + k) as f64 - x0)).clamp(qmin, qmax) as f32;
-                    }
-                }
-            }
+            let yi = y_first + i as u32;
+            let span = yi as usize * w + a as usize..=yi as usize * w + b as usize;
+            // q at the run's first pixel, then one step of `ga` per pixel.
+            let qa = q0 + gb * (f64::from(yi) - y0) + ga * (f64::from(a) - x0);
+            fill_run(&mut depth.data[span.clone()], &mut mask.data[span], qa, ga, zmin, zmax, opts.mode);
         }
     }
     if opts.overlay_features {
-        overlay_features(mesh, &mut depth);
+        overlay_features(mesh, &mut depth, &mut mask);
     }
-    MeshDepth::from_depth(depth)
+    MeshDepth { depth, mask }
 }
 
 /// Writes mesh vertices and constraint edges (8-connected, depth along the edge) over the fill;
-/// nearest wins where feature pixels overlap.
-fn overlay_features(mesh: &Mesh, depth: &mut DepthMap) {
+/// nearest wins where feature pixels overlap. Two passes over the feature pixels (mark, then
+/// keep the minimum) instead of sorting them.
+fn overlay_features(mesh: &Mesh, depth: &mut DepthMap, mask: &mut Mask) {
     let (width, height) = (depth.width, depth.height);
     let mut px: Vec<(usize, f32)> = Vec::with_capacity(mesh.vertices.len() + 16 * mesh.constraint_edges.len());
     let ok = |z: f64| z.is_finite() && z > 0.0 && z as f32 > 0.0 && (z as f32).is_finite();
@@ -253,14 +377,13 @@ fn overlay_features(mesh: &Mesh, depth: &mut DepthMap) {
             px.push((y as usize * width as usize + x as usize, z as f32));
         });
     }
-    // Nearest first per pixel, then keep the first of each pixel.
-    px.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let mut last = usize::MAX;
-    for (i, z) in px {
-        if i != last && z > 0.0 && z.is_finite() {
-            depth.data[i] = z;
-        }
-        last = i;
+    px.retain(|&(_, z)| z > 0.0 && z.is_finite());
+    for &(i, _) in &px {
+        depth.data[i] = f32::INFINITY;
+        mask.data[i] = true;
+    }
+    for &(i, z) in &px {
+        depth.data[i] = depth.data[i].min(z);
     }
 }
 
