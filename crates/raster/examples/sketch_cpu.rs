@@ -1,7 +1,8 @@
 //! CPU time (not wall time: the machine may be shared) of the structural sketch at 640x480, per
 //! phase, on the same synthetic frames as `benches/sketch.rs`. Run it pinned to one core:
 //! `taskset -c 0 cargo run --release -p structmdc-raster --example sketch_cpu`.
-//! CPU time is this thread's on-CPU nanoseconds from `/proc/thread-self/schedstat` (Linux).
+//! CPU time is this thread's on-CPU nanoseconds from `/proc/thread-self/schedstat` (Linux). The
+//! first argument is the seconds of wall time per measurement (default 2).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -60,6 +61,7 @@ fn main() {
         let cpu = cpu.map_or("n/a".to_string(), |c| format!("{c:.3}"));
         println!("{name:<34} wall {wall:>8.3} ms   cpu {cpu:>8} ms");
     };
+    // `GRID=1`: fill cost against triangle count on regular grids (per-row vs per-pixel cost).
     if std::env::var_os("GRID").is_some() {
         use structmdc_mesh::{Mesh, MeshStats, MeshVertex};
         for (nx, ny) in [(1, 1), (4, 3), (14, 14), (40, 30), (60, 40)] {

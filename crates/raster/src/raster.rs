@@ -254,7 +254,7 @@ fn hull_edge_slots(triangles: &[[u32; 3]], nv: usize) -> Vec<bool> {
 /// output is finite and `>= 0` for any input, and `mask == (depth > 0)`.
 ///
 /// Per row of a triangle, the run of covered pixels is found from the three edges' crossings
-/// (exact test at the run's ends only) and filled with the depth attribute stepped along the row
+/// (one exact edge test per edge at the run's end) and filled with the depth attribute stepped along the row
 /// (affine in `x`), writing depth and mask in the same pass.
 pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions) -> MeshDepth {
     let mut depth = DepthMap::zeros(width, height);
