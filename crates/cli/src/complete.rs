@@ -3,7 +3,7 @@
 //! Input: an RGB image, its point and line features with depth (features JSON or CSV,
 //! docs/features-format.md), `K.txt`, and a checkpoint folder (`config.json` + `model.safetensors`).
 //! The checkpoint's variant decides the network input, computed from the features exactly as in
-//! training (`structmdc_train::data::frame_inputs`).
+//! training (`structmdc_train::data::inference_input`).
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -12,8 +12,8 @@ use structmdc_features::{
     write_depth_png, write_rgb, DepthMap, FrameFeatures, Intrinsics, RgbImage,
 };
 use structmdc_models::{load_checkpoint, parse_device, DepthCompletionModel, ModelConfig, Variant};
-use structmdc_train::data::{frame_inputs, InputSpec};
-use tch::{Device, Kind, Tensor};
+use structmdc_train::data::{inference_input, InputSpec};
+use tch::Device;
 
 #[derive(clap::Args)]
 pub struct CompleteArgs {
@@ -115,31 +115,11 @@ pub fn read_frame_features(path: &Path, w: u32, h: u32, k: Intrinsics) -> Result
     Ok(ff)
 }
 
-fn image_tensor(img: &RgbImage, device: Device) -> Tensor {
-    let (w, h) = img.dimensions();
-    let data: Vec<f32> = img.as_raw().iter().map(|&v| v as f32 / 255.0).collect();
-    Tensor::from_slice(&data).view([h as i64, w as i64, 3]).permute([2, 0, 1]).unsqueeze(0).to_device(device)
-}
-
-fn map_tensor(data: &[f32], w: u32, h: u32, device: Device) -> Tensor {
-    Tensor::from_slice(data).view([1, 1, h as i64, w as i64]).to_device(device)
-}
-
 /// Runs the network of `cfg` on one frame; returns dense depth in metres.
 pub fn predict(model: &DepthCompletionModel, cfg: &ModelConfig, img: &RgbImage, ff: &FrameFeatures, device: Device) -> Result<DepthMap> {
     let spec = InputSpec { variant: cfg.variant, mesh: Default::default(), fill_mode: Default::default() };
-    let inputs = frame_inputs(ff, &spec)?;
-    let (w, h) = img.dimensions();
-    let validity: Vec<f32> = inputs.input_validity.data.iter().map(|&v| v as u8 as f32).collect();
-    let k = &ff.intrinsics;
-    let kt = Tensor::from_slice(&[k.fx as f32, 0.0, k.cx as f32, 0.0, k.fy as f32, k.cy as f32, 0.0, 0.0, 1.0])
-        .view([1, 3, 3])
-        .to_device(device);
-    let depth = tch::no_grad(|| {
-        model.try_forward(&image_tensor(img, device), &map_tensor(&inputs.input_depth.data, w, h, device), &map_tensor(&validity, w, h, device), &kt)
-    })?;
-    let data: Vec<f32> = Vec::<f32>::try_from(depth.to_kind(Kind::Float).to_device(Device::Cpu).flatten(0, -1))?;
-    Ok(DepthMap::from_vec(w, h, data))
+    let input = inference_input(img, ff, &ff.intrinsics, &spec)?;
+    Ok(DepthMap::from_vec(input.width, input.height, input.predict(model, device)?))
 }
 
 /// A little-endian float32 `.npy` (format 1.0) of shape (h, w): written by hand, the header is one line.

@@ -13,7 +13,7 @@ use structmdc_raster::{rasterize, FillMode};
 use structmdc_train::checkpoint::STATE_FILE;
 use structmdc_train::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
 use structmdc_train::{latest_checkpoint, read_state, validation_subset};
-use tch::{Device, Tensor};
+use tch::Device;
 
 use crate::config::{EvalConfig, EvalSplit, FigureSelect, TableFormat};
 use crate::error::{EvalError, Result};
@@ -196,19 +196,7 @@ fn model_row(
     let mut warmed = false;
     for f in frames {
         let v = load_val_frame(data, f, &spec)?;
-        let (h, w) = (v.height as i64, v.width as i64);
-        let forward = || -> Result<Vec<f32>> {
-            let pred = tch::no_grad(|| {
-                let image = Tensor::from_slice(&v.image).view([1, 3, h, w]).to_device(device);
-                let depth = Tensor::from_slice(&v.input_depth).view([1, 1, h, w]).to_device(device);
-                let valid = Tensor::from_slice(&v.input_validity).view([1, 1, h, w]).to_device(device);
-                let k = Tensor::from_slice(&v.k).view([1, 3, 3]).to_device(device);
-                model.try_forward(&image, &depth, &valid, &k)
-            })
-            .map_err(|e| EvalError::model(&path, e))?;
-            // Copying back to the CPU waits for the device, so the time covers the whole forward.
-            Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?)
-        };
+        let forward = || v.input.predict(&model, device).map_err(|e| EvalError::model(&path, e));
         if !warmed {
             // One untimed forward: the first call pays for allocation and kernel selection.
             forward()?;
@@ -220,7 +208,7 @@ fn model_row(
         let im = score(&pred, &v.ground_truth, None, m, &f.ground_truth_path(&data.root))?;
         per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: None });
         if keep.contains(f) {
-            kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.width, v.height, pred)));
+            kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.input.width, v.input.height, pred)));
         }
     }
     Ok(Row { name, kind: MethodKind::Model { variant, checkpoint: path, step, fill_mode }, per_frame })

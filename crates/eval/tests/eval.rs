@@ -217,10 +217,10 @@ fn two_variants_tables_figures_and_point_clouds() {
     let (h, w) = (H as i64, W as i64);
     let pred = tch::no_grad(|| {
         model.forward(
-            &tch::Tensor::from_slice(&v.image).view([1, 3, h, w]),
-            &tch::Tensor::from_slice(&v.input_depth).view([1, 1, h, w]),
-            &tch::Tensor::from_slice(&v.input_validity).view([1, 1, h, w]),
-            &tch::Tensor::from_slice(&v.k).view([1, 3, 3]),
+            &tch::Tensor::from_slice(&v.input.image).view([1, 3, h, w]),
+            &tch::Tensor::from_slice(&v.input.input_depth).view([1, 1, h, w]),
+            &tch::Tensor::from_slice(&v.input.input_validity).view([1, 1, h, w]),
+            &tch::Tensor::from_slice(&v.input.k).view([1, 3, 3]),
         )
     });
     let pred = Vec::<f32>::try_from(pred.flatten(0, -1)).unwrap();

@@ -18,7 +18,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use structmdc_features::{read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FrameFeatures, Intrinsics, Mask, RgbImage};
 use structmdc_mesh::{build_mesh, MeshConfig};
-use structmdc_models::Variant;
+use structmdc_models::{DepthCompletionModel, ModelError, Variant};
+use tch::{Device, Tensor};
 use structmdc_raster::{rasterize, sparse_depth, FillMode, SparseOptions};
 
 use crate::config::{AugmentConfig, TrainConfig};
@@ -342,13 +343,54 @@ pub fn load_sample(
 /// A test frame at full size: image `[3, H, W]`, network input, K, ground truth.
 #[derive(Debug, Clone)]
 pub struct ValFrame {
+    pub input: InferenceInput,
+    pub ground_truth: DepthMap,
+}
+
+/// A whole frame as the network takes it (no crop, no augmentation): what validation, evaluation
+/// and `structmdc complete` feed. Arrays are `[3, h, w]` and `[1, h, w]` row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InferenceInput {
     pub width: u32,
     pub height: u32,
     pub image: Vec<f32>,
     pub input_depth: Vec<f32>,
     pub input_validity: Vec<f32>,
+    /// Row-major 3x3 K.
     pub k: [f32; 9],
-    pub ground_truth: DepthMap,
+}
+
+/// The network input of a whole frame for `spec`'s variant, computed from its features.
+pub fn inference_input(img: &RgbImage, ff: &FrameFeatures, k: &Intrinsics, spec: &InputSpec) -> Result<InferenceInput> {
+    let (w, h) = img.dimensions();
+    let inputs = frame_inputs(ff, spec)?;
+    let full = Crop { left: 0, top: 0, width: w, height: h };
+    let mut image = Vec::new();
+    image_chw(img, &full, &mut image);
+    Ok(InferenceInput {
+        width: w,
+        height: h,
+        image,
+        input_depth: inputs.input_depth.data,
+        input_validity: inputs.input_validity.data.iter().map(|&b| b as u8 as f32).collect(),
+        k: k_row_major(k),
+    })
+}
+
+impl InferenceInput {
+    /// Dense depth `[h * w]` (metres) from `model`, batch 1, without gradients. The copy back to
+    /// the CPU waits for the device, so timing this call times the whole forward.
+    pub fn predict(&self, model: &DepthCompletionModel, device: Device) -> std::result::Result<Vec<f32>, ModelError> {
+        let (h, w) = (self.height as i64, self.width as i64);
+        let pred = tch::no_grad(|| {
+            let image = Tensor::from_slice(&self.image).view([1, 3, h, w]).to_device(device);
+            let depth = Tensor::from_slice(&self.input_depth).view([1, 1, h, w]).to_device(device);
+            let valid = Tensor::from_slice(&self.input_validity).view([1, 1, h, w]).to_device(device);
+            let k = Tensor::from_slice(&self.k).view([1, 3, 3]).to_device(device);
+            model.try_forward(&image, &depth, &valid, &k)
+        })?;
+        Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?)
+    }
 }
 
 /// Loads a test frame without augmentation or crop.
@@ -367,19 +409,7 @@ pub fn load_val_frame(data: &PreparedData, f: &FrameRef, spec: &InputSpec) -> Re
         return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", ff.width, ff.height)));
     }
     let k = data.intrinsics(&f.sequence).ok_or_else(|| TrainError::data(root, format!("no K.txt for sequence {}", f.sequence)))?;
-    let inputs = frame_inputs(&ff, spec)?;
-    let full = Crop { left: 0, top: 0, width: w, height: h };
-    let mut image = Vec::new();
-    image_chw(&img, &full, &mut image);
-    Ok(ValFrame {
-        width: w,
-        height: h,
-        image,
-        input_depth: inputs.input_depth.data,
-        input_validity: inputs.input_validity.data.iter().map(|&b| b as u8 as f32).collect(),
-        k: k_row_major(&k),
-        ground_truth,
-    })
+    Ok(ValFrame { input: inference_input(&img, &ff, &k, spec)?, ground_truth })
 }
 
 /// SplitMix64 finaliser: decorrelates seeds built from small integers.

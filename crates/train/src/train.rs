@@ -11,7 +11,7 @@ use structmdc_losses::{total_loss, LossInputs, Neighbour};
 use structmdc_metrics::{evaluate_image, DepthErrors, MetricsAccumulator};
 use structmdc_models::{parse_device, DepthCompletionModel, PoseNet};
 use tch::nn::VarStore;
-use tch::{Device, Tensor};
+use tch::Device;
 
 use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState};
@@ -186,15 +186,7 @@ pub fn validate(
         });
         for f in frames {
             let v = rx.recv().map_err(|_| TrainError::Loader("validation loader stopped".into()))??;
-            let (h, w) = (v.height as i64, v.width as i64);
-            let pred = tch::no_grad(|| {
-                let image = Tensor::from_slice(&v.image).view([1, 3, h, w]).to_device(device);
-                let depth = Tensor::from_slice(&v.input_depth).view([1, 1, h, w]).to_device(device);
-                let valid = Tensor::from_slice(&v.input_validity).view([1, 1, h, w]).to_device(device);
-                let k = Tensor::from_slice(&v.k).view([1, 3, 3]).to_device(device);
-                model.try_forward(&image, &depth, &valid, &k)
-            })?;
-            let pred: Vec<f32> = Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?;
+            let pred = v.input.predict(model, device)?;
             let m = evaluate_image(&pred, &v.ground_truth.data, None, metrics)
                 .map_err(|e| TrainError::data(f.ground_truth_path(&data.root), e.to_string()))?;
             acc.add(&m);
