@@ -4,7 +4,6 @@
 
 use anyhow::Result;
 use std::time::Instant;
-use structmdc_features::{FrameFeatures, Intrinsics, LineFeature, PointFeature};
 use structmdc_models::{parameter_table, run_bench, BenchArgs, Variant};
 
 #[derive(clap::Args)]
@@ -31,34 +30,6 @@ pub struct BenchModelsArgs {
     json: Option<std::path::PathBuf>,
 }
 
-/// A deterministic frame of `n` features on a slanted plane (a stand-in for a VOID frame's budget).
-fn bench_frame(n: usize, width: u32, height: u32) -> FrameFeatures {
-    let k = Intrinsics::VOID.scaled(width as f64 / 640.0, height as f64 / 480.0);
-    let mut ff = FrameFeatures::new(width, height, k);
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut rnd = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
-    // Inverse depth affine in pixels: a planar scene, 1-4 m.
-    let z = |x: f64, y: f64| 1.0 / (0.3 + 0.5 * x / width as f64 + 0.2 * y / height as f64);
-    let lines = n / 3;
-    for _ in 0..n - lines {
-        let (x, y) = (rnd() * (width - 1) as f64, rnd() * (height - 1) as f64);
-        ff.points.push(PointFeature::new(x, y, z(x, y)));
-    }
-    for _ in 0..lines {
-        let (x, y) = (rnd() * (width - 1) as f64, rnd() * (height - 1) as f64);
-        let a = rnd() * std::f64::consts::TAU;
-        let len = 20.0 + 60.0 * rnd();
-        let (x2, y2) = ((x + len * a.cos()).clamp(0.0, (width - 1) as f64), (y + len * a.sin()).clamp(0.0, (height - 1) as f64));
-        ff.lines.push(LineFeature::new(PointFeature::new(x, y, z(x, y)), PointFeature::new(x2, y2, z(x2, y2))));
-    }
-    ff
-}
-
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     v[v.len() / 2]
@@ -77,7 +48,8 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
     eprintln!("bench-models: {}x{} batch 1, {} iterations after {} warm-up, on {}", a.width, a.height, a.iters, a.warmup, a.device);
     let report = run_bench(&args)?;
 
-    let ff = bench_frame(a.features, a.width as u32, a.height as u32);
+    let lines = a.features / 3;
+    let ff = structmdc_raster::bench_frame(a.features - lines, lines, a.width as u32, a.height as u32);
     let mesh_cfg = structmdc_mesh::MeshConfig::default();
     let mut sketch_ms = Vec::new();
     for _ in 0..a.iters.max(5) * 4 {

@@ -7,33 +7,8 @@
 use std::hint::black_box;
 use std::time::Instant;
 
-use structmdc_features::{FrameFeatures, Intrinsics, LineFeature, PointFeature};
 use structmdc_mesh::{build_cdt, build_mesh, MeshConfig};
-use structmdc_raster::{rasterize, rasterize_by_locate, rasterize_with, FillMode, RasterOptions};
-
-/// Same generator as the bench: features on a slanted plane.
-fn frame(points: usize, lines: usize) -> FrameFeatures {
-    let mut s: u64 = 0x2545F4914F6CDD1D;
-    let mut rnd = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let z = |u: f64, v: f64| 1.0 / (0.4 + 0.0004 * (u - 320.0) + 0.0002 * (v - 240.0));
-    let mut ff = FrameFeatures::new(640, 480, Intrinsics::VOID);
-    for _ in 0..points {
-        let (u, v) = (rnd() * 639.0, rnd() * 479.0);
-        ff.points.push(PointFeature::new(u, v, z(u, v)));
-    }
-    for _ in 0..lines {
-        let (u, v) = (rnd() * 639.0, rnd() * 479.0);
-        let (a, len) = (rnd() * std::f64::consts::TAU, 20.0 + rnd() * 60.0);
-        let (u2, v2) = ((u + len * a.cos()).clamp(0.0, 639.0), (v + len * a.sin()).clamp(0.0, 479.0));
-        ff.lines.push(LineFeature::new(PointFeature::new(u, v, z(u, v)), PointFeature::new(u2, v2, z(u2, v2))));
-    }
-    ff
-}
+use structmdc_raster::{bench_frame, rasterize, rasterize_by_locate, rasterize_with, FillMode, RasterOptions};
 
 /// This thread's CPU time in nanoseconds (None where schedstat is unavailable).
 fn cpu_ns() -> Option<u64> {
@@ -84,7 +59,7 @@ fn main() {
         }
     }
     for (name, p, l) in [("150", 100, 50), ("1500", 1000, 500)] {
-        let ff = frame(p, l);
+        let ff = bench_frame(p, l, 640, 480);
         let mesh = build_mesh(&ff, &cfg).unwrap();
         let (cdt, _) = build_cdt(&ff, &cfg).unwrap();
         println!("{name} features: {} vertices, {} triangles", mesh.vertices.len(), mesh.triangles.len());

@@ -27,12 +27,14 @@
 //! Scan conversion is 10-25x faster than locating every pixel in the triangulation (640x480);
 //! [`rasterize_by_locate`] is that naive method, kept as a documented reference and test oracle.
 
+mod bench_frame;
 mod draw;
 mod error;
 mod raster;
 mod sketch;
 mod sparse;
 
+pub use bench_frame::bench_frame;
 pub use draw::draw_preview;
 pub use error::RasterError;
 pub use raster::{rasterize, rasterize_by_locate, rasterize_with, FillMode, MeshDepth, RasterOptions};
