@@ -27,6 +27,9 @@ pub enum FeaturesError {
     MissingListEntry { list: PathBuf, index: usize, entry: PathBuf },
     #[error("{list}: has {found} entries, but {other} has {expected}")]
     ListLengthMismatch { list: PathBuf, found: usize, other: PathBuf, expected: usize },
+    /// An output path that would overwrite an input ([`crate::refuse_output_over_inputs`]).
+    #[error(transparent)]
+    OutputOverInput(#[from] crate::guard::GuardError),
     #[error("{path}: invalid features JSON: {source}")]
     Json {
         path: PathBuf,

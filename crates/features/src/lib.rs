@@ -18,6 +18,8 @@
 //! - the features file users write from their SLAM: [`read_features_json`],
 //!   [`read_features_csv`] (format in `docs/features-format.md`).
 //!
+//! Jobs call [`refuse_output_over_inputs`] before writing, so an output never overwrites an input.
+//!
 //! Every writer is atomic ([`atomic_write`]: temp file in the same folder, then rename), so an
 //! interrupted run never leaves a truncated output behind.
 //!
@@ -29,6 +31,7 @@ mod atomic;
 mod error;
 mod exr_io;
 mod features_io;
+mod guard;
 mod list;
 mod mask;
 mod png_io;
@@ -43,6 +46,7 @@ pub use features_io::{
     features_to_json_string, parse_features_csv, parse_features_json, read_features_csv, read_features_json,
     validate_frame, write_features_csv, write_features_json, FEATURES_JSON_VERSION,
 };
+pub use guard::{refuse_output_over_inputs, GuardError};
 pub use list::{
     check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry,
     write_list,

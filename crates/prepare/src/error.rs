@@ -77,6 +77,7 @@ impl FrameError {
             | FeaturesError::Json { path, .. } => path.clone(),
             FeaturesError::MissingListEntry { entry, .. } => entry.clone(),
             FeaturesError::ListLengthMismatch { list, .. } => list.clone(),
+            FeaturesError::OutputOverInput(g) => g.path().to_path_buf(),
         };
         Self { file, message: e.to_string() }
     }
