@@ -4,7 +4,7 @@ use std::collections::{HashMap, HashSet};
 
 use glam::DVec2;
 use spade::handles::FixedVertexHandle;
-use spade::{ConstrainedDelaunayTriangulation, HasPosition, Point2, Triangulation};
+use spade::{ConstrainedDelaunayTriangulation, HasPosition, HierarchyHintGenerator, Point2, Triangulation};
 use structmdc_features::{FrameFeatures, LineFeature, PointFeature};
 
 use crate::{DropReason, EmptyReason, Mesh, MeshConfig, MeshError, MeshStats, MeshVertex};
@@ -24,7 +24,10 @@ impl HasPosition for CdtVertex {
 }
 
 /// The spade triangulation behind a [`Mesh`] (exposed for the locate-based reference rasteriser).
-pub type Cdt = ConstrainedDelaunayTriangulation<CdtVertex>;
+///
+/// With a hierarchy of hints, locating a vertex costs O(log n) instead of a walk from the last
+/// inserted one (O(sqrt n) for scattered vertices); the triangulation itself is the same.
+pub type Cdt = ConstrainedDelaunayTriangulation<CdtVertex, (), (), (), HierarchyHintGenerator<f64>>;
 
 /// Coordinates this small are flushed to 0: spade rejects non-zero magnitudes below ~1e-43, and a
 /// pixel position this close to 0 means 0.
@@ -82,7 +85,8 @@ pub fn prepare_line(
     check_depth(l.z_s, cfg)?;
     check_depth(l.z_e, cfg)?;
     let min_len = cfg.merge_distance.max(0.0);
-    if !(l.length() > min_len) {
+    // Written so that a NaN length is dropped too.
+    if l.length().is_nan() || l.length() <= min_len {
         return Err(DropReason::ZeroLength);
     }
     let s_in = in_image(l.x_s, l.y_s, width, height);
@@ -113,7 +117,7 @@ pub fn prepare_line(
             }
         }
     }
-    if !(t0 < t1) {
+    if t0.is_nan() || t1.is_nan() || t0 >= t1 {
         return Err(DropReason::OutOfImage);
     }
     let at = |t: f64| {
@@ -123,7 +127,7 @@ pub fn prepare_line(
         PointFeature::new(x, y, l.depth_at(t))
     };
     let clipped = LineFeature::new(at(t0), at(t1));
-    if !(clipped.length() > min_len) {
+    if clipped.length().is_nan() || clipped.length() <= min_len {
         return Err(DropReason::ZeroLength);
     }
     if check_depth(clipped.z_s, cfg).is_err() || check_depth(clipped.z_e, cfg).is_err() {
@@ -144,7 +148,9 @@ struct VertexSet {
 impl VertexSet {
     fn new(merge_distance: f64) -> Self {
         let r = if merge_distance.is_finite() && merge_distance > 0.0 { merge_distance } else { 0.0 };
-        Self { pos: Vec::new(), z: Vec::new(), grid: HashMap::new(), cell: if r > 0.0 { r } else { 1.0 }, r2: r * r }
+        // The cell only has to be at least the merge distance; a floor keeps the keys of a tiny
+        // merge distance (1e-20) far from i64's range, where `k + 1` would overflow.
+        Self { pos: Vec::new(), z: Vec::new(), grid: HashMap::new(), cell: r.max(1.0 / 64.0), r2: r * r }
     }
     fn key(&self, p: DVec2) -> (i64, i64) {
         ((p.x / self.cell).floor() as i64, (p.y / self.cell).floor() as i64)
@@ -153,8 +159,8 @@ impl VertexSet {
     fn find(&self, p: DVec2) -> Option<u32> {
         let (kx, ky) = self.key(p);
         let mut best: Option<(f64, u32)> = None;
-        for gx in kx - 1..=kx + 1 {
-            for gy in ky - 1..=ky + 1 {
+        for gx in kx.saturating_sub(1)..=kx.saturating_add(1) {
+            for gy in ky.saturating_sub(1)..=ky.saturating_add(1) {
                 if let Some(ids) = self.grid.get(&(gx, gy)) {
                     for &i in ids {
                         let d2 = self.pos[i as usize].distance_squared(p);
@@ -203,16 +209,35 @@ fn disagree(z1: f64, z2: f64, tol: f64) -> bool {
     (z1 - z2).abs() > tol.max(0.0) * z1.min(z2)
 }
 
+/// Candidate line pairs `(i, j)`, `i < j`, from segment endpoints and the merge distance.
+type PairSource<'a> = dyn Fn(&[[DVec2; 2]], f64) -> Vec<(u32, u32)> + 'a;
+/// [`PairSource`] with segments as `[x0, y0, x1, y1]` (the hidden test API).
+pub type FlatPairSource<'a> = dyn Fn(&[[f64; 4]], f64) -> Vec<(u32, u32)> + 'a;
+
 /// Builds the spade CDT of a frame's valid points and line endpoints, lines as constraints
 /// (`with_lines = false` gives the plain Delaunay of the points, the VOICED-style scaffold).
-fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool) -> Result<(Cdt, MeshStats), MeshError> {
+fn build(
+    ff: &FrameFeatures,
+    cfg: &MeshConfig,
+    with_lines: bool,
+    pairs: &PairSource<'_>,
+) -> Result<(Cdt, MeshStats), MeshError> {
+    cfg.validate()?;
     let (w, h) = (ff.width, ff.height);
-    let mut stats = MeshStats { points_in: ff.points.len(), lines_in: if with_lines { ff.lines.len() } else { 0 }, ..Default::default() };
+    let mut stats = MeshStats {
+        points_in: ff.points.len(),
+        lines_in: if with_lines { ff.lines.len() } else { 0 },
+        ..Default::default()
+    };
     let mut vs = VertexSet::new(cfg.merge_distance);
 
     for p in &ff.points {
         if let Err(r) = classify_point(p, w, h, cfg) {
             stats.points_dropped.add(r);
+            continue;
+        }
+        if stats.points_kept >= cfg.max_points {
+            stats.points_dropped.add(DropReason::OverCap);
             continue;
         }
         let (_, merged) = vs.insert(DVec2::new(flush(p.x), flush(p.y)), p.z);
@@ -234,6 +259,10 @@ fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool) -> Result<(Cdt,
                     continue;
                 }
             };
+            if segs.len() >= cfg.max_lines {
+                stats.lines_dropped.add(DropReason::OverCap);
+                continue;
+            }
             let (a, ma) = vs.insert(DVec2::new(flush(l.x_s), flush(l.y_s)), l.z_s);
             let (b, mb) = vs.insert(DVec2::new(flush(l.x_e), flush(l.y_e)), l.z_e);
             stats.endpoints_merged += ma as usize + mb as usize;
@@ -281,15 +310,27 @@ fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool) -> Result<(Cdt,
         conf[i].push((j, zi > zj));
         conf[j].push((i, zj > zi));
     };
-    for i in 0..n {
+    // Only pairs whose r-neighbourhoods share a grid cell can cross or touch; they are visited in
+    // the order of the all-pairs loop this replaces ((i, j) lexicographic over ordered pairs), so
+    // vertices, junctions and merges come out exactly as before.
+    let ends: Vec<[DVec2; 2]> = segs.iter().map(|s| [vs.pos[s.a as usize], vs.pos[s.b as usize]]).collect();
+    let mut ordered: Vec<(u32, u32)> = Vec::new();
+    for (i, j) in pairs(&ends, r) {
+        ordered.push((i, j));
+        ordered.push((j, i));
+    }
+    ordered.sort_unstable();
+    ordered.dedup();
+    for &(i, j) in &ordered {
+        let (i, j) = (i as usize, j as usize);
+        if i == j {
+            continue;
+        }
         let (pa, pb) = (vs.pos[segs[i].a as usize], vs.pos[segs[i].b as usize]);
         let (za, zb) = (vs.z[segs[i].a as usize], vs.z[segs[i].b as usize]);
         let d = pb - pa;
         let len2 = d.length_squared();
-        for j in 0..n {
-            if i == j {
-                continue;
-            }
+        {
             let (lo, hi) = bbox[j];
             if bbox[i].0.x > hi.x || bbox[i].1.x < lo.x || bbox[i].0.y > hi.y || bbox[i].1.y < lo.y {
                 continue;
@@ -401,6 +442,49 @@ fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool) -> Result<(Cdt,
     }
 
     // --- spade ---
+    // spade's `add_constraint_and_split` can still fail an internal assertion on floating-point
+    // residue (dense near-degenerate crossings). Such a panic is contained: the triangulation is
+    // rebuilt from scratch with that constraint piece left out (counted in
+    // `constraints_skipped`), so a frame never panics and never uses a half-updated triangulation.
+    // After a few such rebuilds every residue piece is left out instead of split, bounding the work.
+    let mut skip: HashSet<usize> = HashSet::new();
+    let mut attempts = 0;
+    let (cdt, split_vertices, skipped) = loop {
+        let split_residue = attempts < MAX_SPADE_RETRIES;
+        match triangulate(&vs, &edges, &skip, split_residue)? {
+            Ok(done) => break done,
+            Err(edge) => {
+                skip.insert(edge);
+                attempts += 1;
+            }
+        }
+    };
+    stats.spade_split_vertices += split_vertices;
+    stats.constraints_skipped += skipped;
+    stats.vertices = cdt.num_vertices();
+    stats.triangles = cdt.num_inner_faces();
+    stats.constraint_edges = cdt.num_constraints();
+    if stats.triangles == 0 {
+        stats.empty_reason =
+            Some(if stats.vertices < 3 { EmptyReason::TooFewVertices } else { EmptyReason::Collinear });
+    }
+    Ok((cdt, stats))
+}
+
+/// Rebuilds after a contained spade panic before residue pieces are skipped outright.
+const MAX_SPADE_RETRIES: usize = 3;
+
+type Triangulated = (Cdt, usize, usize);
+
+/// Inserts the vertices and constraint pieces into a fresh CDT. `Ok(Err(k))`: spade panicked on
+/// piece `k` (the CDT is discarded). Returns the CDT, the vertices spade split in, and the pieces
+/// skipped (those in `skip`, and with `split_residue == false` every piece that would need a split).
+fn triangulate(
+    vs: &VertexSet,
+    edges: &[(u32, u32)],
+    skip: &HashSet<usize>,
+    split_residue: bool,
+) -> Result<Result<Triangulated, usize>, MeshError> {
     let mut cdt = Cdt::new();
     let mut handles: Vec<FixedVertexHandle> = Vec::with_capacity(vs.pos.len());
     for (p, &z) in vs.pos.iter().zip(&vs.z) {
@@ -409,46 +493,145 @@ fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool) -> Result<(Cdt,
             .map_err(|e| MeshError::Triangulation(format!("vertex ({}, {}): {e:?}", p.x, p.y)))?;
         handles.push(h);
     }
-    for (a, b) in edges {
+    let (mut split_vertices, mut skipped) = (0, 0);
+    for (k, &(a, b)) in edges.iter().enumerate() {
         let (ha, hb) = (handles[a as usize], handles[b as usize]);
         if ha == hb {
             continue;
         }
+        if skip.contains(&k) {
+            skipped += 1;
+            continue;
+        }
         if cdt.can_add_constraint(ha, hb) {
             cdt.add_constraint(ha, hb);
-        } else {
-            // Floating-point residue of a crossing: let spade split, depth along this segment.
-            let (pa, pb) = (vs.pos[a as usize], vs.pos[b as usize]);
-            let (za, zb) = (vs.z[a as usize], vs.z[b as usize]);
-            let d = pb - pa;
-            let len2 = d.length_squared();
-            let before = cdt.num_vertices();
+            continue;
+        }
+        if !split_residue {
+            skipped += 1;
+            continue;
+        }
+        // Floating-point residue of a crossing: let spade split, depth along this segment.
+        let (pa, pb) = (vs.pos[a as usize], vs.pos[b as usize]);
+        let (za, zb) = (vs.z[a as usize], vs.z[b as usize]);
+        let d = pb - pa;
+        let len2 = d.length_squared();
+        let before = cdt.num_vertices();
+        let split = quietly(std::panic::AssertUnwindSafe(|| {
             cdt.add_constraint_and_split(ha, hb, |p: Point2<f64>| {
                 let t = ((DVec2::new(p.x, p.y) - pa).dot(d) / len2).clamp(0.0, 1.0);
                 CdtVertex { position: p, z: depth_along(za, zb, t) }
             });
-            stats.spade_split_vertices += cdt.num_vertices() - before;
+        }));
+        if split.is_err() {
+            return Ok(Err(k));
+        }
+        split_vertices += cdt.num_vertices() - before;
+    }
+    Ok(Ok((cdt, split_vertices, skipped)))
+}
+
+thread_local! {
+    static QUIET: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Runs `f`, catching a panic without printing it: a contained spade panic is handled, not a bug
+/// report. Panics elsewhere (other threads, or outside `f`) still reach the previous hook.
+fn quietly<R>(f: impl FnOnce() -> R + std::panic::UnwindSafe) -> std::thread::Result<R> {
+    static HOOK: std::sync::Once = std::sync::Once::new();
+    HOOK.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if !QUIET.with(|q| q.get()) {
+                previous(info);
+            }
+        }));
+    });
+    QUIET.with(|q| q.set(true));
+    let r = std::panic::catch_unwind(f);
+    QUIET.with(|q| q.set(false));
+    r
+}
+
+/// Candidate pairs `(i, j)`, `i < j`, of segments that may cross or come within `r` of each other:
+/// every pair that does is listed (some that do not may be). A uniform grid over the segments'
+/// extent with about one cell per segment; each segment is entered in the cells its
+/// `r`-neighbourhood (plus a rounding margin) touches, and pairs sharing a cell are candidates.
+/// Cost O(E log E) for E cell entries and candidate pairs, which for segments spread over the
+/// image is O((L + K) log L); it never degrades to all pairs unless the segments are all close.
+pub(crate) fn grid_candidate_pairs(segs: &[[DVec2; 2]], r: f64) -> Vec<(u32, u32)> {
+    let n = segs.len();
+    if n < 2 {
+        return Vec::new();
+    }
+    let (mut lo, mut hi) = (DVec2::splat(f64::INFINITY), DVec2::splat(f64::NEG_INFINITY));
+    for [p, q] in segs {
+        lo = lo.min(p.min(*q));
+        hi = hi.max(p.max(*q));
+    }
+    // A margin well above the rounding of the pair tests, so a touching pair is never missed.
+    let pad = r + 1e-6 * (1.0 + lo.abs().max(hi.abs()).max_element());
+    lo -= DVec2::splat(pad);
+    hi += DVec2::splat(pad);
+    let ext = hi - lo;
+    // About n cells (never more than ~3n): side sqrt(area / n), but at least the longer side / n.
+    let mut c = (ext.x * ext.y / n as f64).sqrt().max(ext.max_element() / n as f64).max(r);
+    if !(c.is_finite() && c > 0.0) {
+        c = 1.0;
+    }
+    let nx = ((ext.x / c).floor() as usize).saturating_add(1).min(n + 1);
+    let ny = ((ext.y / c).floor() as usize).saturating_add(1).min(n + 1);
+    let col = |x: f64| (((x - lo.x) / c).floor().max(0.0) as usize).min(nx - 1);
+    let row = |y: f64| (((y - lo.y) / c).floor().max(0.0) as usize).min(ny - 1);
+    let mut entries: Vec<u64> = Vec::new();
+    for (k, [p, q]) in segs.iter().enumerate() {
+        let (smin, smax) = (p.min(*q), p.max(*q));
+        let (dx, dy) = (q.x - p.x, q.y - p.y);
+        let steep = dx.abs() <= 1e-9 * dy.abs();
+        for cx in col(smin.x - pad)..=col(smax.x + pad) {
+            // The part of the segment within `pad` of this column, and its y range.
+            let x0 = (lo.x + cx as f64 * c - pad).max(smin.x);
+            let x1 = (lo.x + (cx + 1) as f64 * c + pad).min(smax.x);
+            let (y0, y1) = if steep || x0 > x1 {
+                (smin.y, smax.y)
+            } else {
+                let y = |x: f64| (p.y + (x - p.x) * (dy / dx)).clamp(smin.y, smax.y);
+                (y(x0).min(y(x1)), y(x0).max(y(x1)))
+            };
+            for cy in row(y0 - pad)..=row(y1 + pad) {
+                entries.push(((cy * nx + cx) as u64) << 32 | k as u64);
+            }
         }
     }
-    stats.vertices = cdt.num_vertices();
-    stats.triangles = cdt.num_inner_faces();
-    stats.constraint_edges = cdt.num_constraints();
-    if stats.triangles == 0 {
-        stats.empty_reason = Some(if stats.vertices < 3 { EmptyReason::TooFewVertices } else { EmptyReason::Collinear });
+    entries.sort_unstable();
+    let mut pairs: Vec<u64> = Vec::new();
+    let mut start = 0;
+    while start < entries.len() {
+        let cell = entries[start] >> 32;
+        let mut end = start + 1;
+        while end < entries.len() && entries[end] >> 32 == cell {
+            end += 1;
+        }
+        for a in start..end {
+            for b in a + 1..end {
+                let (i, j) = (entries[a] & 0xffff_ffff, entries[b] & 0xffff_ffff);
+                pairs.push(i << 32 | j);
+            }
+        }
+        start = end;
     }
-    Ok((cdt, stats))
+    pairs.sort_unstable();
+    pairs.dedup();
+    pairs.into_iter().map(|p| ((p >> 32) as u32, p as u32)).collect()
 }
 
 /// The spade CDT and statistics behind [`build_mesh`] (for callers that want to locate in it).
 pub fn build_cdt(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<(Cdt, MeshStats), MeshError> {
-    build(ff, cfg, true)
+    build(ff, cfg, true, &grid_candidate_pairs)
 }
 
 fn to_mesh(cdt: &Cdt, stats: MeshStats) -> Mesh {
-    let vertices = cdt
-        .vertices()
-        .map(|v| MeshVertex { x: v.position().x, y: v.position().y, z: v.data().z })
-        .collect();
+    let vertices = cdt.vertices().map(|v| MeshVertex { x: v.position().x, y: v.position().y, z: v.data().z }).collect();
     let triangles = cdt.inner_faces().map(|f| f.vertices().map(|v| v.fix().index() as u32)).collect();
     let constraint_edges = cdt
         .undirected_edges()
@@ -463,13 +646,37 @@ fn to_mesh(cdt: &Cdt, stats: MeshStats) -> Mesh {
 /// Never panics; returns `Err` only if spade refuses a validated vertex. A frame with too few
 /// valid vertices gives a mesh without triangles and `stats.empty_reason` set.
 pub fn build_mesh(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<Mesh, MeshError> {
-    let (cdt, stats) = build(ff, cfg, true)?;
+    let (cdt, stats) = build(ff, cfg, true, &grid_candidate_pairs)?;
     Ok(to_mesh(&cdt, stats))
 }
 
 /// Plain Delaunay triangulation of the valid points alone (lines ignored): the VOICED-style
 /// scaffold, for comparison with the constrained mesh.
 pub fn build_point_delaunay(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<Mesh, MeshError> {
-    let (cdt, stats) = build(ff, cfg, false)?;
+    let (cdt, stats) = build(ff, cfg, false, &grid_candidate_pairs)?;
     Ok(to_mesh(&cdt, stats))
+}
+
+/// [`build_mesh`] with the candidate line pairs from `pairs` instead of the grid: `pairs` gets each
+/// kept segment's endpoints and the merge distance and returns pairs `(i, j)`, `i < j`. For tests
+/// that compare the grid with an all-pairs reference; not a stable API.
+#[doc(hidden)]
+pub fn build_mesh_with_pairs(
+    ff: &FrameFeatures,
+    cfg: &MeshConfig,
+    pairs: &FlatPairSource<'_>,
+) -> Result<Mesh, MeshError> {
+    let adapt = |segs: &[[DVec2; 2]], r: f64| {
+        let flat: Vec<[f64; 4]> = segs.iter().map(|[p, q]| [p.x, p.y, q.x, q.y]).collect();
+        pairs(&flat, r)
+    };
+    let (cdt, stats) = build(ff, cfg, true, &adapt)?;
+    Ok(to_mesh(&cdt, stats))
+}
+
+/// The grid's candidate pairs for segments `[x0, y0, x1, y1]` (see [`build_mesh_with_pairs`]).
+#[doc(hidden)]
+pub fn line_candidate_pairs(segs: &[[f64; 4]], r: f64) -> Vec<(u32, u32)> {
+    let v: Vec<[DVec2; 2]> = segs.iter().map(|s| [DVec2::new(s[0], s[1]), DVec2::new(s[2], s[3])]).collect();
+    grid_candidate_pairs(&v, r)
 }

@@ -20,6 +20,8 @@ pub enum MeshError {
         source: serde_json::Error,
     },
     #[error(transparent)]
+    Config(#[from] crate::MeshConfigError),
+    #[error(transparent)]
     Features(#[from] structmdc_features::FeaturesError),
     /// spade refused a vertex that passed validation (should not happen; reported, not panicked).
     #[error("triangulation failed: {0}")]

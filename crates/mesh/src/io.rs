@@ -52,6 +52,7 @@ pub fn read_mesh_uv_csv(path: &Path) -> Result<Vec<UvTriangle>, MeshError> {
             }
         }
     }
+    #[allow(clippy::manual_is_multiple_of)] // is_multiple_of needs Rust 1.87; our rust-version is 1.85
     if rows.len() % 3 != 0 {
         return Err(MeshError::Format {
             path: path.to_path_buf(),
@@ -143,7 +144,8 @@ pub fn write_mesh_json(path: &Path, mesh: &Mesh) -> Result<(), MeshError> {
 /// Reads a mesh written by [`write_mesh_json`].
 pub fn read_mesh_json(path: &Path) -> Result<Mesh, MeshError> {
     let text = std::fs::read(path).map_err(|e| MeshError::io(path, e))?;
-    let mesh: Mesh = serde_json::from_slice(&text).map_err(|e| MeshError::Json { path: path.to_path_buf(), source: e })?;
+    let mesh: Mesh =
+        serde_json::from_slice(&text).map_err(|e| MeshError::Json { path: path.to_path_buf(), source: e })?;
     let n = mesh.vertices.len() as u64;
     if mesh.triangles.iter().flatten().chain(mesh.constraint_edges.iter().flatten()).any(|&i| i as u64 >= n) {
         return Err(MeshError::Format { path: path.to_path_buf(), message: "vertex index out of range".into() });

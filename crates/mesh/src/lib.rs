@@ -21,6 +21,13 @@
 //!   ([`LineFeature::depth_at`]: inverse depth linear in the image parameter). Any crossing that
 //!   floating point still leaves for spade goes through `add_constraint_and_split` with a
 //!   depth-aware vertex constructor, never through the panicking path.
+//! - **Bounded work on any input.** Candidate line pairs for crossings and junctions come from a
+//!   uniform grid (about one cell per line; O((L + K) log L) for L lines spread over the image
+//!   with K crossings), visited in the order of the all-pairs loop it replaced, so meshes are
+//!   identical to it. Per-frame caps ([`MeshConfig::max_points`], [`MeshConfig::max_lines`])
+//!   bound the rest, crossings included; what they drop is counted as [`DropReason::OverCap`].
+//!   Configurations are validated ([`MeshConfig::validate`]). A spade failure on floating-point
+//!   residue is contained (the piece is left out, [`MeshStats::constraints_skipped`]).
 //! - The authors' `mesh_uv` CSV format (three `x,y` rows per triangle) and a JSON dump.
 
 mod build;
@@ -28,12 +35,13 @@ mod error;
 mod io;
 
 pub use build::{
-    build_cdt, build_mesh, build_point_delaunay, classify_point, prepare_line, Cdt, CdtVertex,
+    build_cdt, build_mesh, build_mesh_with_pairs, build_point_delaunay, classify_point, line_candidate_pairs,
+    prepare_line, Cdt, CdtVertex,
 };
 pub use error::MeshError;
 pub use io::{
-    depth_lookup, mesh_from_uv_triangles, read_mesh_json, read_mesh_uv_csv, write_atomic,
-    write_mesh_json, write_mesh_uv_csv, UvTriangle,
+    depth_lookup, mesh_from_uv_triangles, read_mesh_json, read_mesh_uv_csv, write_atomic, write_mesh_json,
+    write_mesh_uv_csv, UvTriangle,
 };
 
 use serde::{Deserialize, Serialize};
@@ -66,8 +74,11 @@ impl Mesh {
 }
 
 /// Meshing options. The defaults are the spec's.
+///
+/// Validated ([`MeshConfig::validate`]) by [`build_mesh`] and when deserialised, so a NaN, an
+/// infinity or a negative value is a [`MeshConfigError`] naming the field, never a silent misuse.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(try_from = "MeshConfigFields")]
 pub struct MeshConfig {
     /// Vertices closer than this (pixels) are merged; 0 merges exact duplicates only.
     pub merge_distance: f64,
@@ -81,11 +92,106 @@ pub struct MeshConfig {
     /// Clip lines that leave the image to the image rectangle (depth at the cut taken along the
     /// line) instead of dropping them.
     pub clip_lines: bool,
+    /// At most this many points a frame become vertices: usable points after the first
+    /// `max_points` are dropped as [`DropReason::OverCap`]. Bounds the work on any input (the
+    /// paper's frames have 150 features; VOID's densest 1500).
+    pub max_points: usize,
+    /// At most this many lines a frame are meshed; usable lines after the first `max_lines` are
+    /// dropped as [`DropReason::OverCap`]. Lines can cross pairwise, so this also bounds the
+    /// crossing vertices (at most `max_lines^2 / 2`): with the default 2000, any frame meshes in a
+    /// few seconds and well under 1 GB.
+    pub max_lines: usize,
 }
 
 impl Default for MeshConfig {
     fn default() -> Self {
-        Self { merge_distance: 0.5, occlusion_tolerance: 0.05, min_depth: 1e-6, max_depth: 1e6, clip_lines: true }
+        Self {
+            merge_distance: 0.5,
+            occlusion_tolerance: 0.05,
+            min_depth: 1e-6,
+            max_depth: 1e6,
+            clip_lines: true,
+            max_points: DEFAULT_MAX_POINTS,
+            max_lines: DEFAULT_MAX_LINES,
+        }
+    }
+}
+
+/// Default [`MeshConfig::max_points`].
+pub const DEFAULT_MAX_POINTS: usize = 20_000;
+/// Default [`MeshConfig::max_lines`].
+pub const DEFAULT_MAX_LINES: usize = 2_000;
+
+/// A [`MeshConfig`] field with an unusable value.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("mesh config: {field} = {value}: {message}")]
+pub struct MeshConfigError {
+    pub field: &'static str,
+    pub value: String,
+    pub message: &'static str,
+}
+
+impl MeshConfig {
+    /// Checks every field: finite, non-negative, `0 < min_depth < max_depth`.
+    pub fn validate(&self) -> Result<(), MeshConfigError> {
+        let bad = |field, value: f64, message| Err(MeshConfigError { field, value: value.to_string(), message });
+        for (field, v) in [("merge_distance", self.merge_distance), ("occlusion_tolerance", self.occlusion_tolerance)] {
+            if !v.is_finite() || v < 0.0 {
+                return bad(field, v, "must be finite and >= 0");
+            }
+        }
+        if !self.min_depth.is_finite() || self.min_depth <= 0.0 {
+            return bad("min_depth", self.min_depth, "must be finite and > 0");
+        }
+        if !self.max_depth.is_finite() || self.max_depth <= self.min_depth {
+            return bad("max_depth", self.max_depth, "must be finite and > min_depth");
+        }
+        Ok(())
+    }
+}
+
+/// The serialised form of [`MeshConfig`]: missing fields take the defaults, then it is validated.
+#[derive(Deserialize)]
+#[serde(default)]
+struct MeshConfigFields {
+    merge_distance: f64,
+    occlusion_tolerance: f64,
+    min_depth: f64,
+    max_depth: f64,
+    clip_lines: bool,
+    max_points: usize,
+    max_lines: usize,
+}
+
+impl Default for MeshConfigFields {
+    fn default() -> Self {
+        let d = MeshConfig::default();
+        Self {
+            merge_distance: d.merge_distance,
+            occlusion_tolerance: d.occlusion_tolerance,
+            min_depth: d.min_depth,
+            max_depth: d.max_depth,
+            clip_lines: d.clip_lines,
+            max_points: d.max_points,
+            max_lines: d.max_lines,
+        }
+    }
+}
+
+impl TryFrom<MeshConfigFields> for MeshConfig {
+    type Error = MeshConfigError;
+    fn try_from(f: MeshConfigFields) -> Result<Self, MeshConfigError> {
+        let c = MeshConfig {
+            merge_distance: f.merge_distance,
+            occlusion_tolerance: f.occlusion_tolerance,
+            min_depth: f.min_depth,
+            max_depth: f.max_depth,
+            clip_lines: f.clip_lines,
+            max_points: f.max_points,
+            max_lines: f.max_lines,
+        };
+        c.validate()?;
+        Ok(c)
     }
 }
 
@@ -100,6 +206,8 @@ pub enum DropReason {
     ZeroLength,
     Duplicate,
     OccludedConstraint,
+    /// Beyond [`MeshConfig::max_points`] / [`MeshConfig::max_lines`].
+    OverCap,
 }
 
 /// Counts of dropped features, one field per [`DropReason`].
@@ -112,6 +220,9 @@ pub struct DropCounts {
     pub zero_length: usize,
     pub duplicate: usize,
     pub occluded_constraint: usize,
+    /// Usable features beyond the per-frame cap ([`MeshConfig::max_points`], [`MeshConfig::max_lines`]).
+    #[serde(default)]
+    pub over_cap: usize,
 }
 
 impl DropCounts {
@@ -124,6 +235,7 @@ impl DropCounts {
             DropReason::ZeroLength => self.zero_length += 1,
             DropReason::Duplicate => self.duplicate += 1,
             DropReason::OccludedConstraint => self.occluded_constraint += 1,
+            DropReason::OverCap => self.over_cap += 1,
         }
     }
     pub fn total(&self) -> usize {
@@ -134,6 +246,7 @@ impl DropCounts {
             + self.zero_length
             + self.duplicate
             + self.occluded_constraint
+            + self.over_cap
     }
 }
 
@@ -170,6 +283,10 @@ pub struct MeshStats {
     pub junction_splits: usize,
     /// Vertices spade created for crossings our pre-pass did not see (floating-point residue).
     pub spade_split_vertices: usize,
+    /// Constraint pieces left out because spade could not insert them (a floating-point residue
+    /// crossing on which spade's own split gave up); their vertices stay in the mesh.
+    #[serde(default)]
+    pub constraints_skipped: usize,
     /// Triangles of a `mesh_uv` file dropped because a vertex had no depth.
     pub triangles_without_depth: usize,
     pub vertices: usize,
