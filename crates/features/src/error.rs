@@ -27,6 +27,9 @@ pub enum FeaturesError {
     MissingListEntry { list: PathBuf, index: usize, entry: PathBuf },
     #[error("{list}: has {found} entries, but {other} has {expected}")]
     ListLengthMismatch { list: PathBuf, found: usize, other: PathBuf, expected: usize },
+    /// An image header claiming more pixels than [`crate::max_image_pixels`] (refused before decoding).
+    #[error("{path}: the header claims {width}x{height} pixels, more than the limit of {max_pixels} pixels")]
+    TooLarge { path: PathBuf, width: u64, height: u64, max_pixels: u64 },
     /// An output path that would overwrite an input ([`crate::refuse_output_over_inputs`]).
     #[error(transparent)]
     OutputOverInput(#[from] crate::guard::GuardError),

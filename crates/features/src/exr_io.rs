@@ -42,6 +42,13 @@ pub fn write_depth_exr(path: impl AsRef<std::path::Path>, depth: &DepthMap) -> F
 /// channel; f16 and f32 samples are accepted, u32 is [`FeaturesError::WrongFormat`]).
 pub fn read_depth_exr(path: impl AsRef<Path>) -> FResult<DepthMap> {
     let path = path.as_ref();
+    // The header first: a claimed size above the pixel limit is refused before allocating.
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| FeaturesError::Decode { path: path.to_path_buf(), message: format!("not a readable EXR: {e}") })?;
+    for header in meta.headers.iter() {
+        let size = header.layer_size;
+        crate::png_io::check_pixel_limit(path, size.width() as u64, size.height() as u64)?;
+    }
     let file = std::fs::File::open(path).map_err(|e| FeaturesError::io(path, e))?;
     let image = read()
         .no_deep_data()

@@ -53,7 +53,7 @@ pub use list::{
 };
 pub use mask::Mask;
 pub use png_io::{
-    depth_to_png_value, png_value_to_depth, read_depth_png, read_depth_png_sized, read_rgb, read_rgb_sized,
+    depth_to_png_value, max_image_pixels, png_value_to_depth, set_max_image_pixels, DEFAULT_MAX_IMAGE_PIXELS, read_depth_png, read_depth_png_sized, read_rgb, read_rgb_sized,
     read_validity_png, read_validity_png_sized, write_depth_png, write_mask_png8, write_rgb, write_validity_png,
     DEPTH_PNG_MAX_M, DEPTH_PNG_SCALE, VALIDITY_PNG_VALID,
 };
@@ -63,7 +63,7 @@ pub use text_io::{
 };
 pub use types::*;
 pub use void::{
-    density_dir_name, list_file_name, Split, VoidDataset, VoidSample, VoidSampleData, VoidSequence, VoidWriter,
+    density_dir_name, list_file_name, BadVoidEntry, Split, VoidDataset, VoidSample, VoidSampleData, VoidSequence, VoidWriter,
     VoidWriterReport, VOID_LIST_KINDS,
 };
 // Re-exported so callers need no direct `image` dependency for the RGB type.

@@ -8,6 +8,7 @@
 use std::fs::File;
 use std::io::BufReader;
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use image::codecs::png::{CompressionType, FilterType, PngDecoder, PngEncoder};
 use image::{ColorType, DynamicImage, ImageBuffer, ImageDecoder, Luma, RgbImage};
@@ -33,10 +34,40 @@ fn color_name(c: ColorType) -> String {
     format!("{bits}-bit {kind} ({c:?})")
 }
 
-/// Opens a PNG and reads its header: size and colour type, without decoding pixels.
+/// Default of [`max_image_pixels`]: 64 Mi pixels (8192 x 8192), far above any camera frame.
+pub const DEFAULT_MAX_IMAGE_PIXELS: u64 = 64 << 20;
+
+static MAX_IMAGE_PIXELS: AtomicU64 = AtomicU64::new(DEFAULT_MAX_IMAGE_PIXELS);
+
+/// The largest `width x height` the PNG and EXR readers decode; a bigger header is
+/// [`FeaturesError::TooLarge`] before any pixel memory is allocated (a 30-byte PNG can claim
+/// 4 billion x 4 billion pixels).
+pub fn max_image_pixels() -> u64 {
+    MAX_IMAGE_PIXELS.load(Ordering::Relaxed)
+}
+
+/// Sets [`max_image_pixels`] for the whole process (0 refuses every image).
+pub fn set_max_image_pixels(pixels: u64) {
+    MAX_IMAGE_PIXELS.store(pixels, Ordering::Relaxed);
+}
+
+/// Refuses a header claiming more than [`max_image_pixels`].
+pub(crate) fn check_pixel_limit(path: &Path, width: u64, height: u64) -> Result<()> {
+    let max = max_image_pixels();
+    if width.saturating_mul(height) > max {
+        return Err(FeaturesError::TooLarge { path: path.to_path_buf(), width, height, max_pixels: max });
+    }
+    Ok(())
+}
+
+/// Opens a PNG and reads its header: size and colour type, without decoding pixels; refuses a
+/// size above [`max_image_pixels`].
 fn open_png(path: &Path) -> Result<PngDecoder<BufReader<File>>> {
     let file = File::open(path).map_err(|e| FeaturesError::io(path, e))?;
-    PngDecoder::new(BufReader::new(file)).map_err(|e| decode_error(path, e))
+    let dec = PngDecoder::new(BufReader::new(file)).map_err(|e| decode_error(path, e))?;
+    let (w, h) = dec.dimensions();
+    check_pixel_limit(path, w.into(), h.into())?;
+    Ok(dec)
 }
 
 fn decode_error(path: &Path, e: image::ImageError) -> FeaturesError {
@@ -104,7 +135,10 @@ fn check_len(path: &Path, width: u32, height: u32, len: usize) -> Result<()> {
     if len != width as usize * height as usize {
         return Err(FeaturesError::invalid(
             path,
-            format!("{width}x{height} image has {len} pixels in its buffer, expected {}", width as usize * height as usize),
+            format!(
+                "{width}x{height} image has {len} pixels in its buffer, expected {}",
+                width as usize * height as usize
+            ),
         ));
     }
     Ok(())

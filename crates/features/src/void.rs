@@ -108,14 +108,38 @@ impl VoidDataset {
     }
 
     fn open_inner(root: &Path, density: u32, check_exist: bool) -> Result<Self> {
+        let (ds, bad) = Self::open_all(root, density, check_exist)?;
+        match bad.into_iter().next() {
+            Some(b) => Err(FeaturesError::invalid(b.list, b.message)),
+            None => Ok(ds),
+        }
+    }
+
+    /// [`VoidDataset::open_unchecked`] that keeps going past bad entries: the data set of the
+    /// usable samples, and the bad ones (an entry outside the root, files that disagree on
+    /// sequence or timestamp), so a caller can fail those frames alone. Missing or unequal-length
+    /// list files are still an error.
+    pub fn open_lenient(root: impl AsRef<Path>, density: u32) -> Result<(Self, Vec<BadVoidEntry>)> {
+        Self::open_all(root.as_ref(), density, false)
+    }
+
+    fn open_all(root: &Path, density: u32, check_exist: bool) -> Result<(Self, Vec<BadVoidEntry>)> {
         let dir = root.join(density_dir_name(density));
         let mut splits = Vec::new();
+        let mut bad = Vec::new();
         for split in Split::ALL {
-            splits.push(read_split(&dir, split, check_exist)?);
+            let mut ok = Vec::new();
+            for r in read_split(root, &dir, split, check_exist)? {
+                match r {
+                    Ok(s) => ok.push(s),
+                    Err(b) => bad.push(b),
+                }
+            }
+            splits.push(ok);
         }
         let test = splits.pop().unwrap_or_default();
         let train = splits.pop().unwrap_or_default();
-        Ok(Self { root: root.to_path_buf(), density, train, test })
+        Ok((Self { root: root.to_path_buf(), density, train, test }, bad))
     }
 
     /// The folder `root/void_<density>`.
@@ -146,7 +170,49 @@ impl VoidDataset {
     }
 }
 
-fn read_split(dir: &Path, split: Split, check_exist: bool) -> Result<Vec<VoidSample>> {
+/// A list entry (one sample of a split) that cannot be used: it escapes the dataset root, or its
+/// files do not agree on sequence and timestamp. [`VoidDataset::open_lenient`] reports these per
+/// sample, so one bad line fails one frame instead of the whole data set.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct BadVoidEntry {
+    pub split: Split,
+    /// 0-based line index among the list's entries.
+    pub index: usize,
+    /// From the image entry where it has the `<seq>/image/<ts>.png` shape, else `?`.
+    pub sequence: String,
+    /// From the image entry where it can be read, else `entry-<index>`.
+    pub timestamp: String,
+    /// The list file at fault.
+    pub list: PathBuf,
+    pub message: String,
+}
+
+/// `path` made absolute (against the current folder) with `.` and `..` folded lexically.
+fn lexical_abs(path: &Path) -> PathBuf {
+    let abs = if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.to_path_buf())
+    };
+    let mut out = PathBuf::new();
+    for c in abs.components() {
+        match c {
+            std::path::Component::ParentDir => {
+                out.pop();
+            }
+            std::path::Component::CurDir => {}
+            other => out.push(other.as_os_str()),
+        }
+    }
+    out
+}
+
+fn read_split(
+    root: &Path,
+    dir: &Path,
+    split: Split,
+    check_exist: bool,
+) -> Result<Vec<Result<VoidSample, BadVoidEntry>>> {
     let mut lists: Vec<(PathBuf, Vec<PathBuf>)> = Vec::new();
     for kind in &VOID_LIST_KINDS[..5] {
         let p = dir.join(list_file_name(split, kind));
@@ -165,28 +231,47 @@ fn read_split(dir: &Path, split: Split, check_exist: bool) -> Result<Vec<VoidSam
             check_list_entries_exist(p, e)?;
         }
     }
+    // Entries (absolute, or with `..`) must stay inside the data set root. Lexically: a file
+    // inside the root may still be a symlink to elsewhere (a data set assembled from links).
+    let root_abs = lexical_abs(root);
     let n = lists[0].1.len();
     let mut samples = Vec::with_capacity(n);
     for i in 0..n {
         let image = &lists[0].1[i];
-        let (sequence, timestamp) = seq_and_stem(image).ok_or_else(|| {
-            FeaturesError::invalid(&lists[0].0, format!("entry {i} ({}) is not <seq>/image/<ts>.png", image.display()))
-        })?;
+        let names = seq_and_stem(image);
+        let bad = |list: &Path, message: String| {
+            let (sequence, timestamp) = names.clone().unwrap_or_else(|| {
+                let ts = image.file_stem().and_then(|s| s.to_str()).map_or(format!("entry-{i}"), str::to_string);
+                ("?".to_string(), ts)
+            });
+            BadVoidEntry { split, index: i, sequence, timestamp, list: list.to_path_buf(), message }
+        };
+        let outside = lists.iter().chain(poses.iter()).find(|(_, e)| !lexical_abs(&e[i]).starts_with(&root_abs));
+        if let Some((p, e)) = outside {
+            let msg = format!("entry {i} ({}) lies outside the data set root {}", e[i].display(), root.display());
+            samples.push(Err(bad(p, msg)));
+            continue;
+        }
+        let Some((sequence, timestamp)) = names.clone() else {
+            let msg = format!("entry {i} ({}) is not <seq>/image/<ts>.png", image.display());
+            samples.push(Err(bad(&lists[0].0, msg)));
+            continue;
+        };
         // Per-frame files must name the same sequence and timestamp; K.txt the same sequence.
-        for (p, e) in lists[1..4].iter().chain(poses.iter()) {
-            if seq_and_stem(&e[i]).as_ref() != Some(&(sequence.clone(), timestamp.clone())) {
-                return Err(FeaturesError::invalid(
-                    p,
-                    format!("entry {i} ({}) does not match image {sequence}/{timestamp}", e[i].display()),
-                ));
-            }
+        let mismatch = lists[1..4]
+            .iter()
+            .chain(poses.iter())
+            .find(|(_, e)| seq_and_stem(&e[i]).as_ref() != Some(&(sequence.clone(), timestamp.clone())));
+        if let Some((p, e)) = mismatch {
+            let msg = format!("entry {i} ({}) does not match image {sequence}/{timestamp}", e[i].display());
+            samples.push(Err(bad(p, msg)));
+            continue;
         }
         let k = &lists[4].1[i];
         if k.parent().and_then(Path::file_name).and_then(|s| s.to_str()) != Some(sequence.as_str()) {
-            return Err(FeaturesError::invalid(
-                &lists[4].0,
-                format!("entry {i} ({}) is not the K.txt of sequence {sequence}", k.display()),
-            ));
+            let msg = format!("entry {i} ({}) is not the K.txt of sequence {sequence}", k.display());
+            samples.push(Err(bad(&lists[4].0, msg)));
+            continue;
         }
         let absolute_pose = match &poses {
             Some((_, e)) => Some(e[i].clone()),
@@ -195,7 +280,7 @@ fn read_split(dir: &Path, split: Split, check_exist: bool) -> Result<Vec<VoidSam
                 p.exists().then_some(p)
             }
         };
-        samples.push(VoidSample {
+        samples.push(Ok(VoidSample {
             sequence,
             timestamp,
             image: image.clone(),
@@ -204,7 +289,7 @@ fn read_split(dir: &Path, split: Split, check_exist: bool) -> Result<Vec<VoidSam
             ground_truth: lists[3].1[i].clone(),
             intrinsics: k.clone(),
             absolute_pose,
-        });
+        }));
     }
     Ok(samples)
 }
@@ -296,7 +381,10 @@ impl VoidWriter {
             Some(k) if k != data.intrinsics => {
                 return Err(FeaturesError::invalid(
                     self.root.join(&k_rel),
-                    format!("sequence {sequence} already has intrinsics {k:?}, sample {timestamp} has {:?}", data.intrinsics),
+                    format!(
+                        "sequence {sequence} already has intrinsics {k:?}, sample {timestamp} has {:?}",
+                        data.intrinsics
+                    ),
                 ))
             }
             Some(_) => {}

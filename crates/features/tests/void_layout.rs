@@ -86,10 +86,10 @@ fn writer_then_dataset_round_trip() {
     }
     let seqs = ds.sequences(Split::Train);
     assert_eq!(seqs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), vec!["seq_a", "seq_b"]);
-    assert_eq!(seqs[0].samples.iter().map(|s| s.timestamp.as_str()).collect::<Vec<_>>(), vec![
-        "1552097915.2416",
-        "1552097915.3416"
-    ]);
+    assert_eq!(
+        seqs[0].samples.iter().map(|s| s.timestamp.as_str()).collect::<Vec<_>>(),
+        vec!["1552097915.2416", "1552097915.3416"]
+    );
     // No temp files left anywhere.
     let mut stack = vec![root.to_path_buf()];
     while let Some(d) = stack.pop() {
@@ -159,4 +159,48 @@ fn writer_refuses_bad_samples() {
     let ds = VoidDataset::open(dir.path(), 500).unwrap();
     assert_eq!(ds.train.len(), 1);
     assert!(ds.test.is_empty());
+}
+
+/// Entries that are absolute or go up with `..` must stay inside the data set root; a bad entry
+/// fails its sample alone in `open_lenient`, and the whole open in `open` / `open_unchecked`.
+#[test]
+fn list_entries_outside_the_root_are_refused_per_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("release");
+    write_dataset(&root);
+    // A file outside the root that an entry could point at.
+    let outside = dir.path().join("elsewhere/seq_a/image");
+    std::fs::create_dir_all(&outside).unwrap();
+    std::fs::copy(root.join("void_150/data/seq_b/image/100.0.png"), outside.join("100.0.png")).unwrap();
+    let list = root.join("void_150/train_image.txt");
+    let text = std::fs::read_to_string(&list).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3);
+    // Entry 1 climbs out with `..`; `..` that stays inside (entry 2) is fine.
+    let escaped = "void_150/../../elsewhere/seq_b/image/100.0.png";
+    let inside = lines[2].replace("void_150/data/", "void_150/data/seq_a/../");
+    let edited = format!("{}\n{escaped}\n{inside}\n", lines[0]);
+    std::fs::write(&list, &edited).unwrap();
+    let e = VoidDataset::open_unchecked(&root, 150).unwrap_err();
+    assert!(e.to_string().contains("lies outside the data set root"), "{e}");
+    let (ds, bad) = VoidDataset::open_lenient(&root, 150).unwrap();
+    assert_eq!(ds.train.len(), 2, "{bad:?}");
+    assert_eq!(ds.test.len(), 1);
+    assert_eq!(bad.len(), 1);
+    assert_eq!((bad[0].split, bad[0].index), (Split::Train, 1));
+    assert_eq!((bad[0].sequence.as_str(), bad[0].timestamp.as_str()), ("seq_b", "100.0"));
+    assert!(bad[0].list.ends_with("train_image.txt"));
+    assert!(bad[0].message.contains("outside the data set root"), "{}", bad[0].message);
+    // An absolute entry outside the root, and one inside it.
+    let abs_out = outside.join("100.0.png");
+    let abs_in = root.join(lines[2]);
+    std::fs::write(&list, format!("{}\n{}\n{}\n", lines[0], abs_out.display(), abs_in.display())).unwrap();
+    let (ds, bad) = VoidDataset::open_lenient(&root, 150).unwrap();
+    assert_eq!((ds.train.len(), bad.len()), (2, 1), "{bad:?}");
+    assert_eq!(bad[0].index, 1);
+    // A sample whose lists disagree is a bad entry too (not a failed open) in lenient mode.
+    std::fs::write(&list, format!("{}\n{}\nvoid_150/data/seq_a/image/999.png\n", lines[0], lines[1])).unwrap();
+    let (ds, bad) = VoidDataset::open_lenient(&root, 150).unwrap();
+    assert_eq!((ds.train.len(), bad.len()), (2, 1), "{bad:?}");
+    assert!(bad[0].message.contains("does not match image seq_a/999"), "{}", bad[0].message);
 }

@@ -74,6 +74,7 @@ impl FrameError {
             | FeaturesError::Invalid { path, .. }
             | FeaturesError::Parse { path, .. }
             | FeaturesError::NonFinite { path, .. }
+            | FeaturesError::TooLarge { path, .. }
             | FeaturesError::Json { path, .. } => path.clone(),
             FeaturesError::MissingListEntry { entry, .. } => entry.clone(),
             FeaturesError::ListLengthMismatch { list, .. } => list.clone(),
