@@ -5,7 +5,7 @@ use tch::Tensor;
 
 use crate::error::{check_bchw, check_like, check_shape, LossError, Result};
 use crate::geometry::warp;
-use crate::photometric::{photometric_parts, smoothness_loss};
+use crate::photometric::{photometric_parts, smoothness_loss, SsimBorder};
 use crate::sparse::{remove_outliers, sparse_depth_loss};
 
 /// Loss weights. `Default` is the paper's (Sec. IV): `w_p 1.0, w_s 0.6, w_l 0.04, w_1 0.15,
@@ -66,6 +66,8 @@ pub struct LossConfig {
     /// Average the photometric term over `valid` reprojections only (`false`, KBNet and the
     /// default: over all pixels, border-padded samples included).
     pub mask_photometric: bool,
+    /// SSIM's windows at the image border: `valid` (the authors' code, default) or `reflect`.
+    pub ssim_border: SsimBorder,
 }
 
 impl Default for LossConfig {
@@ -75,9 +77,15 @@ impl Default for LossConfig {
 }
 
 impl LossConfig {
-    /// Paper weights, 7x7 / 1.5 m outlier removal, photometric over all pixels.
+    /// Paper weights, 7x7 / 1.5 m outlier removal, photometric over all pixels, SSIM as the authors'.
     pub fn paper() -> Self {
-        Self { weights: LossWeights::paper(), outlier_kernel_size: 7, outlier_threshold_m: 1.5, mask_photometric: false }
+        Self {
+            weights: LossWeights::paper(),
+            outlier_kernel_size: 7,
+            outlier_threshold_m: 1.5,
+            mask_photometric: false,
+            ssim_border: SsimBorder::Valid,
+        }
     }
 
     /// As [`LossConfig::paper`] with [`LossWeights::released`].
@@ -173,7 +181,7 @@ pub fn total_loss(inputs: &LossInputs<'_>, config: &LossConfig) -> Result<LossTe
     for n in inputs.neighbours {
         let (warped, valid) = warp(n.image, depth, n.pose_target_to_source, inputs.intrinsics)?;
         let mask = config.mask_photometric.then_some(&valid);
-        let (c, s) = photometric_parts(inputs.image, &warped, mask)?;
+        let (c, s) = photometric_parts(inputs.image, &warped, mask, config.ssim_border)?;
         color += c;
         structure += s;
         valid_sum += valid.mean(valid.kind()).double_value(&[]);

@@ -281,10 +281,10 @@ fn photometric_parts_sum_channels_and_average_pixels() {
     for (kind, tol) in [(Kind::Double, 1e-12f64), (Kind::Float, 1e-4)] {
         let target = Tensor::full([2, 3, 6, 8], 0.5, (kind, Device::Cpu));
         let warped = Tensor::full([2, 3, 6, 8], 0.3, (kind, Device::Cpu));
-        let (color, structure) = photometric_parts(&target, &warped, None).unwrap();
+        let (color, structure) = photometric_parts(&target, &warped, None, SsimBorder::Reflect).unwrap();
         assert!((scalar(&color) - 0.6).abs() < tol.max(1e-6));
         assert!((scalar(&structure) - 3.0 * (1.0 - s) / 2.0).abs() < tol, "{kind:?}");
-        let loss = photometric_loss(&target, &warped, None, 0.15, 0.95).unwrap();
+        let loss = photometric_loss(&target, &warped, None, SsimBorder::Reflect, 0.15, 0.95).unwrap();
         assert!((scalar(&loss) - (0.15 * 0.6 + 0.95 * 1.5 * (1.0 - s))).abs() < tol);
     }
 
@@ -293,12 +293,12 @@ fn photometric_parts_sum_channels_and_average_pixels() {
     let half = Tensor::cat(&[Tensor::full([1, 3, 6, 4], 0.5, F), Tensor::full([1, 3, 6, 4], 0.3, F)], 3);
     let mask = Tensor::cat(&[Tensor::ones([1, 1, 6, 4], F), Tensor::zeros([1, 1, 6, 4], F)], 3);
     let target1 = Tensor::full([1, 3, 6, 8], 0.5, F);
-    let (masked, _) = photometric_parts(&target1, &half, Some(&mask)).unwrap();
-    let (unmasked, _) = photometric_parts(&target1, &half, None).unwrap();
+    let (masked, _) = photometric_parts(&target1, &half, Some(&mask), SsimBorder::Reflect).unwrap();
+    let (unmasked, _) = photometric_parts(&target1, &half, None, SsimBorder::Reflect).unwrap();
     assert!(scalar(&masked).abs() < 1e-7);
     assert!((scalar(&unmasked) - 0.3).abs() < 1e-6);
     // An empty mask contributes 0, not NaN.
-    let (empty, empty_s) = photometric_parts(&target1, &half, Some(&mask.zeros_like())).unwrap();
+    let (empty, empty_s) = photometric_parts(&target1, &half, Some(&mask.zeros_like()), SsimBorder::Reflect).unwrap();
     assert_eq!((scalar(&empty), scalar(&empty_s)), (0.0, 0.0));
 }
 
@@ -565,7 +565,7 @@ fn photometric_loss_pulls_a_wrong_plane_depth_toward_the_truth() {
             let mut loss = Tensor::zeros([], F);
             for (src, pose) in &scene.neighbours {
                 let (warped, _) = warp(src, &depth, pose, &scene.k).unwrap();
-                loss += photometric_loss(&scene.image, &warped, None, 0.15, 0.95).unwrap();
+                loss += photometric_loss(&scene.image, &warped, None, SsimBorder::Valid, 0.15, 0.95).unwrap();
             }
             losses.push(scalar(&loss));
             opt.zero_grad();

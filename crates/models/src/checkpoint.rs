@@ -103,6 +103,31 @@ pub fn compare_with_var_store(vs: &VarStore, file: &[(String, Tensor)]) -> Check
     m
 }
 
+/// Refuses weights of another dtype than the network's and weights that are NaN or infinite: a
+/// diverged run's checkpoint must not load silently.
+fn check_weights(vs: &VarStore, file: &[(String, Tensor)], path: &Path) -> Result<(), ModelError> {
+    let vars = vs.variables();
+    for (name, t) in file {
+        let want = vars[name].kind();
+        if t.kind() != want {
+            return Err(ModelError::BadWeights {
+                path: path.to_path_buf(),
+                name: name.clone(),
+                problem: format!("dtype {:?}, the network's is {want:?}", t.kind()),
+            });
+        }
+        let bad = t.isfinite().logical_not().sum(tch::Kind::Int64).int64_value(&[]);
+        if bad > 0 {
+            return Err(ModelError::BadWeights {
+                path: path.to_path_buf(),
+                name: name.clone(),
+                problem: format!("{bad} NaN or infinite value(s)"),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Loads a `.safetensors` file into `vs` after checking that names and shapes match exactly;
 /// on any mismatch nothing is copied and the error lists every missing, unexpected and mis-shaped
 /// variable. `label` names the configuration in the message.
@@ -112,6 +137,7 @@ pub fn load_var_store_checked(vs: &mut VarStore, path: &Path, label: &str) -> Re
     if !mismatch.is_empty() {
         return Err(ModelError::CheckpointMismatch { path: path.to_path_buf(), variant: label.to_string(), mismatch });
     }
+    check_weights(vs, &file, path)?;
     let vars = vs.variables();
     tch::no_grad(|| -> Result<(), ModelError> {
         for (name, t) in &file {

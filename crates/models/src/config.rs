@@ -106,6 +106,29 @@ pub struct ModelConfig {
     pub d_max: f64,
     /// Negative slope of every LeakyReLU (0.2).
     pub leaky_relu_slope: f64,
+    /// Which intrinsics the back-projection blocks below half resolution use: each level's own
+    /// (the paper, and the default for networks trained here) or the half-resolution level's, as the
+    /// authors' released code computes them (what their released weights were trained with; set by
+    /// `import`). See [`IntrinsicsScaling`].
+    #[serde(default)]
+    pub intrinsics_scaling: IntrinsicsScaling,
+}
+
+/// How the encoder scales K for the calibrated back-projection blocks at 1/4 and 1/8 resolution.
+///
+/// KBNet's and Struct-MDC's released encoders compute the scale inside a nested helper from the
+/// enclosing function's variables of the 1/2 level instead of from its arguments, so every block
+/// after the first back-projects with the 1/2-resolution intrinsics although its pixel grid is
+/// smaller. The paper describes per-level scaling. Their released weights were trained with the
+/// quirk, so running them faithfully needs it (docs/authors-code.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum IntrinsicsScaling {
+    /// K scaled to each block's own resolution (the paper).
+    #[default]
+    PerLevel,
+    /// Every block from 1/2 resolution on uses the 1/2-resolution K (the authors' code).
+    HalfResolution,
 }
 
 impl ModelConfig {
@@ -123,6 +146,7 @@ impl ModelConfig {
             d_min: 0.1,
             d_max: 8.0,
             leaky_relu_slope: 0.2,
+            intrinsics_scaling: IntrinsicsScaling::PerLevel,
         }
     }
 

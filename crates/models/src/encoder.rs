@@ -2,7 +2,7 @@
 
 use tch::{nn, Tensor};
 
-use crate::config::ModelConfig;
+use crate::config::{IntrinsicsScaling, ModelConfig};
 use crate::layers::{hw, Activation, Conv};
 
 /// Intrinsics of a level whose input is `level` (h, w) pixels, from `k` [B,3,3] of the full `full`
@@ -121,6 +121,7 @@ pub struct KbnetEncoder {
     blocks: Vec<CalibratedBackprojection>,
     level4_image: Conv,
     level4_depth: Conv,
+    intrinsics_scaling: IntrinsicsScaling,
 }
 
 impl KbnetEncoder {
@@ -139,7 +140,7 @@ impl KbnetEncoder {
             .collect();
         let level4_image = Conv::new(&(path / "level4" / "conv_image"), fi[3], fi[4], 3, 2, act);
         let level4_depth = Conv::new(&(path / "level4" / "conv_depth"), fd[3], fd[4], 3, 2, act);
-        KbnetEncoder { stem_image, stem_depth, blocks, level4_image, level4_depth }
+        KbnetEncoder { stem_image, stem_depth, blocks, level4_image, level4_depth, intrinsics_scaling: cfg.intrinsics_scaling }
     }
 
     /// `image` [B,3,H,W], `depth_features` [B,n,H,W] (front-end output), `k` [B,3,3] of the full image.
@@ -149,9 +150,19 @@ impl KbnetEncoder {
         let mut dep = self.stem_depth.forward(depth_features);
         let mut fused: Option<Tensor> = None;
         let mut skips = Vec::with_capacity(4);
+        let mut half: Option<(i64, i64)> = None;
         for block in &self.blocks {
             let size = hw(&dep);
-            let k_l = if size == full { k.shallow_clone() } else { scale_intrinsics(k, full, size) };
+            let k_l = if size == full {
+                k.shallow_clone()
+            } else {
+                let half = *half.get_or_insert(size);
+                let scaled_to = match self.intrinsics_scaling {
+                    IntrinsicsScaling::PerLevel => size,
+                    IntrinsicsScaling::HalfResolution => half,
+                };
+                scale_intrinsics(k, full, scaled_to)
+            };
             let coords = camera_coordinates(&k_l, size);
             let out = block.forward(&img, &dep, &coords, fused.as_ref());
             skips.push(Tensor::cat(&[&out.fused, &out.depth], 1));

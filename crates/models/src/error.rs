@@ -92,6 +92,9 @@ pub enum ModelError {
     #[error("{path}: checkpoint does not match the configured network ({variant}): {mismatch}")]
     CheckpointMismatch { path: PathBuf, variant: String, mismatch: CheckpointMismatch },
 
+    #[error("{path}: {name}: {problem}")]
+    BadWeights { path: PathBuf, name: String, problem: String },
+
     #[error("{path}: checkpoint weights must be a `.safetensors` file")]
     NotSafetensors { path: PathBuf },
 

@@ -18,6 +18,7 @@ mod decoder;
 mod encoder;
 mod error;
 mod front_end;
+mod import;
 mod layers;
 mod mdr;
 mod model;
@@ -28,11 +29,16 @@ pub use checkpoint::{
     compare_with_var_store, load_checkpoint, load_checkpoint_with_config, load_var_store_checked, read_checkpoint_config,
     save_checkpoint, save_var_store, weights_path, CheckpointFiles, CONFIG_FILE,
 };
-pub use config::{device_name, parse_device, ModelConfig, PoseNetConfig, Variant};
+pub use config::{device_name, parse_device, IntrinsicsScaling, ModelConfig, PoseNetConfig, Variant};
 pub use decoder::{Decoder, DecoderBlock};
 pub use encoder::{camera_coordinates, downsampled, encoder_channels, scale_intrinsics, BlockOutput, CalibratedBackprojection, EncoderOutput, KbnetEncoder};
 pub use error::{CheckpointMismatch, ModelError, ShapeMismatch};
 pub use front_end::SparseToDensePool;
+pub use import::{
+    authors_parameter_count, authors_pose_parameter_count, import_depth, import_pose, save_import, AuthorsModel, ImportError,
+    ImportOptions, ImportReport, ImportedDepth, ImportedPose, PoseImportReport, Skipped, IMPORT_REPORT_FILE, POSE_NET_CONFIG_FILE,
+    POSE_NET_FILE,
+};
 pub use mdr::MeshDepthRefinement;
 pub use model::{check_inputs, DepthCompletionModel, FrontEnd, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX, MIN_INPUT_SIZE, POOL_PREFIX};
 pub use pose::{pose_from_params, rotation_from_axis_angle, PoseNet};

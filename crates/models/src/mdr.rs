@@ -10,7 +10,7 @@ use crate::layers::{hw, max_pool, min_pool_ignoring_zeros, upsample_bilinear, Ac
 /// the last layer.
 ///
 /// ```text
-/// mask = z_m > 0
+/// mask = z_m / (z_m + 1e-6)
 /// a  = cat(conv_depth1(z_m) 1->n, conv_image([RGB, mask]) 4->n)          2n @1
 /// b  = conv_depth2(a) 2n->2n;  h1 = cat(a, b)                            4n @1
 /// p1 = cat(maxpool2x2(h1), minpool2x2(h1))                               8n @1/2
@@ -21,7 +21,8 @@ use crate::layers::{hw, max_pool, min_pool_ignoring_zeros, upsample_bilinear, Ac
 /// ```
 ///
 /// Choices where the spec is silent, from the authors' `RefineMeshDepth`:
-/// - the mask is binary `z_m > 0` (the spec); the reference used the soft `z / (z + 1e-6)`;
+/// - the mask is the authors' soft `z / (z + 1e-6)` (0 where there is no mesh, 1 - 1e-6 / z inside),
+///   not the spec's binary `z_m > 0`: their released weights saw it, and the two differ by < 1e-5;
 /// - pooling is 2x2/2 without padding, floor mode (PyTorch default): an odd row/column is dropped
 ///   there and the bilinear upsampling restores the full size;
 /// - bilinear upsampling with align_corners = false;
@@ -69,7 +70,7 @@ impl MeshDepthRefinement {
     /// `image` [B,3,H,W] in [0,1], `mesh_depth` [B,1,H,W] metres (0 outside the hull) -> [B, n, H, W].
     pub fn forward(&self, image: &Tensor, mesh_depth: &Tensor) -> Tensor {
         let size = hw(mesh_depth);
-        let mask = mesh_depth.gt(0.0).to_kind(mesh_depth.kind());
+        let mask = mesh_depth / (mesh_depth + 1e-6);
         let a = Tensor::cat(&[self.conv_depth1.forward(mesh_depth), self.conv_image.forward(&Tensor::cat(&[image, &mask], 1))], 1);
         let b = self.conv_depth2.forward(&a);
         let h1 = Tensor::cat(&[&a, &b], 1);

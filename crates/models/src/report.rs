@@ -24,6 +24,11 @@ pub struct ParameterReport {
     pub depth_network: usize,
     /// The pose network (training only; the same for every variant).
     pub pose_net: usize,
+    /// The depth network as the authors' code builds it: ours plus the weights their forward never
+    /// reads (KBNet's level-3 image convolution). KBNet 6,957,764; Struct-MDC 7,136,628.
+    pub depth_network_authors: usize,
+    /// The pose network as the authors build it (a projection in every residual block): 4,063,104.
+    pub pose_net_authors: usize,
 }
 
 fn count_prefix(vs: &VarStore, prefix: &str) -> usize {
@@ -49,14 +54,18 @@ pub fn parameter_counts(cfg: &ModelConfig, pose: &PoseNetConfig) -> Result<Param
     let front_end = count_prefix(&vs, prefix);
     let encoder = count_prefix(&vs, ENCODER_PREFIX);
     let decoder = count_prefix(&vs, DECODER_PREFIX);
+    let pose_net = pose_net_parameters(pose);
+    let ours = (front_end + encoder + decoder) as i64;
     Ok(ParameterReport {
+        depth_network_authors: crate::import::authors_parameter_count(cfg, ours) as usize,
+        pose_net_authors: crate::import::authors_pose_parameter_count(pose, pose_net as i64) as usize,
         variant: cfg.variant,
         front_end_kind: kind.to_string(),
         front_end,
         encoder,
         decoder,
         depth_network: front_end + encoder + decoder,
-        pose_net: pose_net_parameters(pose),
+        pose_net,
     })
 }
 
