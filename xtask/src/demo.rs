@@ -105,6 +105,10 @@ pub fn run(a: DemoArgs) -> Result<()> {
         if run_dir.join("checkpoints").join("latest").exists() {
             eprintln!("    resuming the run in {}", run_dir.display());
             args.push("--resume".into());
+        } else if run_dir.exists() {
+            // A run interrupted before its first checkpoint: nothing to resume, start it again.
+            eprintln!("    restarting the unfinished run in {}", run_dir.display());
+            args.push("--force".into());
         }
         torch::structmdc(&args)?;
         runs.push(run_dir);

@@ -47,6 +47,13 @@ enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Import the authors' released PyTorch checkpoints (`structmdc import`): --from struct-mdc|kbnet --depth FILE.pth
+    /// [--pose FILE.pth] --out DIR [--dataset void|nyu|plad].
+    #[command(disable_help_flag = true)]
+    Import {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Evaluate checkpoints and the classical rows (`structmdc eval`): --data DIR [--split test] --checkpoints DIR...
     /// [--table] [--format md|latex] [--out DIR].
     #[command(disable_help_flag = true)]
@@ -87,6 +94,7 @@ fn main() -> Result<()> {
         Cmd::PreparePlad(a) => data::prepare_plad(a),
         Cmd::Train { args } => torch::structmdc(std::iter::once("train".to_string()).chain(args)),
         Cmd::Eval { args } => torch::structmdc(std::iter::once("eval".to_string()).chain(args)),
+        Cmd::Import { args } => torch::structmdc(std::iter::once("import".to_string()).chain(args)),
         Cmd::Bench { what: Bench::Models { args } } => torch::structmdc(std::iter::once("bench-models".to_string()).chain(args)),
         Cmd::Bench { what: Bench::Sketch } => bench_sketch(),
         Cmd::Demo(a) => demo::run(a),

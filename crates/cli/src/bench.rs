@@ -78,21 +78,24 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         summary["ratio_with_sketch"] = serde_json::json!((s + sketch) / p);
     }
     println!();
-    println!("| variant | front end | front-end params | encoder | decoder | depth network | pose net |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| variant | front end | front-end params | encoder | decoder | depth network | authors' depth network | pose net | authors' pose net |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let params = parameter_table()?;
     for r in &params {
         println!(
-            "| {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.variant.name(),
             r.front_end_kind,
             r.front_end,
             r.encoder,
             r.decoder,
             r.depth_network,
-            r.pose_net
+            r.depth_network_authors,
+            r.pose_net,
+            r.pose_net_authors
         );
     }
+    println!("(the authors' counts add the weights their code builds and never uses: KBNet's level-3 image convolution, the pose net's identity-shape projections)");
     summary["parameters"] = serde_json::to_value(&params)?;
     if let Some(path) = a.json {
         structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&summary)?.as_bytes())?;

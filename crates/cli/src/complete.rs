@@ -8,21 +8,31 @@
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use structmdc_features::{
-    atomic_write_bytes, read_features_csv, read_features_json, read_intrinsics, read_rgb, write_depth_exr,
-    write_depth_png, write_rgb, DepthMap, FrameFeatures, Intrinsics, RgbImage,
+    atomic_write_bytes, read_depth_png_sized, read_features_csv, read_features_json, read_intrinsics, read_rgb,
+    read_validity_png_sized, write_depth_exr, write_depth_png, write_rgb, DepthMap, FrameFeatures, Intrinsics, RgbImage,
 };
-use structmdc_models::{load_checkpoint, parse_device, DepthCompletionModel, ModelConfig, Variant};
-use structmdc_train::data::{inference_input, InputSpec};
-use tch::Device;
+use structmdc_models::{load_checkpoint, parse_device, ModelConfig, Variant};
+use structmdc_train::data::{inference_input, inference_input_from_maps, InferenceInput, InputSpec, PrecomputedDepth};
 
 #[derive(clap::Args)]
 pub struct CompleteArgs {
-    /// RGB image (PNG), or a folder of them (then --features is a folder with <stem>.json|csv and --out a folder).
+    /// RGB image (PNG), or a folder of them (then every per-frame input is a folder holding <stem>.* and --out a folder).
     #[arg(long)]
     image: PathBuf,
     /// Features JSON or CSV (docs/features-format.md), or a folder of them.
+    #[arg(long, required_unless_present_any = ["mesh_depth", "sparse_depth"], conflicts_with_all = ["mesh_depth", "sparse_depth"])]
+    features: Option<PathBuf>,
+    /// Precomputed mesh depth PNG (16-bit, metres x 256), as in the authors' processed data: instead of
+    /// --features, for P+L+M and P+L+M+R checkpoints.
+    #[arg(long, conflicts_with = "sparse_depth")]
+    mesh_depth: Option<PathBuf>,
+    /// Precomputed sparse depth PNG (16-bit, metres x 256), with --validity: instead of --features, for P and P+L
+    /// (KBNet's inputs).
+    #[arg(long, requires = "validity")]
+    sparse_depth: Option<PathBuf>,
+    /// Validity map PNG of --sparse-depth (or of --mesh-depth, which Struct-MDC does not use).
     #[arg(long)]
-    features: PathBuf,
+    validity: Option<PathBuf>,
     /// K.txt (3x3); replaces the intrinsics of a features JSON; required for CSV features.
     #[arg(long)]
     intrinsics: PathBuf,
@@ -32,9 +42,9 @@ pub struct CompleteArgs {
     /// Output depth PNG (16-bit, metres x 256), or a folder in folder mode.
     #[arg(long)]
     out: PathBuf,
-    /// Fail unless the checkpoint is of this variant (P, P+L, P+L+M, P+L+M+R).
-    #[arg(long, value_parser = crate::parse_variant)]
-    variant: Option<Variant>,
+    /// Fail unless the checkpoint is of this variant.
+    #[arg(long, value_enum)]
+    variant: Option<crate::VariantArg>,
     /// Also write depth as one-channel f32 EXR (<out>.exr).
     #[arg(long)]
     exr: bool,
@@ -49,10 +59,46 @@ pub struct CompleteArgs {
     device: String,
 }
 
+/// Where a frame's depth input comes from.
+#[derive(Debug, Clone)]
+enum FrameSource {
+    Features(PathBuf),
+    Mesh { depth: PathBuf, validity: Option<PathBuf> },
+    Sparse { depth: PathBuf, validity: PathBuf },
+}
+
 struct Job {
     image: PathBuf,
-    features: PathBuf,
+    source: FrameSource,
     out: PathBuf,
+}
+
+/// The source of one frame: the flags as given (single frame), or `<stem>.*` in each folder.
+fn source_for(a: &CompleteArgs, stem: Option<&str>) -> FrameSource {
+    let pick = |p: &Path, exts: &[&str]| -> PathBuf {
+        match stem {
+            None => p.to_path_buf(),
+            Some(stem) => exts.iter().map(|e| p.join(format!("{stem}.{e}"))).find(|c| c.exists()).unwrap_or_else(|| p.join(format!("{stem}.{}", exts[0]))),
+        }
+    };
+    if let Some(m) = &a.mesh_depth {
+        FrameSource::Mesh { depth: pick(m, &["png"]), validity: a.validity.as_ref().map(|v| pick(v, &["png"])) }
+    } else if let Some(sd) = &a.sparse_depth {
+        FrameSource::Sparse { depth: pick(sd, &["png"]), validity: pick(a.validity.as_ref().expect("clap requires --validity"), &["png"]) }
+    } else {
+        FrameSource::Features(pick(a.features.as_ref().expect("clap requires an input"), &["json", "csv"]))
+    }
+}
+
+/// Every input path of the command, with its role (for refusing outputs that would overwrite one).
+fn inputs(a: &CompleteArgs) -> Vec<(&'static str, &Path)> {
+    let mut v: Vec<(&'static str, &Path)> = vec![("image", &a.image), ("intrinsics", &a.intrinsics), ("checkpoint", &a.checkpoint)];
+    for (role, p) in [("features", &a.features), ("mesh depth", &a.mesh_depth), ("sparse depth", &a.sparse_depth), ("validity map", &a.validity)] {
+        if let Some(p) = p {
+            v.push((role, p.as_path()));
+        }
+    }
+    v
 }
 
 fn jobs(a: &CompleteArgs) -> Result<Vec<Job>> {
@@ -60,10 +106,15 @@ fn jobs(a: &CompleteArgs) -> Result<Vec<Job>> {
         if !a.image.exists() {
             bail!("{}: no such image", a.image.display());
         }
-        return Ok(vec![Job { image: a.image.clone(), features: a.features.clone(), out: a.out.clone() }]);
+        if a.out.is_dir() {
+            bail!("{}: --out is a folder, but --image is one file: give the output PNG's path", a.out.display());
+        }
+        return Ok(vec![Job { image: a.image.clone(), source: source_for(a, None), out: a.out.clone() }]);
     }
-    if !a.features.is_dir() {
-        bail!("{}: --image is a folder, so --features must be a folder of <stem>.json or <stem>.csv", a.features.display());
+    for (role, p) in inputs(a).into_iter().filter(|(r, _)| !matches!(*r, "image" | "intrinsics" | "checkpoint")) {
+        if !p.is_dir() {
+            bail!("{}: --image is a folder, so the {role} input must be a folder of <stem> files", p.display());
+        }
     }
     let mut images: Vec<PathBuf> = std::fs::read_dir(&a.image)
         .with_context(|| format!("reading {}", a.image.display()))?
@@ -74,10 +125,7 @@ fn jobs(a: &CompleteArgs) -> Result<Vec<Job>> {
     let mut out = Vec::new();
     for image in images {
         let stem = image.file_stem().unwrap_or_default().to_string_lossy().into_owned();
-        let json = a.features.join(format!("{stem}.json"));
-        let csv = a.features.join(format!("{stem}.csv"));
-        let features = if json.exists() { json } else { csv };
-        out.push(Job { image, features, out: a.out.join(format!("{stem}.png")) });
+        out.push(Job { source: source_for(a, Some(&stem)), image, out: a.out.join(format!("{stem}.png")) });
     }
     if out.is_empty() {
         bail!("{}: no PNG images in the folder", a.image.display());
@@ -112,30 +160,39 @@ pub fn read_frame_features(path: &Path, w: u32, h: u32, k: Intrinsics) -> Result
     if ff.is_empty() {
         bail!("{}: no features", path.display());
     }
+    let usable = |z: f64| z.is_finite() && z > 0.0;
+    let valid = ff.points.iter().filter(|p| usable(p.z)).count() + ff.lines.iter().filter(|l| usable(l.z_s) && usable(l.z_e)).count();
+    if valid == 0 {
+        bail!("{}: none of the {} features has a positive, finite depth: nothing to complete", path.display(), ff.len());
+    }
     Ok(ff)
 }
 
-/// Runs the network of `cfg` on one frame; returns dense depth in metres.
-pub fn predict(model: &DepthCompletionModel, cfg: &ModelConfig, img: &RgbImage, ff: &FrameFeatures, device: Device) -> Result<DepthMap> {
-    let spec = InputSpec { variant: cfg.variant, mesh: Default::default(), fill_mode: Default::default() };
-    let input = inference_input(img, ff, &ff.intrinsics, &spec)?;
-    Ok(DepthMap::from_vec(input.width, input.height, input.predict(model, device)?))
+/// The network input of one frame, from its features or from precomputed depth maps.
+fn frame_input(source: &FrameSource, img: &RgbImage, k: Intrinsics, cfg: &ModelConfig) -> Result<InferenceInput> {
+    let (w, h) = img.dimensions();
+    Ok(match source {
+        FrameSource::Features(path) => {
+            let ff = read_frame_features(path, w, h, k)?;
+            let spec = InputSpec { variant: cfg.variant, mesh: Default::default(), fill_mode: Default::default() };
+            inference_input(img, &ff, &ff.intrinsics, &spec)?
+        }
+        FrameSource::Mesh { depth, validity } => {
+            let depth = read_depth_png_sized(depth, w, h)?;
+            let validity = validity.as_ref().map(|v| read_validity_png_sized(v, w, h)).transpose()?;
+            inference_input_from_maps(img, PrecomputedDepth::Mesh { depth: &depth, validity: validity.as_ref() }, &k, cfg.variant)?
+        }
+        FrameSource::Sparse { depth, validity } => {
+            let depth = read_depth_png_sized(depth, w, h)?;
+            let validity = read_validity_png_sized(validity, w, h)?;
+            inference_input_from_maps(img, PrecomputedDepth::Sparse { depth: &depth, validity: &validity }, &k, cfg.variant)?
+        }
+    })
 }
 
-/// A little-endian float32 `.npy` (format 1.0) of shape (h, w): written by hand, the header is one line.
+/// Depth as a float32 `.npy` array of shape (h, w).
 fn npy_bytes(d: &DepthMap) -> Vec<u8> {
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({}, {}), }}", d.height, d.width);
-    while (10 + header.len() + 1) % 64 != 0 {
-        header.push(' ');
-    }
-    header.push('\n');
-    let mut out = b"\x93NUMPY\x01\x00".to_vec();
-    out.extend_from_slice(&(header.len() as u16).to_le_bytes());
-    out.extend_from_slice(header.as_bytes());
-    for v in &d.data {
-        out.extend_from_slice(&v.to_le_bytes());
-    }
-    out
+    structmdc_pth::npy::npy_f32_bytes(&[d.height as usize, d.width as usize], &d.data)
 }
 
 fn with_suffix(out: &Path, suffix: &str) -> PathBuf {
@@ -146,8 +203,18 @@ fn with_suffix(out: &Path, suffix: &str) -> PathBuf {
 pub fn run(a: CompleteArgs) -> Result<()> {
     let device = parse_device(&a.device)?;
     let k = read_intrinsics(&a.intrinsics)?;
+    structmdc_features::refuse_output_over_inputs(&a.out, &inputs(&a))?;
     let (_vs, cfg, model) = load_checkpoint(&a.checkpoint, device).with_context(|| format!("loading checkpoint {}", a.checkpoint.display()))?;
-    if let Some(v) = a.variant {
+    match (&a.mesh_depth, &a.sparse_depth) {
+        (Some(_), _) if !cfg.variant.uses_mesh_depth() => {
+            bail!("{}: a {} checkpoint takes sparse depth: give --sparse-depth and --validity (or --features)", a.checkpoint.display(), cfg.variant)
+        }
+        (_, Some(_)) if cfg.variant.uses_mesh_depth() => {
+            bail!("{}: a {} checkpoint takes mesh depth: give --mesh-depth (or --features)", a.checkpoint.display(), cfg.variant)
+        }
+        _ => {}
+    }
+    if let Some(v) = a.variant.map(Variant::from) {
         if v != cfg.variant {
             bail!("{}: checkpoint is of variant {}, but --variant {} was asked for", a.checkpoint.display(), cfg.variant.name(), v.name());
         }
@@ -158,8 +225,8 @@ pub fn run(a: CompleteArgs) -> Result<()> {
     for job in &jobs {
         let result = (|| -> Result<()> {
             let img = read_rgb(&job.image)?;
-            let ff = read_frame_features(&job.features, img.width(), img.height(), k)?;
-            let depth = predict(&model, &cfg, &img, &ff, device)?;
+            let input = frame_input(&job.source, &img, k, &cfg)?;
+            let depth = DepthMap::from_vec(input.width, input.height, input.predict(&model, device)?);
             write_depth_png(&job.out, &depth)?;
             if a.exr {
                 write_depth_exr(&with_suffix(&job.out, ".exr"), &depth)?;

@@ -8,6 +8,7 @@
 
 mod bench;
 mod complete;
+mod import;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
@@ -24,6 +25,8 @@ struct Cli {
 enum Cmd {
     /// Dense depth for your own frame(s): image + point/line features + K + a checkpoint.
     Complete(complete::CompleteArgs),
+    /// The authors' released PyTorch checkpoints (Struct-MDC or KBNet, with the pose net) as a checkpoint of ours.
+    Import(import::ImportArgs),
     /// The structural sketch alone: CDT mesh of the features, rasterised to mesh depth.
     Sketch(SketchArgs),
     /// Unsupervised training of one variant (P, P+L, P+L+M, P+L+M+R) with the pose network.
@@ -61,9 +64,9 @@ struct TrainArgs {
     /// Training configuration (configs/*.json).
     #[arg(long)]
     config: PathBuf,
-    /// P, P+L, P+L+M or P+L+M+R (overrides the configuration).
-    #[arg(long, value_parser = parse_variant)]
-    variant: Option<structmdc_models::Variant>,
+    /// The ablation variant (overrides the configuration).
+    #[arg(long, value_enum)]
+    variant: Option<VariantArg>,
     /// Prepared data folder (overrides the configuration).
     #[arg(long)]
     data: Option<PathBuf>,
@@ -79,12 +82,44 @@ struct TrainArgs {
     /// Continue from OUT/checkpoints/latest, with the optimiser state.
     #[arg(long)]
     resume: bool,
+    /// Start from these weights (a checkpoint folder: `structmdc import`'s output, or a training step folder);
+    /// its pose_net.safetensors, when present, starts the pose network. The network's widths come from it.
+    #[arg(long, conflicts_with = "resume")]
+    init: Option<PathBuf>,
+    /// Start afresh in an --out folder that holds another run (its checkpoints and logs are removed).
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
 }
 
-fn parse_variant(s: &str) -> Result<structmdc_models::Variant, String> {
-    serde_json::from_value(serde_json::Value::String(s.to_string()))
-        .map_err(|_| format!("unknown variant {s:?}: expected P, P+L, P+L+M or P+L+M+R"))
+/// The ablation variants as a command-line choice (`--help` lists them; a bad value is a usage error).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum VariantArg {
+    /// KBNet: sparse depth of the points.
+    #[value(name = "P")]
+    P,
+    /// Sparse depth of points and line pixels.
+    #[value(name = "P+L")]
+    PL,
+    /// Mesh depth through the sparse-to-dense pool.
+    #[value(name = "P+L+M")]
+    PLM,
+    /// Struct-MDC: mesh depth refined by MDR.
+    #[value(name = "P+L+M+R")]
+    PLMR,
 }
+
+impl From<VariantArg> for structmdc_models::Variant {
+    fn from(v: VariantArg) -> Self {
+        use structmdc_models::Variant;
+        match v {
+            VariantArg::P => Variant::P,
+            VariantArg::PL => Variant::PL,
+            VariantArg::PLM => Variant::PLM,
+            VariantArg::PLMR => Variant::PLMR,
+        }
+    }
+}
+
 
 #[derive(clap::Args)]
 struct EvalArgs {
@@ -123,6 +158,7 @@ struct EvalArgs {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::Complete(a) => complete::run(a),
+        Cmd::Import(a) => import::run(a),
         Cmd::Sketch(a) => {
             let mut job = structmdc_raster::SketchJob::new(&a.image, &a.features, &a.out);
             job.intrinsics = a.intrinsics;
@@ -141,7 +177,9 @@ fn main() -> Result<()> {
         Cmd::Train(a) => {
             let cfg = structmdc_train::TrainConfig::from_file(&a.config)?;
             let overrides = structmdc_train::TrainOverrides {
-                variant: a.variant,
+                variant: a.variant.map(Into::into),
+                init: a.init,
+                force: a.force,
                 data: a.data,
                 out: a.out,
                 steps: a.steps,

@@ -104,7 +104,7 @@ impl Adam {
             named.push((format!("m.{}", s.name), s.m.to_device(tch::Device::Cpu)));
             named.push((format!("v.{}", s.name), s.v.to_device(tch::Device::Cpu)));
         }
-        named.push(("step".into(), Tensor::from_slice(&[self.step as i64])));
+        named.push(("step".into(), Tensor::from(self.step as i64)));
         Tensor::write_safetensors(&named, path).map_err(|e| TrainError::checkpoint(path, e))
     }
 
@@ -120,7 +120,11 @@ impl Adam {
         if step.numel() != 1 {
             return Err(TrainError::checkpoint(path, "`step` must hold one number"));
         }
-        let step = step.to_kind(Kind::Int64).int64_value(&[0]);
+        if !matches!(step.kind(), Kind::Int64 | Kind::Int | Kind::Int16 | Kind::Int8 | Kind::Uint8) {
+            return Err(TrainError::checkpoint(path, format!("`step` is {:?}, expected an integer", step.kind())));
+        }
+        // 0-d (what `save` writes) or a one-element vector (older checkpoints).
+        let step = step.reshape([1]).to_kind(Kind::Int64).int64_value(&[0]);
         if step < 0 {
             return Err(TrainError::checkpoint(path, format!("negative step {step}")));
         }

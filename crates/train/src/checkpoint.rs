@@ -60,14 +60,7 @@ pub fn save_training_checkpoint(
 ) -> Result<PathBuf> {
     let root = out.join(CHECKPOINTS_DIR);
     std::fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
-    // Leftovers of a killed save.
-    if let Ok(entries) = std::fs::read_dir(&root) {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().contains(".partial-") {
-                let _ = std::fs::remove_dir_all(e.path());
-            }
-        }
-    }
+    recover_checkpoints(out)?;
     let name = format!("step-{}", state.step);
     let partial = root.join(format!(".{name}.partial-{}", std::process::id()));
     std::fs::create_dir_all(&partial).map_err(|e| TrainError::io(&partial, e))?;
@@ -95,8 +88,54 @@ pub fn save_training_checkpoint(
     Ok(dest)
 }
 
+/// What a hidden folder of `checkpoints/` is, from its name: `.step-<N>.partial-<pid>` (a save in
+/// progress) or `.step-<N>.partial-old-<pid>` (a complete checkpoint being replaced). Anything else
+/// is not ours and is left alone.
+fn parse_partial(name: &str) -> Option<(u64, bool, u32)> {
+    let rest = name.strip_prefix(".step-")?;
+    let (step, rest) = rest.split_once(".partial-")?;
+    let step = step.parse().ok()?;
+    let (old, pid) = match rest.strip_prefix("old-") {
+        Some(pid) => (true, pid),
+        None => (false, rest),
+    };
+    Some((step, old, pid.parse().ok()?))
+}
+
+/// Whether a process of this id is running (a save of another live process must not be touched).
+fn process_alive(pid: u32) -> bool {
+    pid != std::process::id() && Path::new("/proc").join(pid.to_string()).exists()
+}
+
+/// Repairs what a save killed half-way leaves: a replaced checkpoint whose replacement never
+/// arrived is put back as `step-<N>`; our own unfinished saves are removed. Folders of live
+/// processes and names that are not ours are left alone.
+pub fn recover_checkpoints(out: &Path) -> Result<()> {
+    let root = out.join(CHECKPOINTS_DIR);
+    let entries = match std::fs::read_dir(&root) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(TrainError::io(&root, e)),
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some((step, old, pid)) = parse_partial(&name) else { continue };
+        if process_alive(pid) {
+            continue;
+        }
+        let dest = root.join(format!("step-{step}"));
+        if old && !dest.exists() {
+            std::fs::rename(e.path(), &dest).map_err(|err| TrainError::io(&dest, err))?;
+        } else {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+    Ok(())
+}
+
 /// The checkpoint `latest` points at, if any.
 pub fn latest_checkpoint(out: &Path) -> Result<Option<PathBuf>> {
+    recover_checkpoints(out)?;
     let root = out.join(CHECKPOINTS_DIR);
     let latest = root.join(LATEST_FILE);
     match std::fs::read_to_string(&latest) {
@@ -175,4 +214,34 @@ pub fn verify_checkpoint(dir: &Path) -> Result<TrainState> {
     let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], state.config.adam);
     let model = state.model.clone();
     load_training_checkpoint(dir, &mut model_vs, &mut pose_vs, &mut adam, &model)
+}
+
+/// The pose network's configuration of an `--init` folder: `pose_net.json` (an import) or the
+/// `state.json` of a training checkpoint; `None` when the folder has no pose network.
+pub fn init_pose_config(dir: &Path) -> Result<Option<PoseNetConfig>> {
+    if !dir.join(POSE_NET_FILE).is_file() {
+        return Ok(None);
+    }
+    let json = dir.join(structmdc_models::POSE_NET_CONFIG_FILE);
+    if json.is_file() {
+        let text = std::fs::read_to_string(&json).map_err(|e| TrainError::io(&json, e))?;
+        let cfg = serde_json::from_str(&text).map_err(|e| TrainError::checkpoint(&json, e.to_string()))?;
+        return Ok(Some(cfg));
+    }
+    if dir.join(STATE_FILE).is_file() {
+        return Ok(Some(read_state(dir)?.pose_net));
+    }
+    Err(TrainError::checkpoint(dir, "pose_net.safetensors without pose_net.json or state.json: its configuration is unknown"))
+}
+
+/// Loads the weights of an `--init` folder: the depth network always, the pose network when the
+/// folder has one (names and shapes checked).
+pub fn load_init_weights(dir: &Path, model_vs: &mut VarStore, pose_vs: &mut VarStore, model: &ModelConfig) -> Result<bool> {
+    load_var_store_checked(model_vs, &structmdc_models::weights_path(dir)?, model.variant.name())?;
+    let pose = dir.join(POSE_NET_FILE);
+    if pose.is_file() {
+        load_var_store_checked(pose_vs, &pose, "pose net")?;
+        return Ok(true);
+    }
+    Ok(false)
 }

@@ -139,6 +139,12 @@ pub struct TrainConfig {
     /// Draw the indicatif progress bar (hidden anyway when stderr is not a terminal).
     #[serde(default = "yes")]
     pub progress: bool,
+    /// Start from the weights of this checkpoint folder (`structmdc import`'s output or a training
+    /// step folder) instead of a random initialisation; its `config.json` fixes the network
+    /// (`model` is replaced by it), and its `pose_net.safetensors`, when present, starts the pose
+    /// network. Fine-tuning the authors' released weights on one's own data.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
 }
 
 fn default_out() -> PathBuf {
@@ -169,6 +175,12 @@ pub struct TrainOverrides {
     pub device: Option<String>,
     /// Continue from `OUT/checkpoints/latest` (an error when there is none).
     pub resume: bool,
+    /// Start from these weights (see [`TrainConfig::init`]).
+    #[serde(default)]
+    pub init: Option<PathBuf>,
+    /// Start a fresh run in a folder that holds another run (its checkpoints and logs are removed).
+    #[serde(default)]
+    pub force: bool,
 }
 
 impl TrainConfig {
@@ -200,6 +212,26 @@ impl TrainConfig {
         }
         if let Some(d) = &o.device {
             c.device = d.clone();
+        }
+        if let Some(i) = &o.init {
+            c.init = Some(i.clone());
+        }
+        if let Some(dir) = c.init.clone() {
+            let m = structmdc_models::read_checkpoint_config(&dir)
+                .map_err(|e| TrainError::Config(format!("--init {}: {e}", dir.display())))?;
+            if o.variant.is_some() && m.variant != c.variant {
+                return Err(TrainError::Config(format!(
+                    "--init {} holds a {} network, but --variant {} was asked for",
+                    dir.display(),
+                    m.variant,
+                    c.variant
+                )));
+            }
+            c.variant = m.variant;
+            c.model = Some(m);
+            if let Some(p) = crate::checkpoint::init_pose_config(&dir)? {
+                c.pose_net = Some(p);
+            }
         }
         c.validate()?;
         Ok(c)

@@ -377,6 +377,48 @@ pub fn inference_input(img: &RgbImage, ff: &FrameFeatures, k: &Intrinsics, spec:
     })
 }
 
+/// Precomputed depth inputs of a frame, as the authors' processed data holds them.
+#[derive(Debug, Clone, Copy)]
+pub enum PrecomputedDepth<'a> {
+    /// Mesh depth (P+L+M, P+L+M+R); the validity map is optional (Struct-MDC reads none; P+L+M
+    /// takes the mesh mask `z > 0` when none is given).
+    Mesh { depth: &'a DepthMap, validity: Option<&'a Mask> },
+    /// Sparse depth and its validity map (P, P+L: KBNet's inputs).
+    Sparse { depth: &'a DepthMap, validity: &'a Mask },
+}
+
+/// The network input of a whole frame from precomputed depth maps (`structmdc complete
+/// --mesh-depth` / `--sparse-depth`): the authors' processed data runs unchanged. Errors if the
+/// maps do not fit the variant or the image size.
+pub fn inference_input_from_maps(img: &RgbImage, maps: PrecomputedDepth<'_>, k: &Intrinsics, variant: Variant) -> Result<InferenceInput> {
+    let (w, h) = img.dimensions();
+    let bad = |m: String| TrainError::Input(m);
+    let (depth, validity) = match maps {
+        PrecomputedDepth::Mesh { depth, validity } => {
+            if !variant.uses_mesh_depth() {
+                return Err(bad(format!("a {variant} network takes sparse depth and a validity map, not mesh depth")));
+            }
+            let v: Vec<f32> = match validity {
+                Some(m) => m.data.iter().map(|&b| b as u8 as f32).collect(),
+                None => depth.data.iter().map(|&z| (z > 0.0) as u8 as f32).collect(),
+            };
+            (depth, v)
+        }
+        PrecomputedDepth::Sparse { depth, validity } => {
+            if variant.uses_mesh_depth() {
+                return Err(bad(format!("a {variant} network takes mesh depth, not sparse depth")));
+            }
+            (depth, validity.data.iter().map(|&b| b as u8 as f32).collect())
+        }
+    };
+    if (depth.width, depth.height) != (w, h) || validity.len() != (w * h) as usize {
+        return Err(bad(format!("the depth input is {}x{}, the image {w}x{h}", depth.width, depth.height)));
+    }
+    let mut image = Vec::new();
+    image_chw(img, &Crop { left: 0, top: 0, width: w, height: h }, &mut image);
+    Ok(InferenceInput { width: w, height: h, image, input_depth: depth.data.clone(), input_validity: validity, k: k_row_major(k) })
+}
+
 impl InferenceInput {
     /// Dense depth `[h * w]` (metres) from `model`, batch 1, without gradients. The copy back to
     /// the CPU waits for the device, so timing this call times the whole forward.

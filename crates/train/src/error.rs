@@ -34,6 +34,10 @@ pub enum TrainError {
     #[error("data loader: {0}")]
     Loader(String),
 
+    /// Network inputs that do not fit the network (variant, size).
+    #[error("{0}")]
+    Input(String),
+
     #[error("training diverged at step {step}: loss {loss}")]
     Diverged { step: u64, loss: f64 },
 }

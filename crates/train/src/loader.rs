@@ -176,23 +176,49 @@ pub struct Loader {
 impl Loader {
     /// Starts `threads` workers and queues the first `prefetch` batches from `start`.
     pub fn start(spec: LoaderSpec, start: u64, threads: usize, prefetch: usize) -> Self {
+        let seed = spec.seed;
+        let n = spec.data.triplets.len().max(1);
+        Self::start_with(start, threads, prefetch, move || {
+            let spec = spec.clone();
+            let mut sampler = Sampler::new(seed, n);
+            move |index| build_batch_with(&spec, index, &mut sampler)
+        })
+    }
+
+    /// [`Loader::start`] with any batch builder: `make_builder` runs once per worker. A builder that
+    /// panics fails that batch with the panic's message (the training stops with it) instead of
+    /// leaving the training thread waiting for a batch that never comes.
+    pub fn start_with<F, B>(start: u64, threads: usize, prefetch: usize, make_builder: F) -> Self
+    where
+        F: Fn() -> B + Send + Sync + 'static,
+        B: FnMut(u64) -> Result<Batch> + 'static,
+    {
         let prefetch = prefetch.max(1);
         let (job_tx, job_rx) = sync_channel::<u64>(prefetch);
         let (res_tx, res_rx) = sync_channel::<Result<Batch>>(prefetch);
         let job_rx = Arc::new(Mutex::new(job_rx));
+        let make_builder = Arc::new(make_builder);
         let workers = (0..threads.max(1))
             .map(|_| {
-                let (spec, job_rx, res_tx) = (spec.clone(), Arc::clone(&job_rx), res_tx.clone());
+                let (make_builder, job_rx, res_tx) = (Arc::clone(&make_builder), Arc::clone(&job_rx), res_tx.clone());
                 std::thread::spawn(move || {
-                    let mut sampler = Sampler::new(spec.seed, spec.data.triplets.len().max(1));
+                    let mut build = make_builder();
                     loop {
                         let job = match job_rx.lock() {
                             Ok(rx) => rx.recv(),
                             Err(_) => return,
                         };
                         let Ok(index) = job else { return };
-                        let batch = build_batch_with(&spec, index, &mut sampler);
-                        if res_tx.send(batch).is_err() {
+                        let batch = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| build(index))).unwrap_or_else(|panic| {
+                            let message = panic
+                                .downcast_ref::<String>()
+                                .cloned()
+                                .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                                .unwrap_or_else(|| "(no message)".into());
+                            Err(TrainError::Loader(format!("a loader thread panicked building batch {index}: {message}")))
+                        });
+                        let failed = batch.is_err();
+                        if res_tx.send(batch).is_err() || failed {
                             return;
                         }
                     }
@@ -262,6 +288,49 @@ impl Drop for Loader {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn empty_batch(index: u64) -> Batch {
+        Batch {
+            index,
+            batch_size: 0,
+            height: 0,
+            width: 0,
+            image: vec![],
+            image_prev: vec![],
+            image_next: vec![],
+            input_depth: vec![],
+            input_validity: vec![],
+            sparse_depth: vec![],
+            sparse_validity: vec![],
+            k: vec![],
+            features_kept: 0,
+            features_removed: 0,
+            build_seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn a_panicking_worker_fails_the_batch_instead_of_hanging() {
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut loader = Loader::start_with(0, 2, 2, || {
+                |i: u64| {
+                    if i == 2 {
+                        panic!("bad frame in batch two");
+                    }
+                    Ok(empty_batch(i))
+                }
+            });
+            let got: Vec<std::result::Result<u64, String>> =
+                (0..3).map(|_| loader.next_batch().map(|b| b.index).map_err(|e| e.to_string())).collect();
+            let _ = done_tx.send(got);
+        });
+        let got = done_rx.recv_timeout(std::time::Duration::from_secs(20)).expect("the loader hung after a worker panic");
+        assert_eq!(got[0], Ok(0));
+        assert_eq!(got[1], Ok(1));
+        let e = got[2].clone().unwrap_err();
+        assert!(e.contains("panicked building batch 2") && e.contains("bad frame in batch two"), "{e}");
+    }
 
     #[test]
     fn sampler_visits_every_triplet_once_per_epoch() {

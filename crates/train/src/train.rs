@@ -14,7 +14,7 @@ use tch::nn::VarStore;
 use tch::Device;
 
 use crate::adam::Adam;
-use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState};
+use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
 use crate::config::{TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
 use crate::error::{Result, TrainError};
@@ -235,8 +235,12 @@ impl Trainer {
         let model_cfg = cfg.model_config();
         let model_vs = VarStore::new(device);
         let model = DepthCompletionModel::try_new(&model_vs.root(), &model_cfg)?;
-        let pose_vs = VarStore::new(device);
+        let mut model_vs = model_vs;
+        let mut pose_vs = VarStore::new(device);
         let pose = PoseNet::new(&pose_vs.root(), &cfg.pose_net_config());
+        if let Some(dir) = &cfg.init {
+            crate::checkpoint::load_init_weights(dir, &mut model_vs, &mut pose_vs, &model_cfg)?;
+        }
         let adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
         Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: InputSpec::from_config(cfg), step: 0 })
     }
@@ -327,13 +331,59 @@ impl Trainer {
     }
 }
 
+/// Refuses an output folder that would overwrite an input (the prepared data, the `--init`
+/// checkpoint) or that holds another run, unless resuming it or `--force` was given.
+fn check_run_folder(cfg: &TrainConfig, o: &TrainOverrides) -> Result<()> {
+    let out = &cfg.out;
+    let mut inputs: Vec<(&str, &Path)> = vec![("prepared data", cfg.data.as_path())];
+    if let Some(i) = &cfg.init {
+        inputs.push(("--init checkpoint", i.as_path()));
+    }
+    structmdc_features::refuse_output_over_inputs(out, &inputs).map_err(|e| TrainError::Config(e.to_string()))?;
+    let holds_run = [CHECKPOINTS_DIR, TRAIN_LOG, VAL_LOG].iter().any(|f| out.join(f).exists());
+    if holds_run && !o.resume && !o.force {
+        return Err(TrainError::Config(format!(
+            "{} already holds a training run (checkpoints or logs): pass --resume to continue it, --force to replace it, or another --out",
+            out.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Fails when the crop is larger than the training images (checked on the first triplet's target).
+fn check_crop_fits(data: &PreparedData, crop: [u32; 2]) -> Result<()> {
+    let Some(t) = data.triplets.first() else { return Ok(()) };
+    let path = t.target.image_path(&data.root);
+    let (w, h) = image::image_dimensions(&path).map_err(|e| TrainError::data(&path, e.to_string()))?;
+    if crop[0] > h || crop[1] > w {
+        return Err(TrainError::Config(format!(
+            "crop {}x{} (height x width) is larger than the training images ({h}x{w}, {})",
+            crop[0],
+            crop[1],
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
 /// Trains as configured (with the overrides applied): see the crate docs for what is written.
 pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<TrainReport> {
     let cfg = cfg.with_overrides(overrides)?;
     let run_start = Instant::now();
     let out = cfg.out.clone();
-    std::fs::create_dir_all(&out).map_err(|e| TrainError::io(&out, e))?;
+    check_run_folder(&cfg, overrides)?;
+    // Everything that can be checked is checked before the first file is written.
     let mut tr = Trainer::new(&cfg)?;
+    check_crop_fits(&tr.data, cfg.crop)?;
+    if !overrides.resume && overrides.force {
+        for f in [CHECKPOINTS_DIR, TRAIN_LOG, VAL_LOG] {
+            let p = out.join(f);
+            if p.is_dir() {
+                std::fs::remove_dir_all(&p).map_err(|e| TrainError::io(&p, e))?;
+            }
+        }
+    }
+    std::fs::create_dir_all(&out).map_err(|e| TrainError::io(&out, e))?;
     let triplets = tr.data.triplets.len();
     let total_steps = cfg.total_steps(triplets);
 

@@ -68,6 +68,8 @@ fn synth_tiny_is_small_and_overrides_apply() {
         steps: Some(7),
         device: Some("cpu".into()),
         resume: false,
+        init: None,
+        force: false,
     };
     let d = c.with_overrides(&o).unwrap();
     assert_eq!((d.variant, d.steps, d.epochs), (Variant::P, Some(7), None));
