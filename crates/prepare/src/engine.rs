@@ -34,11 +34,26 @@ pub(crate) struct Job {
     pub train: bool,
     pub test: bool,
     pub index: usize,
+    /// The input files the frame's outputs are made from: their size and modification time go
+    /// into the stamp, so a changed input makes the frame stale.
+    pub inputs: Vec<PathBuf>,
 }
 
 impl Job {
     pub fn new(sequence: String, timestamp: String, split: Split, index: usize) -> Self {
-        Self { sequence, timestamp, train: split == Split::Train, test: split == Split::Test, index }
+        Self {
+            sequence,
+            timestamp,
+            train: split == Split::Train,
+            test: split == Split::Test,
+            index,
+            inputs: Vec::new(),
+        }
+    }
+
+    pub fn with_inputs(mut self, inputs: Vec<PathBuf>) -> Self {
+        self.inputs = inputs;
+        self
     }
     pub fn add_split(&mut self, split: Split) {
         match split {
@@ -179,8 +194,50 @@ pub(crate) struct FrameDone {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Stamp {
     config_hash: String,
+    /// The inputs as they were when the frame was read (a stamp without them, from an older
+    /// version, does not parse and the frame is prepared again).
+    inputs: Vec<InputStamp>,
     outputs: Vec<String>,
     stats: FrameStats,
+}
+
+/// An input file's identity for staleness: size and modification time (`None`: it did not exist).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+struct InputStamp {
+    path: PathBuf,
+    size: Option<u64>,
+    modified_ns: Option<u128>,
+}
+
+fn input_stamps(inputs: &[PathBuf]) -> Vec<InputStamp> {
+    inputs
+        .iter()
+        .map(|p| {
+            let meta = std::fs::metadata(p).ok();
+            let modified_ns = meta
+                .as_ref()
+                .and_then(|m| m.modified().ok())
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map(|d| d.as_nanos());
+            InputStamp { path: p.clone(), size: meta.map(|m| m.len()), modified_ns }
+        })
+        .collect()
+}
+
+/// A sequence or timestamp that the prepared layout cannot hold: the triplet and test lists are
+/// whitespace-separated, and list readers skip lines starting with `#` as comments.
+fn layout_name_problem(what: &str, name: &str) -> Option<String> {
+    let bad = name.is_empty()
+        || name.starts_with('#')
+        || name.starts_with('.')
+        || name.chars().any(|c| c.is_whitespace() || c.is_control() || c == '/' || c == '\\');
+    bad.then(|| {
+        format!(
+            "{what} name {name:?} cannot be written to the prepared layout's lists (they are whitespace-separated \
+             and a leading '#' reads as a comment): rename it without whitespace, control characters, slashes \
+             or a leading '#' or '.'"
+        )
+    })
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -269,11 +326,15 @@ impl PrepareReport {
     }
 }
 
-/// Checks what every preparation needs of its configuration.
-pub(crate) fn validate_common(out: &Path, offset: usize) -> Result<()> {
+/// Checks what every preparation needs of its configuration, and that the output folder neither
+/// is, lies inside, nor holds the data set root (`prepare-void --out ROOT/void_150/data` would
+/// rewrite VOID's own `sparse_depth/`): refused before anything is written.
+pub(crate) fn validate_common(out: &Path, offset: usize, root: &Path) -> Result<()> {
     if out.as_os_str().is_empty() {
         return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
     }
+    structmdc_features::refuse_output_over_inputs(out, &[("data set root", root)])
+        .map_err(structmdc_features::FeaturesError::from)?;
     if offset == 0 {
         return Err(PrepareError::Config("offset must be at least 1 (triplets are t-k, t, t+k)".into()));
     }
@@ -292,11 +353,42 @@ fn stamp_path(out: &Path, job: &Job) -> PathBuf {
     out.join(&job.sequence).join(".done").join(format!("{}.json", job.timestamp))
 }
 
-/// The stamp's statistics when the frame is done with this configuration and all its outputs exist.
+/// The stamp's statistics when the frame is done with this configuration, from inputs of the same
+/// size and modification time as now, and all its outputs exist.
 fn done_stats(out: &Path, job: &Job, hash: &str) -> Option<FrameStats> {
     let text = std::fs::read(stamp_path(out, job)).ok()?;
     let stamp: Stamp = serde_json::from_slice(&text).ok()?;
-    (stamp.config_hash == hash && stamp.outputs.iter().all(|o| out.join(o).is_file())).then_some(stamp.stats)
+    (stamp.config_hash == hash
+        && stamp.inputs == input_stamps(&job.inputs)
+        && stamp.outputs.iter().all(|o| out.join(o).is_file()))
+    .then_some(stamp.stats)
+}
+
+/// Prepares one frame: the stale stamp goes first (so an interrupted rewrite never leaves a frame
+/// that claims one configuration and holds another), the new one is written last.
+fn prepare_one<F>(out: &Path, job: &Job, hash: &str, prepare: &F) -> std::result::Result<FrameStats, FrameError>
+where
+    F: Fn(&Job) -> std::result::Result<FrameDone, FrameError> + Sync,
+{
+    let path = stamp_path(out, job);
+    for (what, name) in [("sequence", &job.sequence), ("timestamp", &job.timestamp)] {
+        if let Some(message) = layout_name_problem(what, name) {
+            let file = job.inputs.first().cloned().unwrap_or_else(|| out.join(&job.sequence));
+            return Err(FrameError { message: format!("{}: {message}", file.display()), file });
+        }
+    }
+    match std::fs::remove_file(&path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(FrameError::about(&path, e)),
+    }
+    // Taken before reading: an input changed while the frame is prepared makes it stale next time.
+    let inputs = input_stamps(&job.inputs);
+    let done = prepare(job)?;
+    let stamp = Stamp { config_hash: hash.to_string(), inputs, outputs: done.outputs, stats: done.stats };
+    let bytes = serde_json::to_vec(&stamp).map_err(|e| FrameError::about(&path, e))?;
+    atomic_write_bytes(&path, &bytes)?;
+    Ok(stamp.stats)
 }
 
 pub(crate) struct RunOutcome {
@@ -320,7 +412,14 @@ struct Acc {
 }
 
 /// Prepares every job with `prepare` (in parallel), skipping the ones already done.
-pub(crate) fn run_frames<F>(jobs: &[Job], out: &Path, hash: &str, opts: &RunOptions, label: &str, prepare: F) -> Result<RunOutcome>
+pub(crate) fn run_frames<F>(
+    jobs: &[Job],
+    out: &Path,
+    hash: &str,
+    opts: &RunOptions,
+    label: &str,
+    prepare: F,
+) -> Result<RunOutcome>
 where
     F: Fn(&Job) -> std::result::Result<FrameDone, FrameError> + Sync,
 {
@@ -345,13 +444,7 @@ where
                 Status::Skipped
             }
             None => {
-                let result = prepare(job).and_then(|done| {
-                    let stamp = Stamp { config_hash: hash.to_string(), outputs: done.outputs, stats: done.stats };
-                    let path = stamp_path(out, job);
-                    let bytes = serde_json::to_vec(&stamp).map_err(|e| FrameError::about(&path, e))?;
-                    atomic_write_bytes(&path, &bytes)?;
-                    Ok(stamp.stats)
-                });
+                let result = prepare_one(out, job, hash, &prepare);
                 let mut a = acc.lock().unwrap_or_else(|p| p.into_inner());
                 match result {
                     Ok(stats) => {

@@ -185,7 +185,8 @@ mod imp {
     pub(super) fn prepare(cfg: &PrepareNyuConfig) -> Result<PrepareReport> {
         let started = Instant::now();
         cfg.detect.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
-        validate_common(&cfg.out, cfg.offset)?;
+        cfg.mesh.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
+        validate_common(&cfg.out, cfg.offset, &cfg.root)?;
         let (train_dir, val_dir) = split_dirs(&cfg.root)?;
         let mut jobs = Vec::new();
         let mut files = Vec::new();
@@ -198,7 +199,7 @@ mod imp {
                         break;
                     }
                     n += 1;
-                    jobs.push(Job::new(format!("{prefix}_{scene}"), ts, split, files.len()));
+                    jobs.push(Job::new(format!("{prefix}_{scene}"), ts, split, files.len()).with_inputs(vec![path.clone()]));
                     files.push(NyuFile { path });
                 }
             }

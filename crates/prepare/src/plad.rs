@@ -55,10 +55,8 @@ fn find_sequences(root: &Path) -> Result<Vec<(String, PathBuf)>> {
             out.extend(list_dir(&d)?.into_iter().filter(|p| p.join("image").is_dir()));
         }
     }
-    let mut seqs: Vec<(String, PathBuf)> = out
-        .into_iter()
-        .filter_map(|p| Some((p.file_name()?.to_str()?.to_string(), p.clone())))
-        .collect();
+    let mut seqs: Vec<(String, PathBuf)> =
+        out.into_iter().filter_map(|p| Some((p.file_name()?.to_str()?.to_string(), p.clone()))).collect();
     seqs.sort();
     if let Some(w) = seqs.windows(2).find(|w| w[0].0 == w[1].0) {
         return Err(PrepareError::Dataset {
@@ -73,7 +71,7 @@ fn find_sequences(root: &Path) -> Result<Vec<(String, PathBuf)>> {
 /// split, the others the training split (triplets in file-name order, offset `cfg.offset`).
 pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
     let started = Instant::now();
-    validate_common(&cfg.out, cfg.offset)?;
+    validate_common(&cfg.out, cfg.offset, &cfg.root)?;
     let seqs = find_sequences(&cfg.root)?;
     if seqs.is_empty() {
         return Err(PrepareError::Dataset {
@@ -96,15 +94,23 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
                 continue;
             }
             *n += 1;
-            jobs.push(Job::new(name.clone(), ts.to_string(), split, frames.len()));
+            let file = |kind: &str, ext: &str| dir.join(kind).join(format!("{ts}.{ext}"));
+            let inputs = vec![
+                file("image", "png"),
+                file("ground_truth", "png"),
+                file("sparse_depth", "png"),
+                file("validity_map", "png"),
+                file("mesh_uv", "csv"),
+                file("mesh_uv", "txt"),
+                dir.join("K.txt"),
+            ];
+            jobs.push(Job::new(name.clone(), ts.to_string(), split, frames.len()).with_inputs(inputs));
             frames.push(PladFrame { dir: dir.clone(), timestamp: ts.to_string() });
         }
     }
     let size = cfg.image_size.or_else(|| {
         frames.iter().find_map(|f| {
-            image::image_dimensions(f.dir.join("image").join(format!("{}.png", f.timestamp)))
-                .ok()
-                .map(|(w, h)| [w, h])
+            image::image_dimensions(f.dir.join("image").join(format!("{}.png", f.timestamp))).ok().map(|(w, h)| [w, h])
         })
     });
     let hashed = Hashed {

@@ -6,8 +6,8 @@ use std::time::Instant;
 use serde::Serialize;
 use structmdc_detect::{detect_features, extract_features, sample_depth};
 use structmdc_features::{
-    read_depth_png_sized, read_intrinsics, read_pose, read_rgb, read_rgb_sized, read_validity_png_sized, DepthMap,
-    Mask, PointFeature, Split, VoidDataset, VoidSample,
+    read_depth_png_sized, read_intrinsics, read_pose, read_rgb, read_rgb_sized, read_validity_png_sized, BadVoidEntry,
+    DepthMap, Mask, PointFeature, Split, VoidDataset, VoidSample,
 };
 use structmdc_mesh::build_mesh;
 
@@ -41,10 +41,12 @@ struct Hashed<'a> {
 pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
     let started = Instant::now();
     cfg.detect.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
-    validate_common(&cfg.out, cfg.offset)?;
-    // Existence is checked per frame, so one missing file fails one frame, not the run.
-    let ds = VoidDataset::open_unchecked(&cfg.root, cfg.density)?;
-    let mut samples: Vec<VoidSample> = Vec::new();
+    cfg.mesh.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
+    validate_common(&cfg.out, cfg.offset, &cfg.root)?;
+    // Existence is checked per frame, so one missing file fails one frame, not the run; so does
+    // a malformed list entry (outside the root, files that disagree).
+    let (ds, bad) = VoidDataset::open_lenient(&cfg.root, cfg.density)?;
+    let mut samples: Vec<std::result::Result<VoidSample, BadVoidEntry>> = Vec::new();
     let mut jobs: Vec<Job> = Vec::new();
     let mut seen: std::collections::HashMap<(String, String), usize> = Default::default();
     for split in Split::ALL {
@@ -57,9 +59,20 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
                 continue;
             }
             seen.insert(key, jobs.len());
-            jobs.push(Job::new(s.sequence.clone(), s.timestamp.clone(), split, samples.len()));
-            samples.push(s.clone());
+            let mut inputs = vec![s.image.clone(), s.sparse_depth.clone(), s.validity_map.clone()];
+            inputs.extend([s.ground_truth.clone(), s.intrinsics.clone()]);
+            inputs.extend(s.absolute_pose.clone());
+            jobs.push(Job::new(s.sequence.clone(), s.timestamp.clone(), split, samples.len()).with_inputs(inputs));
+            samples.push(Ok(s.clone()));
         }
+    }
+    for b in bad {
+        // A failed frame in the manifest (and a non-zero exit), never a silently shorter list.
+        if cfg.run.limit.is_some_and(|l| b.index >= l) {
+            continue;
+        }
+        jobs.push(Job::new(b.sequence.clone(), b.timestamp.clone(), b.split, samples.len()));
+        samples.push(Err(b));
     }
     if jobs.is_empty() {
         return Err(PrepareError::Dataset {
@@ -67,9 +80,9 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
             message: "the train and test lists name no frames".into(),
         });
     }
-    let size = cfg.image_size.or_else(|| {
-        samples.iter().find_map(|s| image::image_dimensions(&s.image).ok().map(|(w, h)| [w, h]))
-    });
+    let size = cfg
+        .image_size
+        .or_else(|| samples.iter().flatten().find_map(|s| image::image_dimensions(&s.image).ok().map(|(w, h)| [w, h])));
     let hashed = Hashed {
         dataset: "void",
         version: env!("CARGO_PKG_VERSION"),
@@ -82,8 +95,9 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         mode: cfg.mode,
     };
     let hash = config_hash(&hashed);
-    let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-void", |job| {
-        prepare_frame(cfg, &samples[job.index], size)
+    let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-void", |job| match &samples[job.index] {
+        Ok(s) => prepare_frame(cfg, s, size),
+        Err(b) => Err(FrameError { file: b.list.clone(), message: format!("{}: {}", b.list.display(), b.message) }),
     })?;
     let config = serde_json::to_value(cfg).unwrap_or_default();
     finish("void", config, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
