@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use structmdc_prepare::{compare_sketch_to_scaffold, prepare_void, FillMode, PrepareVoidConfig, RunOptions};
-use structmdc_synth::{generate, SynthConfig};
+use structmdc_synth::{generate_with, GenerateOptions, SynthConfig};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
@@ -35,16 +35,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let tmp = tempfile::tempdir()?;
     let dir = dir.unwrap_or_else(|| tmp.path().to_path_buf());
     let t = Instant::now();
-    let synth = generate(&SynthConfig {
-        out: dir.join("release"),
-        sequences,
-        frames,
-        width,
-        height,
-        seed: 1,
-        density: 150,
-        noise: 0.01,
-    })?;
+    // A scratch folder: regenerating over an earlier run's synthetic set is intended.
+    let synth = generate_with(
+        &SynthConfig { out: dir.join("release"), sequences, frames, width, height, seed: 1, density: 150, noise: 0.01 },
+        &GenerateOptions { force: true },
+    )?;
     eprintln!("synthetic set: {} frames in {:.1} s", synth.frames_written, t.elapsed().as_secs_f64());
 
     let out = dir.join("prepared");

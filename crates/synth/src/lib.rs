@@ -60,8 +60,72 @@ pub use warp::{covisibility_mask, perturbation, photometric_error, photometric_e
 pub enum SynthError {
     #[error("invalid synth configuration: {0}")]
     InvalidConfig(String),
+    /// The output folder already holds a data set (list files or `data/`): pass
+    /// [`GenerateOptions::force`] to regenerate a synthetic one.
+    #[error("{path} already holds a data set ({what}); refusing to write over it (force regenerates a synthetic one)")]
+    OutputExists { path: PathBuf, what: String },
+    /// The output holds a data set synth did not write (no `synth_config.json`), or lies inside
+    /// one: refused even with force, so a real release's lists are never replaced.
+    #[error("{path}: {message}")]
+    NotOurs { path: PathBuf, message: String },
     #[error(transparent)]
     Features(#[from] FeaturesError),
+}
+
+/// How [`generate_with`] treats an output folder that already holds a data set.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GenerateOptions {
+    /// Regenerate over an existing *synthetic* data set (one with `synth_config.json`). A data set
+    /// synth did not write is refused even so.
+    pub force: bool,
+}
+
+/// What of a VOID layout `density_dir` (`void_<d>/`) holds, if anything: list files or `data/`.
+fn existing_dataset(density_dir: &Path) -> Option<String> {
+    let lists: Vec<String> = std::fs::read_dir(density_dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str().map(str::to_string))
+        .filter(|n| (n.starts_with("train_") || n.starts_with("test_")) && n.ends_with(".txt"))
+        .collect();
+    match (lists.first(), density_dir.join("data").is_dir()) {
+        (Some(l), _) => Some(format!("list files such as {l}")),
+        (None, true) => Some("a data/ folder".into()),
+        _ => None,
+    }
+}
+
+/// Refuses an output that would replace or sit inside an existing data set.
+fn check_output(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<(), SynthError> {
+    let density_dir = cfg.out.join(density_dir_name(cfg.density as u32));
+    // Inside another data set's folder (e.g. `out = ROOT/void_150/data`): never.
+    let abs = std::path::absolute(&cfg.out).unwrap_or_else(|_| cfg.out.clone());
+    for anc in abs.ancestors().skip(1) {
+        let is_density_dir = anc.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.starts_with("void_"));
+        if is_density_dir && existing_dataset(anc).is_some() {
+            return Err(SynthError::NotOurs {
+                path: cfg.out.clone(),
+                message: format!("lies inside the data set {}; refusing to write into it", anc.display()),
+            });
+        }
+    }
+    if let Some(what) = existing_dataset(&density_dir) {
+        if !opts.force {
+            return Err(SynthError::OutputExists { path: density_dir, what });
+        }
+        if !density_dir.join("synth_config.json").is_file() {
+            return Err(SynthError::NotOurs {
+                path: density_dir,
+                message: format!(
+                    "holds {what} but no synth_config.json: not a data set synth wrote, so its list files are \
+                     not replaced even with force"
+                ),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// What to generate. `out` receives `void_<density>/`.
@@ -239,8 +303,17 @@ fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {
 /// Frames are rendered in parallel (rayon) in chunks while the previous chunk is written in
 /// frame order by the VOID writer, so the output does not depend on scheduling. A copy of the
 /// configuration (without `out`) is written to `void_<density>/synth_config.json`.
+///
+/// Refuses (before writing anything) an output whose `void_<density>/` already holds a data set;
+/// [`generate_with`] with [`GenerateOptions::force`] regenerates a synthetic one.
 pub fn generate(cfg: &SynthConfig) -> Result<SynthReport, SynthError> {
+    generate_with(cfg, &GenerateOptions::default())
+}
+
+/// [`generate`] with options (`force`: regenerate over an existing synthetic data set).
+pub fn generate_with(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<SynthReport, SynthError> {
     validate(cfg)?;
+    check_output(cfg, opts)?;
     let start = Instant::now();
     let k = intrinsics_for(cfg.width, cfg.height);
     let specs: Vec<SequenceSpec> = (0..cfg.sequences).map(|s| random_sequence(cfg.seed, s as u64)).collect();
