@@ -130,9 +130,14 @@ fn check_frame_header(path: &Path, width: u32, height: u32, k: &Intrinsics) -> R
     if width == 0 || height == 0 {
         return Err(FeaturesError::invalid(path, format!("image size {width}x{height} must be positive")));
     }
+    // Every consumer allocates width x height maps: the image readers' limit applies.
+    crate::png_io::check_pixel_limit(path, width.into(), height.into())?;
     for (name, v) in [("fx", k.fx), ("fy", k.fy), ("cx", k.cx), ("cy", k.cy)] {
         if !v.is_finite() {
-            return Err(FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("intrinsics.{name} = {v}") });
+            return Err(FeaturesError::NonFinite {
+                path: path.to_path_buf(),
+                what: format!("intrinsics.{name} = {v}"),
+            });
         }
     }
     if k.fx <= 0.0 || k.fy <= 0.0 {
@@ -188,7 +193,8 @@ pub fn read_features_json(path: impl AsRef<Path>) -> Result<FrameFeatures> {
 pub fn validate_frame(frame: &FrameFeatures, path: impl AsRef<Path>) -> Result<()> {
     let path = path.as_ref();
     check_frame_header(path, frame.width, frame.height, &frame.intrinsics)?;
-    let bad = |what: String, v: f64| FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("{what} = {v}") };
+    let bad =
+        |what: String, v: f64| FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("{what} = {v}") };
     for (i, p) in frame.points.iter().enumerate() {
         for (name, v) in [("x", p.x), ("y", p.y), ("z", p.z)] {
             if !v.is_finite() {
@@ -197,7 +203,9 @@ pub fn validate_frame(frame: &FrameFeatures, path: impl AsRef<Path>) -> Result<(
         }
     }
     for (i, l) in frame.lines.iter().enumerate() {
-        for (name, v) in [("x_s", l.x_s), ("y_s", l.y_s), ("z_s", l.z_s), ("x_e", l.x_e), ("y_e", l.y_e), ("z_e", l.z_e)] {
+        for (name, v) in
+            [("x_s", l.x_s), ("y_s", l.y_s), ("z_s", l.z_s), ("x_e", l.x_e), ("y_e", l.y_e), ("z_e", l.z_e)]
+        {
             if !v.is_finite() {
                 return Err(bad(format!("lines[{i}].{name}"), v));
             }
@@ -309,7 +317,12 @@ pub fn parse_features_csv(
 }
 
 /// Reads a features CSV file (see [`parse_features_csv`]).
-pub fn read_features_csv(path: impl AsRef<Path>, width: u32, height: u32, intrinsics: Intrinsics) -> Result<FrameFeatures> {
+pub fn read_features_csv(
+    path: impl AsRef<Path>,
+    width: u32,
+    height: u32,
+    intrinsics: Intrinsics,
+) -> Result<FrameFeatures> {
     let path = path.as_ref();
     parse_features_csv(&read_text(path)?, path, width, height, intrinsics)
 }

@@ -38,7 +38,7 @@ pub use bench_frame::bench_frame;
 pub use draw::draw_preview;
 pub use error::RasterError;
 pub use raster::{rasterize, rasterize_by_locate, rasterize_with, FillMode, MeshDepth, RasterOptions};
-pub use sketch::{run_sketch, SketchJob, SketchReport};
+pub use sketch::{run_sketch, SketchJob, SketchReport, SKETCH_OUTPUT_NAMES};
 pub use sparse::{draw_line_pixels, sparse_depth, SparseOptions};
 
 // The README's example of using the sketch from another project runs as a doctest.

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use structmdc_features::{
-    read_features_json, read_intrinsics, read_rgb, write_depth_exr, write_depth_png, write_mask_png8, write_rgb,
-    Intrinsics,
+    read_features_json, read_intrinsics, read_rgb, refuse_output_over_inputs, write_depth_exr, write_depth_png,
+    write_mask_png8, write_rgb, FeaturesError, GuardError, Intrinsics,
 };
 use structmdc_mesh::{build_mesh, build_point_delaunay, write_atomic, write_mesh_uv_csv, MeshConfig, MeshStats};
 
@@ -76,7 +76,22 @@ pub struct SketchReport {
 /// `mesh_depth.png` (16-bit, metres x 256), `mesh_mask.png` (8-bit 0/255), `mesh_depth.exr`
 /// (f32), `mesh_uv.csv` (three `x,y` rows per triangle), `preview.png` and `sketch.json` (the
 /// report). Every file is written atomically.
+///
+/// An output file that is one of the inputs (e.g. `--image out/preview.png`), or an output folder
+/// that is or lies inside an input, is refused before anything is read or written.
 pub fn run_sketch(job: &SketchJob) -> Result<SketchReport, RasterError> {
+    let mut inputs: Vec<(&str, &Path)> = vec![("image", &job.image), ("features file", &job.features)];
+    if let Some(k) = &job.intrinsics {
+        inputs.push(("intrinsics file", k));
+    }
+    // Inputs may sit in the output folder (`--out .`), as long as no output file is one of them.
+    match refuse_output_over_inputs(&job.out, &inputs) {
+        Ok(()) | Err(GuardError::InputInsideOutput { .. }) => {}
+        Err(e) => return Err(FeaturesError::from(e).into()),
+    }
+    for name in OUTPUT_NAMES {
+        refuse_output_over_inputs(&job.out.join(name), &inputs).map_err(FeaturesError::from)?;
+    }
     let image = read_rgb(&job.image)?;
     let mut ff = read_features_json(&job.features)?;
     if let Some(k) = &job.intrinsics {
@@ -95,16 +110,17 @@ pub fn run_sketch(job: &SketchJob) -> Result<SketchReport, RasterError> {
     let mesh = if job.points_only { build_point_delaunay(&ff, &job.mesh)? } else { build_mesh(&ff, &job.mesh)? };
     let mesh_ms = t.elapsed().as_secs_f64() * 1e3;
     let t = Instant::now();
-    let md = rasterize_with(&mesh, ff.width, ff.height, &RasterOptions { mode: job.mode, overlay_features: job.overlay_features, ..Default::default() });
+    let md = rasterize_with(
+        &mesh,
+        ff.width,
+        ff.height,
+        &RasterOptions { mode: job.mode, overlay_features: job.overlay_features, ..Default::default() },
+    );
     let raster_ms = t.elapsed().as_secs_f64() * 1e3;
 
     std::fs::create_dir_all(&job.out).map_err(|e| structmdc_mesh::MeshError::io(&job.out, e))?;
     let out = |name: &str| job.out.join(name);
-    let outputs: Vec<PathBuf> =
-        ["mesh_depth.png", "mesh_mask.png", "mesh_depth.exr", "mesh_uv.csv", "preview.png", "sketch.json"]
-            .iter()
-            .map(|n| out(n))
-            .collect();
+    let outputs: Vec<PathBuf> = OUTPUT_NAMES.iter().map(|n| out(n)).collect();
     write_depth_png(&outputs[0], &md.depth)?;
     write_mask_png8(&outputs[1], &md.mask)?;
     write_depth_exr(&outputs[2], &md.depth)?;
@@ -125,6 +141,11 @@ pub fn run_sketch(job: &SketchJob) -> Result<SketchReport, RasterError> {
     write_report(&outputs[5], &report)?;
     Ok(report)
 }
+
+/// The files [`run_sketch`] writes into its output folder, in order.
+pub const SKETCH_OUTPUT_NAMES: [&str; 6] = OUTPUT_NAMES;
+const OUTPUT_NAMES: [&str; 6] =
+    ["mesh_depth.png", "mesh_mask.png", "mesh_depth.exr", "mesh_uv.csv", "preview.png", "sketch.json"];
 
 fn write_report(path: &Path, report: &SketchReport) -> Result<(), RasterError> {
     let bytes = serde_json::to_vec_pretty(report)

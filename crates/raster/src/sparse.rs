@@ -56,7 +56,7 @@ pub fn draw_line_pixels(
             t1 = t1.min(q / p);
         }
     }
-    if !(t0 <= t1) {
+    if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return;
     }
     let steps = ((t1 - t0) * dx.abs().max(dy.abs())).ceil();
