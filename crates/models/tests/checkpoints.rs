@@ -117,3 +117,32 @@ fn mis_shaped_variables_are_listed_and_nothing_loads() {
     let e = load_checkpoint(&missing, Device::Cpu).unwrap_err().to_string();
     assert!(e.contains(CONFIG_FILE), "{e}");
 }
+
+#[test]
+fn nan_and_wrong_dtype_weights_are_refused() {
+    common::init();
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = ModelConfig::tiny(Variant::P);
+    let vs = VarStore::new(Device::Cpu);
+    let _m = DepthCompletionModel::new(&vs.root(), &cfg);
+    let files = save_checkpoint(dir.path(), &vs, &cfg).unwrap();
+    let named: Vec<(String, tch::Tensor)> = tch::Tensor::read_safetensors(&files.weights).unwrap();
+    let write_with = |change: &dyn Fn(&tch::Tensor) -> tch::Tensor| {
+        let mut v: Vec<(String, tch::Tensor)> = named.iter().map(|(n, t)| (n.clone(), t.shallow_clone())).collect();
+        v[0].1 = change(&v[0].1);
+        tch::Tensor::write_safetensors(&v, &files.weights).unwrap();
+        load_checkpoint(dir.path(), Device::Cpu).err().map(|e| e.to_string())
+    };
+    let nan = write_with(&|t| {
+        let c = t.copy();
+        let _ = c.flatten(0, -1).narrow(0, 0, 1).fill_(f64::NAN);
+        c
+    });
+    assert!(nan.as_deref().is_some_and(|e| e.contains("NaN or infinite")), "{nan:?}");
+    let inf = write_with(&|t| t.copy().fill_(f64::INFINITY));
+    assert!(inf.as_deref().is_some_and(|e| e.contains("NaN or infinite")), "{inf:?}");
+    let f64_weights = write_with(&|t| t.to_kind(tch::Kind::Double));
+    assert!(f64_weights.as_deref().is_some_and(|e| e.contains("dtype Double")), "{f64_weights:?}");
+    // Unchanged weights load.
+    assert_eq!(write_with(&|t| t.shallow_clone()), None);
+}

@@ -240,6 +240,32 @@ mod tests {
         assert!((&vs_c.variables()[w] - &vs_b.variables()[w]).abs().max().double_value(&[]) > 1e-4);
     }
 
+    /// The step count is a 0-d int64 tensor, as documented; one-element vectors (older files) load
+    /// too, a float step does not.
+    #[test]
+    fn step_is_a_0d_integer_tensor() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("adam.safetensors");
+        let (vs, _, _, _) = problem(2);
+        let mut a = Adam::new(&[("model.", &vs)], AdamConfig::default());
+        a.step = 7;
+        a.save(&path).unwrap();
+        let file: BTreeMap<String, Tensor> = Tensor::read_safetensors(&path).unwrap().into_iter().collect();
+        assert_eq!(file["step"].size(), Vec::<i64>::new());
+        assert_eq!(file["step"].kind(), Kind::Int64);
+        let mut with_step = |step: Tensor| {
+            let mut named: Vec<(String, Tensor)> = file.iter().filter(|(k, _)| *k != "step").map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
+            named.push(("step".into(), step));
+            Tensor::write_safetensors(&named, &path).unwrap();
+            let mut b = Adam::new(&[("model.", &vs)], AdamConfig::default());
+            b.load(&path).map(|_| b.step_count()).map_err(|e| e.to_string())
+        };
+        assert_eq!(with_step(Tensor::from(9i64)), Ok(9));
+        assert_eq!(with_step(Tensor::from_slice(&[11i64])), Ok(11));
+        let e = with_step(Tensor::from(3.0f32)).unwrap_err();
+        assert!(e.contains("expected an integer"), "{e}");
+    }
+
     #[test]
     fn load_rejects_mismatch() {
         let dir = tempfile::tempdir().unwrap();
