@@ -234,7 +234,7 @@ mod tests {
 
     #[test]
     fn box_sum_of_ones_is_block_area() {
-        let s = box_sum(&vec![1.0; 20], 5, 4, 3);
+        let s = box_sum(&[1.0; 20], 5, 4, 3);
         assert!(s.iter().all(|&v| v == 9.0));
     }
 

@@ -32,6 +32,10 @@
 //! Pixel convention: pixel centres at integer coordinates (as in `structmdc-features`, OpenCV
 //! and VOID); pixel `(i, j)` covers `[i - 0.5, i + 0.5] x [j - 0.5, j + 0.5]`.
 
+// Range checks are written `!(x > 0.0)` on purpose (a NaN fails them); `is_multiple_of` needs
+// Rust 1.87, above the workspace's rust-version 1.85.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::manual_is_multiple_of)]
+
 pub mod budget;
 pub mod corners;
 pub mod eval;

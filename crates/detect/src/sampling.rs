@@ -91,7 +91,7 @@ impl SamplingParams {
             return bad("min_depth_m", self.min_depth_m);
         }
         if let Some(m) = self.max_depth_m {
-            if !(m > self.min_depth_m) {
+            if !(m > self.min_depth_m && m.is_finite()) {
                 return bad("max_depth_m", m);
             }
         }
