@@ -333,12 +333,25 @@ pub(crate) fn validate_common(out: &Path, offset: usize, root: &Path) -> Result<
     if out.as_os_str().is_empty() {
         return Err(PrepareError::Config("out (the prepared dataset's folder) is empty".into()));
     }
+    if root.as_os_str().is_empty() {
+        return Err(PrepareError::Config("root (the source data set's folder) is empty".into()));
+    }
     structmdc_features::refuse_output_over_inputs(out, &[("data set root", root)])
         .map_err(structmdc_features::FeaturesError::from)?;
     if offset == 0 {
         return Err(PrepareError::Config("offset must be at least 1 (triplets are t-k, t, t+k)".into()));
     }
     Ok(())
+}
+
+/// A required frame size, when given, must be positive.
+pub(crate) fn validate_image_size(size: Option<[u32; 2]>) -> Result<()> {
+    match size {
+        Some([w, h]) if w == 0 || h == 0 => {
+            Err(PrepareError::Config(format!("image_size {w}x{h} must be positive in both dimensions")))
+        }
+        _ => Ok(()),
+    }
 }
 
 /// Hex SHA-256 of the JSON of `v` (serde_json writes struct fields in declaration order, so the

@@ -72,6 +72,7 @@ fn find_sequences(root: &Path) -> Result<Vec<(String, PathBuf)>> {
 pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
     let started = Instant::now();
     validate_common(&cfg.out, cfg.offset, &cfg.root)?;
+    crate::engine::validate_image_size(cfg.image_size)?;
     let seqs = find_sequences(&cfg.root)?;
     if seqs.is_empty() {
         return Err(PrepareError::Dataset {

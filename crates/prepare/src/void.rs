@@ -43,6 +43,7 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
     cfg.detect.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
     cfg.mesh.validate().map_err(|e| PrepareError::Config(e.to_string()))?;
     validate_common(&cfg.out, cfg.offset, &cfg.root)?;
+    crate::engine::validate_image_size(cfg.image_size)?;
     // Existence is checked per frame, so one missing file fails one frame, not the run; so does
     // a malformed list entry (outside the root, files that disagree).
     let (ds, bad) = VoidDataset::open_lenient(&cfg.root, cfg.density)?;

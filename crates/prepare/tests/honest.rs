@@ -182,3 +182,29 @@ fn symlinked_inputs_are_carried_as_their_targets() {
     assert!(std::fs::symlink_metadata(&dst).unwrap().file_type().is_file());
     assert_eq!(std::fs::read(&dst).unwrap(), std::fs::read(&stash).unwrap());
 }
+
+/// Invalid numbers anywhere in a preparation configuration stop the run up front, naming the field.
+#[test]
+fn invalid_configurations_are_refused_naming_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let synth = common::synth(dir.path(), 1, 3, 64, 48);
+    let out = dir.path().join("prepared");
+    let mut cfg = common::void_cfg(&synth.root, &out, 1);
+    cfg.mesh.merge_distance = f64::NAN;
+    let e = prepare_void(&cfg).unwrap_err();
+    assert!(matches!(&e, PrepareError::Config(m) if m.contains("merge_distance")), "{e}");
+    let mut cfg = common::void_cfg(&synth.root, &out, 1);
+    cfg.mesh.max_depth = f64::INFINITY;
+    assert!(prepare_void(&cfg).unwrap_err().to_string().contains("max_depth"));
+    let mut cfg = common::void_cfg(&synth.root, &out, 1);
+    cfg.detect.sampling.max_depth_m = Some(f64::INFINITY);
+    assert!(prepare_void(&cfg).unwrap_err().to_string().contains("max_depth_m"));
+    let mut cfg = common::void_cfg(&synth.root, &out, 1);
+    cfg.image_size = Some([0, 48]);
+    assert!(prepare_void(&cfg).unwrap_err().to_string().contains("image_size"));
+    assert!(!out.exists(), "nothing written");
+    // On load: a negative mesh value in the JSON configuration is refused by name.
+    let e = serde_json::from_str::<structmdc_prepare::PrepareVoidConfig>(r#"{"mesh": {"merge_distance": -1}}"#)
+        .unwrap_err();
+    assert!(e.to_string().contains("merge_distance"), "{e}");
+}
