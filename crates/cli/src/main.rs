@@ -210,6 +210,8 @@ fn main() -> Result<()> {
 fn eval(a: EvalArgs) -> Result<()> {
     use structmdc_eval::{render_ablation_table, render_table, run_eval, EvalConfig, FigureSelect, TableFormat};
     let format: TableFormat = a.format.parse()?;
+    // Figures are pictures on disk: without --out only the table was asked for.
+    let figures = if a.figures > 0 && a.out.is_some() { vec![FigureSelect::Count(a.figures)] } else { Vec::new() };
     let cfg = EvalConfig {
         data: a.data,
         split: a.split.parse()?,
@@ -218,7 +220,7 @@ fn eval(a: EvalArgs) -> Result<()> {
         limit: a.limit,
         device: a.device,
         out: a.out,
-        figures: if a.figures > 0 { vec![FigureSelect::Count(a.figures)] } else { Vec::new() },
+        figures,
         ..Default::default()
     };
     eprintln!(

@@ -144,3 +144,40 @@ fn checkpoint_of_another_variant_is_refused() {
     std::fs::write(swapped.join("config.json"), p_cfg).unwrap();
     fails_with(&complete(&f, &replace(standard(&f), "--checkpoint", swapped), &[]), "loading checkpoint");
 }
+
+#[test]
+fn outputs_over_inputs_are_refused_before_anything_is_written() {
+    let f = frame();
+    // Folder mode with --out the image folder would replace the photographs with depth maps.
+    let images = f.path("images");
+    std::fs::create_dir_all(&images).unwrap();
+    std::fs::copy(f.path("frame.png"), images.join("frame.png")).unwrap();
+    let feats = f.path("feats");
+    std::fs::create_dir_all(&feats).unwrap();
+    std::fs::copy(f.path("frame.json"), feats.join("frame.json")).unwrap();
+    let before = std::fs::read(images.join("frame.png")).unwrap();
+    let args = replace(replace(replace(standard(&f), "--image", images.clone()), "--features", feats.clone()), "--out", images.clone());
+    fails_with(&complete(&f, &args, &[]), "is the input image");
+    assert_eq!(std::fs::read(images.join("frame.png")).unwrap(), before, "the input image was overwritten");
+    // A single frame whose output is its own image or its features file.
+    fails_with(&complete(&f, &replace(standard(&f), "--out", f.path("frame.png")), &[]), "frame.png");
+    fails_with(&complete(&f, &replace(standard(&f), "--out", f.path("frame.json")), &[]), "frame.json");
+    // An output inside the checkpoint folder.
+    fails_with(&complete(&f, &replace(standard(&f), "--out", f.path("ckpt-plmr/depth.png")), &[]), "checkpoint");
+    // The folder mode output is a fresh folder: that works.
+    let ok = complete(&f, &replace(replace(replace(standard(&f), "--image", images), "--features", feats), "--out", f.path("depths")), &[]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(f.path("depths/frame.png").is_file());
+}
+
+#[test]
+fn a_frame_without_usable_features_writes_nothing() {
+    let f = frame();
+    let k = Intrinsics::VOID.scaled(W as f64 / 640.0, H as f64 / 480.0);
+    let mut ff = FrameFeatures::new(W, H, k);
+    ff.points = vec![PointFeature::new(10.0, 10.0, -1.0), PointFeature::new(20.0, 30.0, 0.0)];
+    write_features_json(f.path("invalid.json"), &ff).unwrap();
+    let out = complete(&f, &replace(standard(&f), "--features", f.path("invalid.json")), &[]);
+    fails_with(&out, "none of the 2 features has a positive, finite depth");
+    assert!(!f.path("out/depth.png").exists());
+}
