@@ -227,6 +227,11 @@ fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
 pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
     let start = Instant::now();
     cfg.validate()?;
+    if let Some(out) = &cfg.out {
+        let mut inputs: Vec<(&str, &Path)> = vec![("prepared data", cfg.data.as_path())];
+        inputs.extend(cfg.checkpoints.iter().map(|c| ("checkpoint", c.as_path())));
+        structmdc_features::refuse_output_over_inputs(out, &inputs).map_err(|e| EvalError::Config(e.to_string()))?;
+    }
     let metrics = MetricsConfig { min_depth_m: cfg.min_depth, max_depth_m: cfg.max_depth, ..MetricsConfig::default() };
     metrics.validate().map_err(|e| EvalError::Config(e.to_string()))?;
     let device = parse_device(&cfg.device).map_err(|e| EvalError::Config(e.to_string()))?;

@@ -297,6 +297,11 @@ fn bad_input_is_an_error_naming_the_problem() {
     })
     .unwrap_err();
     assert!(e.to_string().contains("s9/123"), "{e}");
+    // An output folder inside the prepared data is refused before anything is written there.
+    let inside = data.join("eval-out");
+    let e = run_eval(&EvalConfig { data: data.clone(), out: Some(inside.clone()), ..EvalConfig::default() }).unwrap_err();
+    assert!(e.to_string().contains("lies inside the input prepared data"), "{e}");
+    assert!(!inside.exists());
     // A truncated ground truth names the file.
     std::fs::write(data.join("s0/ground_truth/001.png"), b"\x89PNG broken").unwrap();
     let e = run_eval(&EvalConfig { data: data.clone(), ..EvalConfig::default() }).unwrap_err();
