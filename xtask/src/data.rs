@@ -35,6 +35,9 @@ pub struct SynthVoidArgs {
     /// Gaussian sensor noise (standard deviation on [0, 1] intensities).
     #[arg(long, default_value_t = 0.01)]
     pub noise: f32,
+    /// Regenerate over an earlier synthetic set in --out (a real release is never overwritten).
+    #[arg(long)]
+    pub force: bool,
 }
 
 pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
@@ -56,7 +59,7 @@ pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
         cfg.height,
         cfg.out.display()
     );
-    let report = structmdc_synth::generate(&cfg).context("synth-void")?;
+    let report = structmdc_synth::generate_with(&cfg, &structmdc_synth::GenerateOptions { force: a.force }).context("synth-void")?;
     eprintln!(
         "synth-void: wrote {} frames to {} ({:.1} frames/s); {:.0} points and {:.0} visible GT lines a frame; {:.1}% of depths in 0.2-5 m",
         report.frames_written,

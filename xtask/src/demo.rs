@@ -61,7 +61,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
     if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
         eprintln!("    already there: {}", synth.out.display());
     } else {
-        let r = structmdc_synth::generate(&synth).context("synth-void")?;
+        // The demo's own data (its stamp changed): regenerating over it is intended.
+        let r = structmdc_synth::generate_with(&synth, &structmdc_synth::GenerateOptions { force: true }).context("synth-void")?;
         std::fs::write(&stamp, &wanted)?;
         eprintln!("    wrote {} frames of {} sequences at 160x120 to {}", r.frames_written, r.sequences.len(), r.density_dir.display());
     }
