@@ -28,6 +28,7 @@
 //! coding use the `image` and `exr` crates.
 
 mod atomic;
+mod budget;
 mod error;
 mod exr_io;
 mod features_io;
@@ -40,6 +41,7 @@ mod types;
 mod void;
 
 pub use atomic::{atomic_write, atomic_write_bytes};
+pub use budget::{apply_budget, distance_to_segment, select_features, BudgetSelection, FeatureBudget};
 pub use error::{FeaturesError, Result};
 pub use exr_io::{read_depth_exr, write_depth_exr, DEPTH_EXR_CHANNEL};
 pub use features_io::{
