@@ -3,8 +3,8 @@
 use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
-use crate::encoder::{encoder_channels, EncoderOutput};
-use crate::layers::{upsample_nearest, Activation, Conv};
+use crate::encoder::{encoder_channels, EncoderOutput, EncoderParts};
+use crate::layers::{hw, upsample_nearest, Activation, Conv, ForwardPath};
 
 /// One block: nearest upsample to the target size, 3x3 conv (`up_conv`), concatenate the skip (if
 /// any), 3x3 conv (`conv`). Both convolutions LeakyReLU (KBNet's `UpConv2d` + `Conv2d`).
@@ -28,6 +28,40 @@ impl DecoderBlock {
             Some(s) => self.conv.forward(&Tensor::cat(&[&up, s], 1)),
             None => self.conv.forward(&up),
         }
+    }
+
+    /// The fast forward with the skip given in parts (`[]` for none). When `size` is exactly twice
+    /// `x`'s, the upsampling and `up_conv` run as four 2x2 phase convolutions at `x`'s size
+    /// ([`Conv::upsample2_conv_into`]), written with the skip into one buffer (no separate
+    /// upsampled map, no second concatenation); otherwise (odd sizes) nearest upsampling as the
+    /// reference, then one concatenation.
+    pub(crate) fn forward_fast(&self, x: &Tensor, skip: &[&Tensor], size: (i64, i64)) -> Tensor {
+        let p = ForwardPath::Fast;
+        let (h, w) = hw(x);
+        let input = if size == (2 * h, 2 * w) {
+            let s = x.size();
+            let c_up = self.up_conv.weight().size()[0];
+            let c_skip: i64 = skip.iter().map(|t| t.size()[1]).sum();
+            let buf = Tensor::empty([s[0], c_up + c_skip, size.0, size.1], (x.kind(), x.device()));
+            self.up_conv.upsample2_conv_into(x, &buf);
+            let mut c = c_up;
+            for t in skip {
+                let n = t.size()[1];
+                buf.narrow(1, c, n).copy_(t);
+                c += n;
+            }
+            buf
+        } else {
+            let up = self.up_conv.forward_path(&upsample_nearest(x, size), p);
+            if skip.is_empty() {
+                up
+            } else {
+                let mut parts = vec![up];
+                parts.extend(skip.iter().map(|t| t.shallow_clone()));
+                Tensor::cat(&parts, 1)
+            }
+        };
+        self.conv.forward_path(&input, p)
     }
 }
 
@@ -73,7 +107,22 @@ impl Decoder {
         outs
     }
 
-    /// Logits [B,1,H,W] at full resolution.
+    /// Logits [B,1,H,W] from the encoder's parts, on the fast path.
+    pub(crate) fn decode_parts_fast(&self, enc: &EncoderParts, full: (i64, i64)) -> Tensor {
+        let mut x = enc.latent.shallow_clone();
+        for (i, block) in self.blocks.iter().enumerate() {
+            let (skip, size): (Vec<&Tensor>, _) = if i < 4 {
+                let (f, d) = &enc.skips[3 - i];
+                (vec![f, d], hw(f))
+            } else {
+                (vec![], full)
+            };
+            x = block.forward_fast(&x, &skip, size);
+        }
+        self.output.forward_path(&x, ForwardPath::Fast)
+    }
+
+    /// Logits [B,1,H,W] at full resolution (the reference path).
     pub fn decode(&self, enc: &EncoderOutput, full: (i64, i64)) -> Tensor {
         let mut x = enc.latent.shallow_clone();
         for (i, block) in self.blocks.iter().enumerate() {

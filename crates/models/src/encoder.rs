@@ -3,7 +3,7 @@
 use tch::{nn, Tensor};
 
 use crate::config::{IntrinsicsScaling, ModelConfig};
-use crate::layers::{hw, Activation, Conv};
+use crate::layers::{hw, Activation, Conv, ForwardPath};
 
 /// Intrinsics of a level whose input is `level` (h, w) pixels, from `k` [B,3,3] of the full `full`
 /// (h, w) image: fx and cx scale by the width ratio, fy and cy by the height ratio (KBNet's
@@ -81,6 +81,43 @@ impl CalibratedBackprojection {
     }
 
     pub fn forward(&self, image: &Tensor, depth: &Tensor, coordinates: &Tensor, fused: Option<&Tensor>) -> BlockOutput {
+        self.forward_path(image, depth, coordinates, fused, ForwardPath::Fast)
+    }
+
+    pub(crate) fn forward_path(
+        &self,
+        image: &Tensor,
+        depth: &Tensor,
+        coordinates: &Tensor,
+        fused: Option<&Tensor>,
+        path: ForwardPath,
+    ) -> BlockOutput {
+        match path {
+            ForwardPath::Reference => self.forward_reference(image, depth, coordinates, fused),
+            ForwardPath::Fast => self.forward_fast(image, depth, coordinates, fused),
+        }
+    }
+
+    /// The fused branch is a 1x1 convolution of stride 2: it reads only the even rows and columns, so
+    /// `proj_depth`, the product with C and the concatenation run on those pixels alone (a quarter of
+    /// the work and copies); per pixel the arithmetic is the reference's.
+    fn forward_fast(&self, image: &Tensor, depth: &Tensor, coordinates: &Tensor, fused: Option<&Tensor>) -> BlockOutput {
+        let p = ForwardPath::Fast;
+        let conv_image = self.conv_image.as_ref().map(|c| c.forward_path(image, p));
+        let conv_depth = self.conv_depth.forward_path(&Tensor::cat(&[depth, coordinates], 1), p);
+        let even = |t: &Tensor| t.slice(2, 0, None, 2).slice(3, 0, None, 2);
+        let z = self.proj_depth.forward_path(&even(depth), p);
+        let xyz = even(coordinates) * z;
+        let mut fused_in = vec![even(image), xyz];
+        if let Some(f) = fused {
+            fused_in.push(even(f));
+        }
+        let conv_fused = self.conv_fused.forward_1x1_unstrided(&Tensor::cat(&fused_in, 1));
+        BlockOutput { image: conv_image, depth: conv_depth, fused: conv_fused }
+    }
+
+    /// The straightforward forward, as the authors' layers compute it.
+    pub fn forward_reference(&self, image: &Tensor, depth: &Tensor, coordinates: &Tensor, fused: Option<&Tensor>) -> BlockOutput {
         let conv_image = self.conv_image.as_ref().map(|c| c.forward(image));
         let conv_depth = self.conv_depth.forward(&Tensor::cat(&[depth, coordinates], 1));
         let z = self.proj_depth.forward(depth);
@@ -100,6 +137,20 @@ impl CalibratedBackprojection {
 pub struct EncoderOutput {
     pub skips: Vec<Tensor>,
     pub latent: Tensor,
+}
+
+/// The encoder's outputs with each skip's two parts (fused, depth) not yet concatenated: the fast
+/// decoder concatenates them with its upsampled input in one copy.
+#[derive(Debug)]
+pub(crate) struct EncoderParts {
+    pub skips: Vec<(Tensor, Tensor)>,
+    pub latent: Tensor,
+}
+
+impl EncoderParts {
+    pub(crate) fn into_output(self) -> EncoderOutput {
+        EncoderOutput { skips: self.skips.iter().map(|(f, d)| Tensor::cat(&[f, d], 1)).collect(), latent: self.latent }
+    }
 }
 
 /// The KBNet encoder.
@@ -145,9 +196,18 @@ impl KbnetEncoder {
 
     /// `image` [B,3,H,W], `depth_features` [B,n,H,W] (front-end output), `k` [B,3,3] of the full image.
     pub fn encode(&self, image: &Tensor, depth_features: &Tensor, k: &Tensor) -> EncoderOutput {
+        self.encode_parts(image, depth_features, k, ForwardPath::Fast).into_output()
+    }
+
+    /// [`Self::encode`] on the reference path.
+    pub fn encode_reference(&self, image: &Tensor, depth_features: &Tensor, k: &Tensor) -> EncoderOutput {
+        self.encode_parts(image, depth_features, k, ForwardPath::Reference).into_output()
+    }
+
+    pub(crate) fn encode_parts(&self, image: &Tensor, depth_features: &Tensor, k: &Tensor, path: ForwardPath) -> EncoderParts {
         let full = hw(image);
-        let mut img = self.stem_image.forward(image);
-        let mut dep = self.stem_depth.forward(depth_features);
+        let mut img = self.stem_image.forward_path(image, path);
+        let mut dep = self.stem_depth.forward_path(depth_features, path);
         let mut fused: Option<Tensor> = None;
         let mut skips = Vec::with_capacity(4);
         let mut half: Option<(i64, i64)> = None;
@@ -164,8 +224,8 @@ impl KbnetEncoder {
                 scale_intrinsics(k, full, scaled_to)
             };
             let coords = camera_coordinates(&k_l, size);
-            let out = block.forward(&img, &dep, &coords, fused.as_ref());
-            skips.push(Tensor::cat(&[&out.fused, &out.depth], 1));
+            let out = block.forward_path(&img, &dep, &coords, fused.as_ref(), path);
+            skips.push((out.fused.shallow_clone(), out.depth.shallow_clone()));
             if let Some(next) = out.image {
                 img = next;
             }
@@ -173,8 +233,8 @@ impl KbnetEncoder {
             fused = Some(out.fused);
         }
         let fused3 = fused.expect("four back-projection blocks ran");
-        let latent = Tensor::cat(&[self.level4_image.forward(&fused3), self.level4_depth.forward(&dep)], 1);
-        EncoderOutput { skips, latent }
+        let latent = Tensor::cat(&[self.level4_image.forward_path(&fused3, path), self.level4_depth.forward_path(&dep, path)], 1);
+        EncoderParts { skips, latent }
     }
 }
 

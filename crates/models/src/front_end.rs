@@ -3,7 +3,9 @@
 use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
-use crate::layers::{max_pool, min_pool_ignoring_zeros, Activation, Conv};
+use crate::layers::{
+    max_pool, max_pool_separable, min_pool_ignoring_zeros, negated_zero_flagged, unflag_min, Activation, Conv, ForwardPath,
+};
 
 /// Densifies `[depth, validity]` with min- and max-pools of several kernel sizes (stride 1, same
 /// padding) on the depth channel, mixes the pyramid with 1x1 convolutions, re-attaches the raw two
@@ -48,12 +50,40 @@ impl SparseToDensePool {
         Tensor::cat(&levels, 1)
     }
 
+    /// [`Self::pyramid`] with separable pools (row then column, O(k) a pixel; exactly equal), the
+    /// zero-flagged negation shared by the min-pools.
+    pub fn pyramid_fast(&self, depth: &Tensor) -> Tensor {
+        let mut levels = Vec::with_capacity(self.min_pool_sizes.len() + self.max_pool_sizes.len());
+        if !self.min_pool_sizes.is_empty() {
+            let neg = negated_zero_flagged(depth);
+            for &k in &self.min_pool_sizes {
+                levels.push(unflag_min(&max_pool_separable(&neg, k)));
+            }
+        }
+        for &k in &self.max_pool_sizes {
+            levels.push(max_pool_separable(depth, k));
+        }
+        Tensor::cat(&levels, 1)
+    }
+
     /// `depth` [B,1,H,W] metres (0 = none), `validity` [B,1,H,W] 0/1 -> [B, n, H, W].
     pub fn forward(&self, depth: &Tensor, validity: &Tensor) -> Tensor {
-        let mut x = self.pyramid(depth);
+        self.forward_path(depth, validity, ForwardPath::Fast)
+    }
+
+    /// The straightforward forward (square pools), kept as the reference of [`Self::forward`].
+    pub fn forward_reference(&self, depth: &Tensor, validity: &Tensor) -> Tensor {
+        self.forward_path(depth, validity, ForwardPath::Reference)
+    }
+
+    pub(crate) fn forward_path(&self, depth: &Tensor, validity: &Tensor, path: ForwardPath) -> Tensor {
+        let mut x = match path {
+            ForwardPath::Reference => self.pyramid(depth),
+            ForwardPath::Fast => self.pyramid_fast(depth),
+        };
         for conv in &self.pool_convs {
-            x = conv.forward(&x);
+            x = conv.forward_path(&x, path);
         }
-        self.conv.forward(&Tensor::cat(&[x, depth.shallow_clone(), validity.shallow_clone()], 1))
+        self.conv.forward_path(&Tensor::cat(&[x, depth.shallow_clone(), validity.shallow_clone()], 1), path)
     }
 }

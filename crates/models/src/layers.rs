@@ -4,6 +4,20 @@
 use tch::nn::{self, Module};
 use tch::Tensor;
 
+/// Which implementation of the forward pass runs. Both compute the same function of the same
+/// variables: `Reference` is the straightforward transcription of the authors' layers (kept to check
+/// the fast path against and to time it); `Fast` (the default) reorganises the work — separable
+/// pools, convolutions on only the pixels a strided 1x1 convolution reads, nearest-upsampling
+/// convolutions as four 2x2 phase convolutions, fewer concatenations — with outputs equal to
+/// `Reference` up to float rounding (tests: `crates/models/tests/fast_path.rs`). Both are
+/// differentiable.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ForwardPath {
+    Reference,
+    #[default]
+    Fast,
+}
+
 /// The non-linearity after a convolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Activation {
@@ -21,6 +35,17 @@ impl Activation {
             Activation::Leaky(slope) => x.maximum(&(x * slope)),
             Activation::Tanh => x.tanh(),
             Activation::Identity => x.shallow_clone(),
+        }
+    }
+
+    /// The same function as [`Self::apply`] in one libtorch op: `leaky_relu_backward(x, x, slope)`
+    /// is `x > 0 ? x : slope x`, the LeakyReLU with any slope (tch's `leaky_relu` fixes 0.01), and its
+    /// derivative with respect to its first argument is again the LeakyReLU mask (that with respect
+    /// to the second is zero), so autograd gives LeakyReLU's gradient.
+    pub(crate) fn apply_fast(self, x: &Tensor) -> Tensor {
+        match self {
+            Activation::Leaky(slope) => x.leaky_relu_backward(x, slope, false),
+            other => other.apply(x),
         }
     }
 }
@@ -60,6 +85,72 @@ impl Conv {
     pub(crate) fn forward(&self, x: &Tensor) -> Tensor {
         self.act.apply(&self.conv.forward(x))
     }
+
+    /// The forward of `path` (the fast path fuses the activation into one op).
+    pub(crate) fn forward_path(&self, x: &Tensor, path: ForwardPath) -> Tensor {
+        match path {
+            ForwardPath::Reference => self.forward(x),
+            ForwardPath::Fast => self.act.apply_fast(&self.conv.forward(x)),
+        }
+    }
+
+    pub(crate) fn weight(&self) -> &Tensor {
+        &self.conv.ws
+    }
+
+    pub(crate) fn activation(&self) -> Activation {
+        self.act
+    }
+
+    /// The convolution with stride 1 and no padding, then the activation: for a 1x1 convolution of
+    /// stride s, this on `x[.., ::s, ::s]` gives exactly its output (those are the only pixels it reads).
+    pub(crate) fn forward_1x1_unstrided(&self, x: &Tensor) -> Tensor {
+        let y = x.conv2d(&self.conv.ws, None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
+        self.act.apply_fast(&y)
+    }
+
+    /// Nearest 2x upsampling followed by this 3x3 (stride 1, padding 1) convolution and its
+    /// activation, written into channels `0..c_out` of `out` [B, c_out + ..., 2h, 2w], for `x` [B, c_in, h, w].
+    ///
+    /// Output pixel (2i + a, 2j + b) of the 3x3 convolution of the upsampled map reads input rows
+    /// {i-1, i, i} (a = 0) or {i, i, i+1} (a = 1), and likewise columns, so it is a 2x2 convolution of
+    /// `x` with the kernel rows (and columns) that read the same input row summed: [w0, w1 + w2] or
+    /// [w0 + w1, w2]. The four phases run as one convolution with 4 c_out output channels (2.25x fewer
+    /// multiply-adds than the 3x3 at the upsampled size) and are interleaved into `out`. The zero
+    /// padding agrees: the upsampled map's row -1 and row 2h are the input's row -1 and row h.
+    pub(crate) fn upsample2_conv_into(&self, x: &Tensor, out: &Tensor) {
+        let w = &self.conv.ws;
+        let ws = w.size();
+        assert_eq!((ws[2], ws[3]), (3, 3), "phase convolution needs a 3x3 kernel");
+        let c_out = ws[0];
+        let taps = |w: &Tensor, dim: i64, a: i64| -> Tensor {
+            if a == 0 {
+                Tensor::cat(&[w.narrow(dim, 0, 1), w.narrow(dim, 1, 1) + w.narrow(dim, 2, 1)], dim)
+            } else {
+                Tensor::cat(&[w.narrow(dim, 0, 1) + w.narrow(dim, 1, 1), w.narrow(dim, 2, 1)], dim)
+            }
+        };
+        let mut phases = Vec::with_capacity(4);
+        for a in 0..2 {
+            let wr = taps(w, 2, a);
+            for b in 0..2 {
+                phases.push(taps(&wr, 3, b));
+            }
+        }
+        let wp = Tensor::cat(&phases, 0); // [4 c_out, c_in, 2, 2], phases (0,0), (0,1), (1,0), (1,1)
+        let (h, wd) = hw(x);
+        // Padding 1 with a 2x2 kernel: (h + 1) x (w + 1) outputs; output row p reads input rows p-1, p.
+        let y = self.act.apply_fast(&x.conv2d(&wp, None::<Tensor>, [1, 1], [1, 1], [1, 1], 1));
+        let os = out.size();
+        let dst = out.narrow(1, 0, c_out).view([os[0], c_out, h, 2, wd, 2]);
+        for a in 0..2 {
+            for b in 0..2 {
+                let src = y.narrow(1, (2 * a + b) * c_out, c_out).narrow(2, a, h).narrow(3, b, wd);
+                let mut d = dst.select(5, b).select(3, a);
+                d.copy_(&src);
+            }
+        }
+    }
 }
 
 /// Marker for "no valid value" in min-pooling; any real depth or feature magnitude is far below it.
@@ -72,6 +163,33 @@ pub(crate) fn min_pool_ignoring_zeros(x: &Tensor, k: i64, stride: i64, padding: 
     let filled = x.masked_fill(&x.eq(0.0), NO_VALUE);
     let pooled = -((-filled).max_pool2d([k, k], [stride, stride], [padding, padding], [1, 1], false));
     pooled.masked_fill(&pooled.ge(NO_VALUE * 0.5), 0.0)
+}
+
+#[cfg(test)]
+/// [`min_pool_ignoring_zeros`] for stride 1 and same padding (k odd), as a row pool followed by a column
+/// pool: O(k) a pixel instead of O(k^2), and exactly equal (a max over a rectangle is the max over its
+/// rows of the max over its columns, with the -inf padding never winning in either).
+pub(crate) fn min_pool_ignoring_zeros_separable(x: &Tensor, k: i64) -> Tensor {
+    let neg_filled = negated_zero_flagged(x);
+    unflag_min(&max_pool_separable(&neg_filled, k))
+}
+
+/// -x with zeros replaced by -[`NO_VALUE`]: a max-pool of it is the negated min-pool ignoring zeros.
+pub(crate) fn negated_zero_flagged(x: &Tensor) -> Tensor {
+    -x.masked_fill(&x.eq(0.0), NO_VALUE)
+}
+
+/// From a max-pool of [`negated_zero_flagged`] back to the min-pool ignoring zeros.
+pub(crate) fn unflag_min(pooled_neg: &Tensor) -> Tensor {
+    let pooled = -pooled_neg;
+    pooled.masked_fill(&pooled.ge(NO_VALUE * 0.5), 0.0)
+}
+
+/// Stride-1 same-padding k x k max-pool (k odd) as a 1 x k pool then a k x 1 pool; exactly
+/// [`max_pool`]`(x, k, 1, k / 2)`.
+pub(crate) fn max_pool_separable(x: &Tensor, k: i64) -> Tensor {
+    let p = k / 2;
+    x.max_pool2d([1, k], [1, 1], [0, p], [1, 1], false).max_pool2d([k, 1], [1, 1], [p, 0], [1, 1], false)
 }
 
 /// Max-pooling with the same arguments (padding pads with -inf, so it never wins).
@@ -120,6 +238,48 @@ mod tests {
         let x = Tensor::from_slice(&[-2.0f32, 0.0, 3.0]);
         let y: Vec<f32> = Vec::try_from(Activation::Leaky(0.2).apply(&x)).unwrap();
         assert_eq!(y, vec![-0.4, 0.0, 3.0]);
+        // The one-op form: the same values and the same gradient.
+        let xs = Tensor::from_slice(&[-2.0f32, -0.5, 0.0, 0.25, 3.0]).set_requires_grad(true);
+        let y = Activation::Leaky(0.2).apply_fast(&xs);
+        let want = Activation::Leaky(0.2).apply(&xs);
+        assert_eq!(Vec::<f32>::try_from(&y).unwrap(), Vec::<f32>::try_from(&want).unwrap());
+        (&y * Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0, 5.0])).sum(Kind::Float).backward();
+        let g: Vec<f32> = Vec::try_from(xs.grad()).unwrap();
+        assert_eq!(g, vec![0.2, 0.4, 0.6, 4.0, 5.0]);
+    }
+
+    #[test]
+    fn separable_pools_equal_square_pools() {
+        tch::manual_seed(3);
+        let opts = (Kind::Float, Device::Cpu);
+        // Sparse non-negative depth with many empty windows, odd sizes, batch 2, two channels.
+        let x = Tensor::rand([2, 2, 37, 53], opts) * Tensor::rand([2, 2, 37, 53], opts).lt(0.02).to_kind(Kind::Float);
+        for k in [3, 5, 15, 29] {
+            let sq = max_pool(&x, k, 1, k / 2);
+            assert!(sq.equal(&max_pool_separable(&x, k)), "max {k}");
+            let sq = min_pool_ignoring_zeros(&x, k, 1, k / 2);
+            assert!(sq.equal(&min_pool_ignoring_zeros_separable(&x, k)), "min {k}");
+        }
+        // Signed values too (the min-pool keeps negatives).
+        let y = Tensor::randn([1, 3, 20, 31], opts);
+        assert!(max_pool(&y, 7, 1, 3).equal(&max_pool_separable(&y, 7)));
+        assert!(min_pool_ignoring_zeros(&y, 7, 1, 3).equal(&min_pool_ignoring_zeros_separable(&y, 7)));
+    }
+
+    #[test]
+    fn phase_convolution_equals_upsample_then_conv() {
+        tch::manual_seed(4);
+        let opts = (Kind::Float, Device::Cpu);
+        let vs = tch::nn::VarStore::new(Device::Cpu);
+        let conv = Conv::new(&vs.root(), 5, 7, 3, 1, Activation::Leaky(0.2));
+        let x = Tensor::randn([2, 5, 9, 6], opts);
+        let want = conv.forward(&upsample_nearest(&x, (18, 12)));
+        let buf = Tensor::zeros([2, 9, 18, 12], opts);
+        tch::no_grad(|| conv.upsample2_conv_into(&x, &buf));
+        let got = buf.narrow(1, 0, 7);
+        let d = (&got - &want).abs().max().double_value(&[]);
+        assert!(d < 1e-5, "max |diff| {d}");
+        assert_eq!(buf.narrow(1, 7, 2).abs().max().double_value(&[]), 0.0, "channels past c_out untouched");
     }
 
     #[test]

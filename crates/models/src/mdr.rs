@@ -4,7 +4,7 @@
 use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
-use crate::layers::{hw, max_pool, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv};
+use crate::layers::{hw, max_pool, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv, ForwardPath};
 
 /// MDR with n = `front_end_channels` (8); all 3x3 convolutions unless noted, LeakyReLU 0.2, tanh on
 /// the last layer.
@@ -69,6 +69,55 @@ impl MeshDepthRefinement {
 
     /// `image` [B,3,H,W] in [0,1], `mesh_depth` [B,1,H,W] metres (0 outside the hull) -> [B, n, H, W].
     pub fn forward(&self, image: &Tensor, mesh_depth: &Tensor) -> Tensor {
+        self.forward_fast(image, mesh_depth)
+    }
+
+    pub(crate) fn forward_path(&self, image: &Tensor, mesh_depth: &Tensor, path: ForwardPath) -> Tensor {
+        match path {
+            ForwardPath::Reference => self.forward_reference(image, mesh_depth),
+            ForwardPath::Fast => self.forward_fast(image, mesh_depth),
+        }
+    }
+
+    /// [`Self::parallel_pool`] of the concatenation of `parts`, without concatenating them first
+    /// (pools act per channel): [max(parts...), min(parts...)].
+    fn parallel_pool_parts(parts: &[&Tensor]) -> Tensor {
+        let mut pooled: Vec<Tensor> = parts.iter().map(|t| max_pool(t, 2, 2, 0)).collect();
+        pooled.extend(parts.iter().map(|t| min_pool_ignoring_zeros(t, 2, 2, 0)));
+        Tensor::cat(&pooled, 1)
+    }
+
+    /// The fast forward: the full-resolution concatenations `h1` and `[b, u1, u2]` are never built.
+    /// The pools run on `a` and `b` apart; `conv_last1` (1x1, linear before its activation) is split
+    /// by input channels, and its parts on `c4` and `c7` run at their own resolution before the
+    /// bilinear upsampling (a 1x1 convolution commutes with it: both are linear, one across channels,
+    /// one across pixels), so 16 channels are upsampled instead of 96.
+    fn forward_fast(&self, image: &Tensor, mesh_depth: &Tensor) -> Tensor {
+        let p = ForwardPath::Fast;
+        let size = hw(mesh_depth);
+        let mask = mesh_depth / (mesh_depth + 1e-6);
+        let a = Tensor::cat(
+            &[self.conv_depth1.forward_path(mesh_depth, p), self.conv_image.forward_path(&Tensor::cat(&[image, &mask], 1), p)],
+            1,
+        );
+        let b = self.conv_depth2.forward_path(&a, p);
+
+        let c3 = self.conv_pool1.forward_path(&Self::parallel_pool_parts(&[&a, &b]), p);
+        let c4 = self.conv_pool2.forward_path(&c3, p);
+        let c5 = self.conv_pool3.forward_path(&Self::parallel_pool_parts(&[&c3, &c4]), p);
+        let c6 = self.conv_pool4.forward_path(&c5, p);
+        let c7 = self.conv_pool5.forward_path(&c6, p);
+
+        let w = self.conv_last1.weight();
+        let (nb, n4, n7) = (b.size()[1], c4.size()[1], c7.size()[1]);
+        let lin = |x: &Tensor, from: i64, n: i64| x.conv2d(&w.narrow(1, from, n), None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
+        let pre = lin(&b, 0, nb) + upsample_bilinear(&lin(&c4, nb, n4), size) + upsample_bilinear(&lin(&c7, nb + n4, n7), size);
+        let x = self.conv_last1.activation().apply_fast(&pre);
+        self.conv_last3.forward_path(&self.conv_last2.forward_path(&x, p), p)
+    }
+
+    /// The straightforward forward (the reference of [`Self::forward`]).
+    pub fn forward_reference(&self, image: &Tensor, mesh_depth: &Tensor) -> Tensor {
         let size = hw(mesh_depth);
         let mask = mesh_depth / (mesh_depth + 1e-6);
         let a = Tensor::cat(&[self.conv_depth1.forward(mesh_depth), self.conv_image.forward(&Tensor::cat(&[image, &mask], 1))], 1);

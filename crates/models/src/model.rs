@@ -7,7 +7,7 @@ use crate::decoder::Decoder;
 use crate::encoder::{EncoderOutput, KbnetEncoder};
 use crate::error::ModelError;
 use crate::front_end::SparseToDensePool;
-use crate::layers::hw;
+use crate::layers::{hw, ForwardPath};
 use crate::mdr::MeshDepthRefinement;
 
 /// The front end chosen by the variant.
@@ -75,9 +75,18 @@ impl DepthCompletionModel {
 
     /// The front end's n-channel output (the encoder's depth input).
     pub fn front_end(&self, image: &Tensor, depth: &Tensor, validity: &Tensor) -> Tensor {
+        self.front_end_with(ForwardPath::Fast, image, depth, validity)
+    }
+
+    /// [`Self::front_end`] on the reference path.
+    pub fn front_end_reference(&self, image: &Tensor, depth: &Tensor, validity: &Tensor) -> Tensor {
+        self.front_end_with(ForwardPath::Reference, image, depth, validity)
+    }
+
+    pub(crate) fn front_end_with(&self, path: ForwardPath, image: &Tensor, depth: &Tensor, validity: &Tensor) -> Tensor {
         match &self.front_end {
-            FrontEnd::Pool(p) => p.forward(depth, validity),
-            FrontEnd::Mdr(m) => m.forward(image, depth),
+            FrontEnd::Pool(p) => p.forward_path(depth, validity, path),
+            FrontEnd::Mdr(m) => m.forward_path(image, depth, path),
         }
     }
 
@@ -85,6 +94,12 @@ impl DepthCompletionModel {
     pub fn encode(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> EncoderOutput {
         let features = self.front_end(image, depth, validity);
         self.encoder.encode(image, &features, k)
+    }
+
+    /// [`Self::encode`] on the reference path.
+    pub fn encode_reference(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> EncoderOutput {
+        let features = self.front_end_reference(image, depth, validity);
+        self.encoder.encode_reference(image, &features, k)
     }
 
     /// Decoder outputs of every block (1/16 .. full) and the logits, for shape inspection.
@@ -103,9 +118,26 @@ impl DepthCompletionModel {
     /// P+L+M+R); `k` [B,3,3] intrinsics of this image -> dense depth [B,1,H,W] metres.
     ///
     /// Inputs are not checked (libtorch panics on inconsistent shapes); [`Self::try_forward`] checks.
+    ///
+    /// This is the fast path; [`Self::forward_reference`] computes the same function the
+    /// straightforward way (outputs equal up to float rounding, both differentiable).
     pub fn forward(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Tensor {
-        let enc = self.encode(image, depth, validity, k);
-        self.depth_from_logits(&self.decoder.decode(&enc, hw(image)))
+        self.forward_with(ForwardPath::Fast, image, depth, validity, k)
+    }
+
+    /// The reference forward: each layer as the authors' code writes it (square pools, upsampling
+    /// before convolving, every concatenation built). Slower; kept to check and time the fast path.
+    pub fn forward_reference(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Tensor {
+        self.forward_with(ForwardPath::Reference, image, depth, validity, k)
+    }
+
+    pub(crate) fn forward_with(&self, path: ForwardPath, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Tensor {
+        let features = self.front_end_with(path, image, depth, validity);
+        let logits = match path {
+            ForwardPath::Reference => self.decoder.decode(&self.encoder.encode_reference(image, &features, k), hw(image)),
+            ForwardPath::Fast => self.decoder.decode_parts_fast(&self.encoder.encode_parts(image, &features, k, path), hw(image)),
+        };
+        self.depth_from_logits(&logits)
     }
 
     /// `forward` after checking shapes, kinds and devices.
