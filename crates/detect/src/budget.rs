@@ -1,59 +1,51 @@
-//! The feature budget: at most `max_features` points and lines together per frame (150, as in the
-//! paper's VOID and NYUv2 runs).
+//! The stored feature pool: which of a frame's detected features dataset preparation keeps, so
+//! that every variant's budget can be applied later, at load time.
 //!
-//! Selection policy (deterministic; ties broken by detection order, which is itself
-//! deterministic):
-//! 1. lines, longest first, up to `floor(max_features * line_share)`: the paper's front end
-//!    favours lines, which carry the structure (object boundaries) the mesh depth is built on,
-//!    and a long line constrains far more of the mesh than a point;
-//! 2. points, strongest Shi-Tomasi response first, skipping any point within
-//!    `point_line_min_distance_px` of a kept line (the line already pins that spot down; a point
-//!    next to it only makes sliver triangles), until the budget is full;
-//! 3. if points run out first, more lines (longest first) fill the rest of the budget.
+//! The budget itself, the rule that decides what a network sees, is
+//! [`structmdc_features::FeatureBudget`] with [`structmdc_features::select_features`]: the P
+//! variant (KBNet) gets the first `max_features` points, P+L and the mesh variants at most
+//! `max_features` features in total (lines first, up to `line_share` of it). That rule lives in
+//! `structmdc-features` alone; this module only ranks and pools:
+//!
+//! 1. **rank**: points by Shi-Tomasi response, strongest first; lines by image length, longest
+//!    first; ties by detection order (itself deterministic);
+//! 2. **pool**: keep the union of what the budget gives each kind of variant, in rank order:
+//!    - the points-only selection (`select_features(points, [], budget, false)`: the first
+//!      `max_features` points, P's input),
+//!    - the lines-only selection (`select_features([], lines, budget, true)`: the first
+//!      `max_features` lines),
+//!    - the points-and-lines selection (`select_features(points, lines, budget, true)`: P+L's
+//!      input, which may reach a point ranked below `max_features` when points beside kept lines
+//!      are skipped).
+//!
+//! So a loader that applies the same budget to the stored pool
+//! (`structmdc_features::apply_budget(ff, &budget, with_lines)`) gets exactly what it would get
+//! from every detected feature. With [`FeatureBudget::unconstrained`] the pool is everything.
 
-use serde::{Deserialize, Serialize};
+pub use structmdc_features::FeatureBudget;
+use structmdc_features::{select_features, LineFeature, PointFeature};
 
 use crate::sampling::{SampledLine, SampledPoint, SamplingStats};
-use crate::{DetectError, Result, Segment};
+use crate::{DetectError, Result};
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct BudgetParams {
-    /// Most features (points + lines) per frame.
-    pub max_features: usize,
-    /// Share of the budget lines get first, in [0, 1].
-    pub line_share: f64,
-    /// Points closer than this to a kept line are dropped, pixels (0 = keep them).
-    pub point_line_min_distance_px: f64,
+/// The budget [`crate::DetectConfig`] pools for: the shared [`FeatureBudget`] (the name is kept
+/// for older code).
+pub type BudgetParams = FeatureBudget;
+
+/// Checks a budget's ranges as a [`DetectError::Config`].
+pub fn validate(b: &FeatureBudget) -> Result<()> {
+    b.validate().map_err(DetectError::Config)
 }
 
-impl Default for BudgetParams {
-    fn default() -> Self {
-        Self { max_features: 150, line_share: 0.5, point_line_min_distance_px: 2.0 }
-    }
-}
-
-impl BudgetParams {
-    pub fn validate(&self) -> Result<()> {
-        if !(0.0..=1.0).contains(&self.line_share) {
-            return Err(DetectError::Config(format!("budget.line_share must be in [0, 1], got {}", self.line_share)));
-        }
-        if !(self.point_line_min_distance_px >= 0.0 && self.point_line_min_distance_px.is_finite()) {
-            return Err(DetectError::Config(format!(
-                "budget.point_line_min_distance_px must be finite and >= 0, got {}",
-                self.point_line_min_distance_px
-            )));
-        }
-        Ok(())
-    }
-}
-
-/// Applies the budget (see the module docs). Counts what it drops in `stats`; returns points in
-/// response order and lines in length order.
+/// Ranks the sampled features and keeps the pool (see the module docs). Counts in `stats` what
+/// leaves the pool (`points_over_budget`, `lines_over_budget`) and, for information, how many
+/// points the points-and-lines selection skips beside a kept line (`points_rejected_near_line`:
+/// not a drop from the pool; those among the first `max_features` are stored, P gets them).
+/// Returns points strongest first and lines longest first.
 pub fn select(
     points: Vec<SampledPoint>,
     lines: Vec<SampledLine>,
-    b: &BudgetParams,
+    b: &FeatureBudget,
     stats: &mut SamplingStats,
 ) -> (Vec<SampledPoint>, Vec<SampledLine>) {
     let mut lines: Vec<(usize, SampledLine)> = lines.into_iter().enumerate().collect();
@@ -61,28 +53,22 @@ pub fn select(
     let mut points: Vec<(usize, SampledPoint)> = points.into_iter().enumerate().collect();
     points.sort_by(|a, c| c.1.response.total_cmp(&a.1.response).then(a.0.cmp(&c.0)));
 
-    let line_cap = ((b.max_features as f64 * b.line_share).floor() as usize).min(b.max_features);
-    let n_first = line_cap.min(lines.len());
-    let kept_lines: Vec<SampledLine> = lines[..n_first].iter().map(|l| l.1).collect();
-    let segs: Vec<Segment> = kept_lines.iter().map(|l| Segment::from(&l.feature)).collect();
+    let pf: Vec<PointFeature> = points.iter().map(|p| p.1.feature).collect();
+    let lf: Vec<LineFeature> = lines.iter().map(|l| l.1.feature).collect();
+    let p_only = select_features(&pf, &[], b, false);
+    let l_only = select_features(&[], &lf, b, true);
+    let both = select_features(&pf, &lf, b, true);
 
-    let mut kept_points = Vec::new();
-    for (_, p) in points {
-        let near = b.point_line_min_distance_px > 0.0
-            && segs.iter().any(|s| s.distance_to(p.feature.x, p.feature.y) < b.point_line_min_distance_px);
-        if near {
-            stats.points_rejected_near_line += 1;
-        } else if kept_lines.len() + kept_points.len() < b.max_features {
-            kept_points.push(p);
-        } else {
-            stats.points_over_budget += 1;
-        }
-    }
-    let room = b.max_features - kept_lines.len() - kept_points.len();
-    let n_more = room.min(lines.len() - n_first);
-    let mut out_lines = kept_lines;
-    out_lines.extend(lines[n_first..n_first + n_more].iter().map(|l| l.1));
-    stats.lines_over_budget += lines.len() - out_lines.len();
+    let mut keep_p = vec![false; pf.len()];
+    p_only.points.iter().chain(&both.points).for_each(|&i| keep_p[i] = true);
+    let mut keep_l = vec![false; lf.len()];
+    l_only.lines.iter().chain(&both.lines).for_each(|&i| keep_l[i] = true);
+
+    let out_points: Vec<SampledPoint> = points.iter().zip(&keep_p).filter(|(_, &k)| k).map(|(p, _)| p.1).collect();
+    let out_lines: Vec<SampledLine> = lines.iter().zip(&keep_l).filter(|(_, &k)| k).map(|(l, _)| l.1).collect();
+    stats.points_over_budget += pf.len() - out_points.len();
+    stats.points_rejected_near_line += both.points_near_line;
+    stats.lines_over_budget += lf.len() - out_lines.len();
     stats.lines_endpoints_shrunk += out_lines.iter().filter(|l| l.shrunk).count();
-    (kept_points, out_lines)
+    (out_points, out_lines)
 }

@@ -35,7 +35,9 @@ pub struct CornerParams {
     pub max_corners: usize,
     /// Minimum response relative to the strongest one, in (0, 1].
     pub quality_level: f64,
-    /// Minimum Euclidean distance between returned corners, pixels (0 = none).
+    /// Minimum Euclidean distance between returned corners, pixels (0 = none). 25 by default:
+    /// the authors' UV-SLAM front end tracks up to 150 points at least 25 px apart, and the
+    /// P variant (KBNet, the paper's 150-point baseline) gets the 150 strongest of these.
     pub min_distance_px: f64,
     /// Side of the window the structure tensor is summed over (odd, >= 1).
     pub block_size: usize,

@@ -19,8 +19,11 @@
 //!   straight 3D line (inverse depth linear in the image parameter), i.e. when they straddle a
 //!   depth discontinuity, or when GT is invalid at the endpoints even after a small inward shrink.
 //!   Every rejection is counted by reason in [`SamplingStats`].
-//! - a **feature budget** (150 points and lines together by default) with a deterministic
-//!   selection policy ([`budget`]),
+//! - the **stored pool** ([`budget`]): features ranked (points by response, lines by length) and
+//!   cut to what the feature budget ([`structmdc_features::FeatureBudget`], the paper's 150 by
+//!   default) can give any variant: the first 150 points (P, KBNet), the first 150 lines, and the
+//!   150 points and lines together that P+L and the mesh variants get; the budget's rule itself
+//!   is `structmdc_features::select_features`,
 //! - a pixel-based **evaluation** of line detectors against ground-truth segments ([`eval`]),
 //! - small anti-aliased **synthetic scenes** with exact ground-truth segments ([`scene`]), used by
 //!   the tests, the bench and the `line_recall` example.
@@ -48,7 +51,7 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 use structmdc_features::{DepthMap, FrameFeatures, Intrinsics, LineFeature};
 
-pub use budget::BudgetParams;
+pub use budget::{BudgetParams, FeatureBudget};
 pub use corners::{Corner, CornerParams};
 pub use eval::{evaluate_lines, LineScores};
 pub use gray::luma;
@@ -133,7 +136,9 @@ pub struct DetectConfig {
     pub corners: CornerParams,
     pub lines: LineParams,
     pub sampling: SamplingParams,
-    pub budget: BudgetParams,
+    /// The budget the stored pool serves ([`budget`]): [`FeatureBudget::paper`] by default,
+    /// [`FeatureBudget::unconstrained`] keeps every feature.
+    pub budget: FeatureBudget,
 }
 
 impl DetectConfig {
@@ -142,7 +147,7 @@ impl DetectConfig {
         self.corners.validate()?;
         self.lines.validate()?;
         self.sampling.validate()?;
-        self.budget.validate()
+        budget::validate(&self.budget)
     }
 }
 
@@ -168,7 +173,8 @@ pub fn detect_features(rgb: &RgbImage, cfg: &DetectConfig) -> Result<Detections>
 }
 
 /// Samples ground-truth depth at the detections, rejects the inconsistent ones (counted by reason)
-/// and applies the feature budget. Returns the frame's features and the counts.
+/// and keeps the ranked pool for `cfg.budget` ([`budget::select`]). Returns the frame's features
+/// (points strongest first, lines longest first) and the counts.
 pub fn sample_depth(
     detections: &Detections,
     gt_depth: &DepthMap,

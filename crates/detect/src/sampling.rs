@@ -140,8 +140,11 @@ pub struct SamplingStats {
     pub points_kept: usize,
     pub points_rejected_out_of_image: usize,
     pub points_rejected_invalid_depth: usize,
-    /// Dropped by the budget because a kept line passes within `point_line_min_distance_px`.
+    /// Points the budget's points-and-lines selection skips because a kept line passes within
+    /// `point_line_min_distance_px`: information, not a drop (the stored pool keeps the first
+    /// `max_features` points for the points-only variant; see [`crate::budget`]).
     pub points_rejected_near_line: usize,
+    /// Points and lines left out of the stored pool (see [`crate::budget`]).
     pub points_over_budget: usize,
     pub lines_detected: usize,
     pub lines_kept: usize,

@@ -20,7 +20,11 @@ fn coord() -> impl Strategy<Value = f64> {
 }
 
 fn check_frame(frame: &structmdc_features::FrameFeatures, cfg: &DetectConfig) {
-    assert!(frame.len() <= cfg.budget.max_features);
+    // The stored pool: at most the budget's lines, and what each variant's budget takes from it.
+    let max = cfg.budget.max_features.unwrap_or(usize::MAX);
+    assert!(frame.lines.len() <= max);
+    assert!(structmdc_features::apply_budget(frame, &cfg.budget, true).len() <= max);
+    assert!(structmdc_features::apply_budget(frame, &cfg.budget, false).len() <= max);
     for p in &frame.points {
         assert!(p.z.is_finite() && p.z > 0.0, "{p:?}");
     }
@@ -44,7 +48,7 @@ proptest! {
         let img = image::RgbImage::from_raw(w, h, pixels).unwrap();
         let depth = DepthMap::from_vec(w, h, depth);
         let mut cfg = DetectConfig::default();
-        cfg.budget.max_features = budget;
+        cfg.budget.max_features = Some(budget);
         cfg.lines.min_length_px = 3.0;
         cfg.corners.min_distance_px = 3.0;
         let (frame, stats) = extract_features(&img, &depth, &Intrinsics::VOID, &cfg).unwrap();
@@ -52,7 +56,7 @@ proptest! {
         prop_assert_eq!(
             stats.points_detected,
             stats.points_kept + stats.points_rejected_out_of_image + stats.points_rejected_invalid_depth
-                + stats.points_rejected_near_line + stats.points_over_budget
+                + stats.points_over_budget
         );
         prop_assert_eq!(
             stats.lines_detected,
@@ -87,7 +91,7 @@ fn config_round_trips_through_json_and_partial_configs_parse() {
     let back: DetectConfig = serde_json::from_str(&text).unwrap();
     assert_eq!(back, cfg);
     let partial: DetectConfig = serde_json::from_str(r#"{"budget": {"max_features": 100}, "lines": {"scales": [1.0]}}"#).unwrap();
-    assert_eq!(partial.budget.max_features, 100);
+    assert_eq!(partial.budget.max_features, Some(100));
     assert_eq!(partial.budget.line_share, cfg.budget.line_share);
     assert_eq!(partial.lines.scales, vec![1.0]);
     assert_eq!(partial.corners, cfg.corners);

@@ -1,7 +1,7 @@
 //! Ground-truth depth sampling on depth maps with known planes and steps, and the budget.
 
-use structmdc_detect::{sample_depth, Corner, DetectConfig, Detections, Segment};
-use structmdc_features::{DepthMap, Intrinsics};
+use structmdc_detect::{sample_depth, Corner, DetectConfig, Detections, FeatureBudget, Segment};
+use structmdc_features::{apply_budget, DepthMap, Intrinsics};
 
 const W: u32 = 160;
 const H: u32 = 120;
@@ -189,20 +189,29 @@ fn crowd() -> Detections {
 }
 
 #[test]
-fn budget_caps_total_with_lines_first_and_is_deterministic() {
+fn the_pool_keeps_150_ranked_points_and_150_ranked_lines_and_the_budget_takes_150_in_total() {
     let depth = depth_from(|_, _| 2.0);
     let d = crowd();
     let mut cfg = DetectConfig::default();
     cfg.budget.point_line_min_distance_px = 0.0;
     let (frame, stats) = sample_depth(&d, &depth, &Intrinsics::VOID, &cfg).unwrap();
-    assert_eq!(frame.len(), 150);
-    assert_eq!((frame.lines.len(), frame.points.len()), (75, 75));
-    assert_eq!(stats.lines_over_budget, 125);
-    assert_eq!(stats.points_over_budget, 225);
-    // Longest lines and strongest points.
+    // The stored pool: the 150 strongest points (P's input) and the 150 longest lines.
+    assert_eq!((frame.points.len(), frame.lines.len()), (150, 150));
+    assert_eq!(stats.lines_over_budget, 50);
+    assert_eq!(stats.points_over_budget, 150);
+    assert_eq!((stats.points_kept, stats.lines_kept), (150, 150));
+    // Strongest first (the crowd's responses fall with the index), longest first.
+    let want: Vec<(f64, f64)> = d.corners[..150].iter().map(|c| (c.x, c.y)).collect();
+    assert_eq!(frame.points.iter().map(|p| (p.x, p.y)).collect::<Vec<_>>(), want);
+    assert!(frame.lines.windows(2).all(|w| w[0].length() >= w[1].length()));
     let min_kept = frame.lines.iter().map(|l| l.x_e - l.x_s).fold(f64::INFINITY, f64::min);
-    assert!(min_kept >= 20.0 + 125.0 * 0.15 - 1e-9, "shortest kept line {min_kept}");
-    assert_eq!((frame.points[0].x, frame.points[0].y), (3.0, 3.0));
+    assert!(min_kept >= 20.0 + 50.0 * 0.15 - 1e-9, "shortest kept line {min_kept}");
+    // What each variant gets from the pool: P the 150 points, P+L 75 lines and 75 points.
+    let p = apply_budget(&frame, &cfg.budget, false);
+    assert_eq!((p.points.len(), p.lines.len()), (150, 0));
+    let pl = apply_budget(&frame, &cfg.budget, true);
+    assert_eq!((pl.lines.len(), pl.points.len()), (75, 75));
+    assert_eq!(pl.points[..], frame.points[..75]);
 
     // Same input, same output; reversed input order, same output (no ties here).
     assert_eq!(sample_depth(&d, &depth, &Intrinsics::VOID, &cfg).unwrap().0, frame);
@@ -211,13 +220,22 @@ fn budget_caps_total_with_lines_first_and_is_deterministic() {
     rev.segments.reverse();
     assert_eq!(sample_depth(&rev, &depth, &Intrinsics::VOID, &cfg).unwrap().0, frame);
 
-    // Points near kept lines are dropped and counted.
-    let (frame2, stats2) = sample_depth(&d, &depth, &Intrinsics::VOID, &DetectConfig::default()).unwrap();
+    // Points near kept lines: P+L skips them (counted), the pool keeps them for P, and the pool
+    // gives P+L exactly what all the detections would.
+    let cfg2 = DetectConfig::default();
+    let (frame2, stats2) = sample_depth(&d, &depth, &Intrinsics::VOID, &cfg2).unwrap();
     assert!(stats2.points_rejected_near_line > 0);
-    assert!(frame2.len() <= 150);
-    for p in &frame2.points {
-        assert!(frame2.lines.iter().all(|l| Segment::from(l).distance_to(p.x, p.y) >= 2.0));
+    let pl2 = apply_budget(&frame2, &cfg2.budget, true);
+    assert!(pl2.len() <= 150);
+    for p in &pl2.points {
+        assert!(pl2.lines.iter().all(|l| Segment::from(l).distance_to(p.x, p.y) >= 2.0));
     }
+    let mut all = cfg2.clone();
+    all.budget = FeatureBudget::unconstrained();
+    let (everything, _) = sample_depth(&d, &depth, &Intrinsics::VOID, &all).unwrap();
+    assert_eq!((everything.points.len(), everything.lines.len()), (300, 200));
+    assert_eq!(apply_budget(&everything, &cfg2.budget, true), pl2);
+    assert_eq!(apply_budget(&everything, &cfg2.budget, false), apply_budget(&frame2, &cfg2.budget, false));
 }
 
 #[test]
@@ -228,11 +246,15 @@ fn lines_fill_the_budget_when_points_run_out() {
     let mut cfg = DetectConfig::default();
     cfg.budget.point_line_min_distance_px = 0.0;
     let (frame, _) = sample_depth(&d, &depth, &Intrinsics::VOID, &cfg).unwrap();
-    assert_eq!((frame.points.len(), frame.lines.len()), (10, 140));
-    cfg.budget.max_features = 40;
+    assert_eq!((frame.points.len(), frame.lines.len()), (10, 150));
+    let pl = apply_budget(&frame, &cfg.budget, true);
+    assert_eq!((pl.points.len(), pl.lines.len()), (10, 140));
+    cfg.budget.max_features = Some(40);
     cfg.budget.line_share = 0.0;
     let (frame, _) = sample_depth(&d, &depth, &Intrinsics::VOID, &cfg).unwrap();
-    assert_eq!((frame.points.len(), frame.lines.len()), (10, 30));
-    cfg.budget.max_features = 0;
+    assert_eq!((frame.points.len(), frame.lines.len()), (10, 40));
+    let pl = apply_budget(&frame, &cfg.budget, true);
+    assert_eq!((pl.points.len(), pl.lines.len()), (10, 30));
+    cfg.budget.max_features = Some(0);
     assert!(sample_depth(&d, &depth, &Intrinsics::VOID, &cfg).unwrap().0.is_empty());
 }
