@@ -157,44 +157,189 @@ fn clamp_depth(z: f32, zmin: f32, zmax: f32) -> f32 {
     }
 }
 
-/// Writes one run of a row: depth from the attribute `q = qa + ga k` at its `k`-th pixel (`1/q` in
-/// [`FillMode::Plane`], `q` in [`FillMode::ImageLinear`]), clamped to the triangle's depth range,
-/// and the mask. Whole blocks of 4 pixels (vectorised), the last block overlapping the one before
-/// (same pixels, same values) instead of a scalar tail; an `f64` index times `ga`, not a running
-/// sum, so no error accumulates along the row; f32 division (2^-24 relative, far inside the
-/// 1e-4 the tests ask of planar facets) on an f64 `q`.
+/// The depth written at pixel `k` of a run whose attribute is `qa` at its first pixel and steps
+/// by `ga` per pixel: `q = qa + ga k` in f64 (`k` exact), then `1/q` in f32 ([`FillMode::Plane`],
+/// `PLANE`) or `q` ([`FillMode::ImageLinear`]), clamped to the triangle's depth range. This is the
+/// definition; the vectorised kernels below compute exactly these operations lane by lane (no
+/// fused multiply-add, IEEE division, `maxps`/`minps` being this compare-and-select), so every
+/// kernel writes the same bits. f32 division (2^-24 relative, far inside the 1e-4 the tests ask
+/// of planar facets) on an f64 `q`, and an index times `ga` rather than a running sum, so no
+/// error accumulates along the row.
 #[inline(always)]
-fn fill_run(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32, mode: FillMode) {
-    let n = out.len();
-    let value = |k: usize| {
-        let q = qa + ga * k as f64;
-        match mode {
-            FillMode::Plane => clamp_depth(1.0 / q as f32, zmin, zmax),
-            FillMode::ImageLinear => clamp_depth(q as f32, zmin, zmax),
-        }
-    };
-    if n < 4 {
-        for (k, d) in out.iter_mut().enumerate() {
-            *d = value(k);
-        }
-        mask.fill(true);
-        return;
+fn run_value<const PLANE: bool>(qa: f64, ga: f64, k: f64, zmin: f32, zmax: f32) -> f32 {
+    let q = qa + ga * k;
+    if PLANE {
+        clamp_depth(1.0 / q as f32, zmin, zmax)
+    } else {
+        clamp_depth(q as f32, zmin, zmax)
     }
-    let block = |k0: usize, out: &mut [f32], mask: &mut [bool]| {
-        let q: [f64; 4] = std::array::from_fn(|j| qa + ga * (k0 + j) as f64);
-        let z: [f32; 4] = match mode {
-            FillMode::Plane => q.map(|q| clamp_depth(1.0 / q as f32, zmin, zmax)),
-            FillMode::ImageLinear => q.map(|q| clamp_depth(q as f32, zmin, zmax)),
-        };
-        out[k0..k0 + 4].copy_from_slice(&z);
-        mask[k0..k0 + 4].copy_from_slice(&[true; 4]);
-    };
-    let mut k0 = 0;
-    while k0 + 4 < n {
-        block(k0, out, mask);
-        k0 += 4;
+}
+
+/// Writes one run of a row (depth by [`run_value`], mask `true`), the reference kernel: one pixel
+/// at a time. Used where no vector kernel exists and as the tests' oracle for the others.
+#[inline(always)]
+fn fill_run_scalar<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
+    for (k, d) in out.iter_mut().enumerate() {
+        *d = run_value::<PLANE>(qa, ga, k as f64, zmin, zmax);
     }
-    block(n - 4, out, mask);
+    mask.fill(true);
+}
+
+/// The vector kernels (x86-64): SSE2, which every x86-64 has, in blocks of 4 pixels, and AVX, when
+/// the CPU has it (detected once per call of [`rasterize_with`]), in blocks of 8. A run is covered
+/// by whole blocks, the last one overlapping the one before (same pixels, same values) instead of
+/// a scalar tail; a run shorter than a block is computed as one block and its first pixels kept.
+#[cfg(target_arch = "x86_64")]
+mod kernels {
+    use std::arch::x86_64::*;
+
+    /// Mask bytes of 8 and 4 `true`s.
+    const TRUE8: u64 = 0x0101_0101_0101_0101;
+    const TRUE4: u32 = 0x0101_0101;
+
+    /// Depth of pixels `k0 .. k0 + 4` (see `run_value`).
+    #[inline(always)]
+    unsafe fn block4<const PLANE: bool>(qa: __m128d, ga: __m128d, k0: f64, zmin: __m128, zmax: __m128) -> __m128 {
+        let k = _mm_set1_pd(k0);
+        let q_lo = _mm_add_pd(qa, _mm_mul_pd(ga, _mm_add_pd(k, _mm_set_pd(1.0, 0.0))));
+        let q_hi = _mm_add_pd(qa, _mm_mul_pd(ga, _mm_add_pd(k, _mm_set_pd(3.0, 2.0))));
+        let f = _mm_movelh_ps(_mm_cvtpd_ps(q_lo), _mm_cvtpd_ps(q_hi));
+        let z = if PLANE { _mm_div_ps(_mm_set1_ps(1.0), f) } else { f };
+        // maxps(z, lo) = z > lo ? z : lo (NaN -> lo); minps(z, hi) = z < hi ? z : hi.
+        _mm_min_ps(_mm_max_ps(z, zmin), zmax)
+    }
+
+    /// Runs of at most 7 pixels, and the whole run without AVX.
+    #[inline(always)]
+    unsafe fn fill4<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
+        let n = out.len();
+        let (o, m) = (out.as_mut_ptr(), mask.as_mut_ptr() as *mut u8);
+        let (qa, ga, zmin, zmax) = (_mm_set1_pd(qa), _mm_set1_pd(ga), _mm_set1_ps(zmin), _mm_set1_ps(zmax));
+        if n < 4 {
+            let mut z = [0f32; 4];
+            _mm_storeu_ps(z.as_mut_ptr(), block4::<PLANE>(qa, ga, 0.0, zmin, zmax));
+            for k in 0..n {
+                *o.add(k) = z[k];
+                *m.add(k) = 1;
+            }
+            return;
+        }
+        let mut k0 = 0;
+        while k0 + 4 < n {
+            _mm_storeu_ps(o.add(k0), block4::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
+            (m.add(k0) as *mut u32).write_unaligned(TRUE4);
+            k0 += 4;
+        }
+        let k0 = n - 4;
+        _mm_storeu_ps(o.add(k0), block4::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
+        (m.add(k0) as *mut u32).write_unaligned(TRUE4);
+    }
+
+    /// SSE2 kernel. Safety: `mask.len() >= out.len()`.
+    #[inline(always)]
+    pub(super) unsafe fn fill_sse2<const PLANE: bool>(
+        out: &mut [f32],
+        mask: &mut [bool],
+        qa: f64,
+        ga: f64,
+        zmin: f32,
+        zmax: f32,
+    ) {
+        fill4::<PLANE>(out, mask, qa, ga, zmin, zmax)
+    }
+
+    /// Depth of pixels `k0 .. k0 + 8` (see `run_value`).
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn block8<const PLANE: bool>(qa: __m256d, ga: __m256d, k0: f64, zmin: __m256, zmax: __m256) -> __m256 {
+        let k = _mm256_set1_pd(k0);
+        let q_lo = _mm256_add_pd(qa, _mm256_mul_pd(ga, _mm256_add_pd(k, _mm256_set_pd(3.0, 2.0, 1.0, 0.0))));
+        let q_hi = _mm256_add_pd(qa, _mm256_mul_pd(ga, _mm256_add_pd(k, _mm256_set_pd(7.0, 6.0, 5.0, 4.0))));
+        let f = _mm256_insertf128_ps::<1>(_mm256_castps128_ps256(_mm256_cvtpd_ps(q_lo)), _mm256_cvtpd_ps(q_hi));
+        let z = if PLANE { _mm256_div_ps(_mm256_set1_ps(1.0), f) } else { f };
+        _mm256_min_ps(_mm256_max_ps(z, zmin), zmax)
+    }
+
+    /// AVX kernel. Safety: the CPU has AVX, `mask.len() >= out.len()`.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn fill_avx<const PLANE: bool>(
+        out: &mut [f32],
+        mask: &mut [bool],
+        qa: f64,
+        ga: f64,
+        zmin: f32,
+        zmax: f32,
+    ) {
+        let n = out.len();
+        if n < 8 {
+            return fill4::<PLANE>(out, mask, qa, ga, zmin, zmax);
+        }
+        let (o, m) = (out.as_mut_ptr(), mask.as_mut_ptr() as *mut u8);
+        let (qa, ga, zmin, zmax) = (_mm256_set1_pd(qa), _mm256_set1_pd(ga), _mm256_set1_ps(zmin), _mm256_set1_ps(zmax));
+        let mut k0 = 0;
+        while k0 + 8 < n {
+            _mm256_storeu_ps(o.add(k0), block8::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
+            (m.add(k0) as *mut u64).write_unaligned(TRUE8);
+            k0 += 8;
+        }
+        let k0 = n - 8;
+        _mm256_storeu_ps(o.add(k0), block8::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
+        (m.add(k0) as *mut u64).write_unaligned(TRUE8);
+    }
+}
+
+/// Which run kernel [`fill_triangles`] uses.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Kernel {
+    /// One pixel at a time ([`fill_run_scalar`]).
+    #[allow(dead_code)]
+    Scalar,
+    /// SSE2 blocks of 4 (x86-64).
+    #[allow(dead_code)]
+    Sse2,
+    /// AVX blocks of 8 (x86-64 with AVX).
+    #[allow(dead_code)]
+    Avx,
+}
+
+impl Kernel {
+    /// The fastest kernel this CPU runs.
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx") {
+                return Kernel::Avx;
+            }
+            Kernel::Sse2
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        Kernel::Scalar
+    }
+}
+
+/// Writes one run of a row with kernel `K` (a [`Kernel`] as `u8`); every kernel writes the bits
+/// of [`fill_run_scalar`]. Safety: `K` is a kernel this CPU runs; `mask.len() == out.len()`.
+#[inline(always)]
+unsafe fn fill_run<const K: u8, const PLANE: bool>(
+    out: &mut [f32],
+    mask: &mut [bool],
+    qa: f64,
+    ga: f64,
+    zmin: f32,
+    zmax: f32,
+) {
+    debug_assert_eq!(out.len(), mask.len());
+    #[cfg(target_arch = "x86_64")]
+    {
+        if K == Kernel::Avx as u8 {
+            return kernels::fill_avx::<PLANE>(out, mask, qa, ga, zmin, zmax);
+        }
+        if K == Kernel::Sse2 as u8 {
+            return kernels::fill_sse2::<PLANE>(out, mask, qa, ga, zmin, zmax);
+        }
+    }
+    fill_run_scalar::<PLANE>(out, mask, qa, ga, zmin, zmax)
 }
 
 /// For each triangle edge slot `3 t + k` (edge `k` is opposite vertex `k`), whether no other
@@ -257,16 +402,62 @@ fn hull_edge_slots(triangles: &[[u32; 3]], nv: usize) -> Vec<bool> {
 /// (one exact edge test per edge at the run's end) and filled with the depth attribute stepped along the row
 /// (affine in `x`), writing depth and mask in the same pass.
 pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions) -> MeshDepth {
+    rasterize_kernel(mesh, width, height, opts, Kernel::detect())
+}
+
+/// [`rasterize_with`] with a given run kernel (the tests compare them).
+fn rasterize_kernel(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, kernel: Kernel) -> MeshDepth {
     let mut depth = DepthMap::zeros(width, height);
     let mut mask = Mask::empty(width, height);
     if width == 0 || height == 0 {
         return MeshDepth { depth, mask };
     }
+    let (d, m) = (&mut depth.data[..], &mut mask.data[..]);
+    match kernel {
+        // SAFETY: `Kernel::detect` (or a test on this CPU) chose the kernel; the maps are
+        // `width * height`.
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Avx => unsafe { fill_triangles_avx(mesh, width, height, opts, d, m) },
+        #[cfg(target_arch = "x86_64")]
+        Kernel::Sse2 => unsafe { fill_triangles::<{ Kernel::Sse2 as u8 }>(mesh, width, height, opts, d, m) },
+        _ => unsafe { fill_triangles::<{ Kernel::Scalar as u8 }>(mesh, width, height, opts, d, m) },
+    }
+    if opts.overlay_features {
+        overlay_features(mesh, &mut depth, &mut mask);
+    }
+    MeshDepth { depth, mask }
+}
+
+/// [`fill_triangles`] compiled for AVX (the whole triangle loop, so the row bounds use it too;
+/// AVX brings no fused multiply-add and the same IEEE arithmetic, so the same bits).
+/// Safety: the CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn fill_triangles_avx(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, depth: &mut [f32], mask: &mut [bool]) {
+    fill_triangles::<{ Kernel::Avx as u8 }>(mesh, width, height, opts, depth, mask)
+}
+
+/// The scan conversion of [`rasterize_with`] into `depth` and `mask` (`width * height`, zeroed),
+/// runs written by kernel `K`. Safety: `K` is a kernel this CPU runs.
+#[inline(always)]
+unsafe fn fill_triangles<const K: u8>(
+    mesh: &Mesh,
+    width: u32,
+    height: u32,
+    opts: &RasterOptions,
+    depth: &mut [f32],
+    mask: &mut [bool],
+) {
+    assert!(depth.len() == width as usize * height as usize && mask.len() == depth.len());
     let w = width as usize;
     let nv = mesh.vertices.len();
     let hull = if opts.inclusive_hull { hull_edge_slots(&mesh.triangles, nv) } else { Vec::new() };
     // Per-row run ends of the current triangle, allocated once per call.
-    let (mut run_lo, mut run_hi) = (vec![0i32; height as usize], vec![0i32; height as usize]);
+    // Padded to whole chunks of `ROWS` rows, so the loops over a triangle's rows have no scalar
+    // remainder (the padding rows' bounds are computed and ignored).
+    const ROWS: usize = 8;
+    let padded = (height as usize).div_ceil(ROWS) * ROWS;
+    let (mut run_lo, mut run_hi) = (vec![0i32; padded], vec![0i32; padded]);
     let valid_z = |z: f64| z.is_finite() && z > 0.0 && (z as f32).is_finite() && z as f32 > 0.0;
     for (ti, tri) in mesh.triangles.iter().enumerate() {
         if tri.iter().any(|&i| i as usize >= nv) {
@@ -324,16 +515,22 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
         let (y_first, rows) = (ylo as u32, (yhi - ylo) as usize + 1);
         // The run of each row, edge by edge: the rows are independent, so one edge's loop over
         // them pipelines (no chain through the three edges, no per-row branching on the side).
-        let (run_lo, run_hi) = (&mut run_lo[..rows], &mut run_hi[..rows]);
-        run_lo.fill(bx_lo);
-        run_hi.fill(bx_hi);
+        let whole = rows.div_ceil(ROWS) * ROWS;
+        let (run_lo, run_hi) = (&mut run_lo[..whole], &mut run_hi[..whole]);
+        for (lo, hi) in run_lo.chunks_exact_mut(ROWS).zip(run_hi.chunks_exact_mut(ROWS)) {
+            lo.copy_from_slice(&[bx_lo; ROWS]);
+            hi.copy_from_slice(&[bx_hi; ROWS]);
+        }
         for e in &edges {
             let runs = if e.side == Side::Right { &mut *run_hi } else { &mut *run_lo };
-            for (i, r) in runs.iter_mut().enumerate() {
-                let x = e.row_bound(f64::from(y_first + i as u32), bx_lo, bx_hi);
-                *r = if e.side == Side::Right { (*r).min(x) } else { (*r).max(x) };
+            for (c, chunk) in runs.chunks_exact_mut(ROWS).enumerate() {
+                for (j, r) in chunk.iter_mut().enumerate() {
+                    let x = e.row_bound(f64::from(y_first) + (c * ROWS + j) as f64, bx_lo, bx_hi);
+                    *r = if e.side == Side::Right { (*r).min(x) } else { (*r).max(x) };
+                }
             }
         }
+        let (run_lo, run_hi) = (&run_lo[..rows], &run_hi[..rows]);
         for (i, (&a, &b)) in run_lo.iter().zip(run_hi.iter()).enumerate() {
             if a > b {
                 continue;
@@ -342,13 +539,13 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
             let span = yi as usize * w + a as usize..=yi as usize * w + b as usize;
             // q at the run's first pixel, then one step of `ga` per pixel.
             let qa = q0 + gb * (f64::from(yi) - y0) + ga * (f64::from(a) - x0);
-            fill_run(&mut depth.data[span.clone()], &mut mask.data[span], qa, ga, zmin, zmax, opts.mode);
+            let (out, m) = (&mut depth[span.clone()], &mut mask[span]);
+            match opts.mode {
+                FillMode::Plane => fill_run::<K, true>(out, m, qa, ga, zmin, zmax),
+                FillMode::ImageLinear => fill_run::<K, false>(out, m, qa, ga, zmin, zmax),
+            }
         }
     }
-    if opts.overlay_features {
-        overlay_features(mesh, &mut depth, &mut mask);
-    }
-    MeshDepth { depth, mask }
 }
 
 /// Writes mesh vertices and constraint edges (8-connected, depth along the edge) over the fill;
@@ -441,4 +638,101 @@ pub fn rasterize_by_locate(cdt: &Cdt, width: u32, height: u32, mode: FillMode) -
         }
     }
     MeshDepth::from_depth(depth)
+}
+
+#[cfg(test)]
+mod kernel_tests {
+    use super::*;
+
+    /// The kernels this CPU runs.
+    fn kernels() -> Vec<Kernel> {
+        let mut k = vec![Kernel::Scalar];
+        #[cfg(target_arch = "x86_64")]
+        {
+            k.push(Kernel::Sse2);
+            if std::arch::is_x86_feature_detected!("avx") {
+                k.push(Kernel::Avx);
+            }
+        }
+        k
+    }
+
+    fn run(kernel: Kernel, plane: bool, n: usize, qa: f64, ga: f64, zmin: f32, zmax: f32) -> Vec<u32> {
+        let (mut out, mut mask) = (vec![-7.0f32; n], vec![false; n]);
+        // SAFETY: `kernels()` lists only kernels this CPU runs.
+        unsafe {
+            match (kernel, plane) {
+                (Kernel::Scalar, true) => fill_run::<{ Kernel::Scalar as u8 }, true>(&mut out, &mut mask, qa, ga, zmin, zmax),
+                (Kernel::Scalar, false) => fill_run::<{ Kernel::Scalar as u8 }, false>(&mut out, &mut mask, qa, ga, zmin, zmax),
+                (Kernel::Sse2, true) => fill_run::<{ Kernel::Sse2 as u8 }, true>(&mut out, &mut mask, qa, ga, zmin, zmax),
+                (Kernel::Sse2, false) => fill_run::<{ Kernel::Sse2 as u8 }, false>(&mut out, &mut mask, qa, ga, zmin, zmax),
+                (Kernel::Avx, true) => fill_avx_test::<true>(&mut out, &mut mask, qa, ga, zmin, zmax),
+                (Kernel::Avx, false) => fill_avx_test::<false>(&mut out, &mut mask, qa, ga, zmin, zmax),
+            }
+        }
+        assert!(mask.iter().all(|&m| m), "every pixel of the run is masked");
+        out.iter().map(|z| z.to_bits()).collect()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    unsafe fn fill_avx_test<const PLANE: bool>(o: &mut [f32], m: &mut [bool], qa: f64, ga: f64, lo: f32, hi: f32) {
+        fill_run::<{ Kernel::Avx as u8 }, PLANE>(o, m, qa, ga, lo, hi)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    unsafe fn fill_avx_test<const PLANE: bool>(_: &mut [f32], _: &mut [bool], _: f64, _: f64, _: f32, _: f32) {
+        unreachable!()
+    }
+
+    /// Every kernel writes the bits of the one-pixel-at-a-time definition, for every run length
+    /// (blocks, overlapping last blocks, runs shorter than a block) and for awkward attributes
+    /// (NaN, infinities, zero, negative, huge, tiny), in both modes.
+    #[test]
+    fn every_kernel_writes_the_bits_of_the_scalar_definition() {
+        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let odd = [0.0, -0.0, 1e-300, -1e-300, 1e300, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e-45, 3.4e38];
+        for case in 0..4000 {
+            let n = if case < 100 { case % 40 } else { (rnd() * 70.0) as usize };
+            let pick = |r: f64, v: f64| if r < 0.1 { odd[(r * 100.0) as usize % odd.len()] } else { v };
+            let (r1, r2) = (rnd(), rnd());
+            let qa = pick(r1, 0.1 + rnd() * 2.0);
+            let ga = pick(r2, (rnd() - 0.5) * 1e-2);
+            let (a, b) = ((0.2 + rnd() * 5.0) as f32, (0.2 + rnd() * 5.0) as f32);
+            let (zmin, zmax) = (a.min(b), a.max(b));
+            for plane in [true, false] {
+                let want = run(Kernel::Scalar, plane, n, qa, ga, zmin, zmax);
+                for k in kernels() {
+                    assert_eq!(run(k, plane, n, qa, ga, zmin, zmax), want, "{k:?} plane={plane} n={n} qa={qa} ga={ga}");
+                }
+            }
+        }
+    }
+
+    /// Whole frames: every kernel gives the same depth and mask bits.
+    #[test]
+    fn every_kernel_rasterises_the_same_bits() {
+        for (p, l, w, h) in [(100, 50, 640, 480), (1000, 500, 640, 480), (30, 10, 61, 47), (3, 0, 9, 5)] {
+            let ff = crate::bench_frame(p, l, w, h);
+            let mesh = structmdc_mesh::build_mesh(&ff, &Default::default()).unwrap();
+            for mode in [FillMode::Plane, FillMode::ImageLinear] {
+                for (overlay_features, inclusive_hull) in [(true, true), (false, false)] {
+                    let opts = RasterOptions { mode, overlay_features, inclusive_hull };
+                    let want = rasterize_kernel(&mesh, w, h, &opts, Kernel::Scalar);
+                    for k in kernels() {
+                        let got = rasterize_kernel(&mesh, w, h, &opts, k);
+                        assert!(got.mask == want.mask, "{k:?}");
+                        assert!(
+                            got.depth.data.iter().map(|z| z.to_bits()).eq(want.depth.data.iter().map(|z| z.to_bits())),
+                            "{k:?} {mode:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
