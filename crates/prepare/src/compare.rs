@@ -1,12 +1,17 @@
 //! What the structural sketch buys: the prepared (CDT, line-constrained) mesh depth against the
 //! points-only Delaunay scaffold (VOICED-style: the same feature set's points, lines ignored),
-//! both scored against ground truth with `structmdc-metrics`.
+//! both scored against ground truth with `structmdc-metrics`. The feature set is the one the mesh
+//! depth PNG was made from: the budgeted P+L+M input of the stored pool, under the budget that
+//! `manifest.json` records.
 
 use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use structmdc_features::{depth_to_png_value, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap};
+use structmdc_features::{
+    apply_budget, depth_to_png_value, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap,
+    FeatureBudget,
+};
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_mesh::{build_point_delaunay, MeshConfig};
 use structmdc_raster::{rasterize, FillMode};
@@ -58,8 +63,25 @@ struct FrameScore {
     in_range: usize,
 }
 
-fn score(seq: &Path, ts: &str, mesh_cfg: &MeshConfig, mode: FillMode, protocol: &MetricsConfig) -> Result<FrameScore> {
-    let ff = read_features_json(seq.join("features").join(format!("{ts}.json")))?;
+/// The budget the prepared folder's manifest records (the paper's when it has none).
+pub(crate) fn manifest_budget(out: &Path) -> FeatureBudget {
+    std::fs::read(out.join("manifest.json"))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+        .and_then(|m| serde_json::from_value(m.get("budget")?.clone()).ok())
+        .unwrap_or_else(FeatureBudget::paper)
+}
+
+fn score(
+    seq: &Path,
+    ts: &str,
+    budget: &FeatureBudget,
+    mesh_cfg: &MeshConfig,
+    mode: FillMode,
+    protocol: &MetricsConfig,
+) -> Result<FrameScore> {
+    let pool = read_features_json(seq.join("features").join(format!("{ts}.json")))?;
+    let ff = apply_budget(&pool, budget, true);
     let (w, h) = (ff.width, ff.height);
     let gt = read_depth_png_sized(seq.join("ground_truth").join(format!("{ts}.png")), w, h)?;
     let mesh = read_depth_png_sized(seq.join("mesh_depth").join(format!("{ts}.png")), w, h)?;
@@ -88,14 +110,15 @@ fn score(seq: &Path, ts: &str, mesh_cfg: &MeshConfig, mode: FillMode, protocol: 
 
 /// Scores every prepared frame under `out` (each `<seq>/features/<ts>.json` with its ground
 /// truth and mesh depth): the prepared mesh depth against the points-only Delaunay scaffold of
-/// the same features (built with `mesh_cfg`, filled with `mode`, quantised like the PNG), over
+/// the same features (the budgeted P+L+M input of the pool, budget from `out/manifest.json`) (built with `mesh_cfg`, filled with `mode`, quantised like the PNG), over
 /// ground truth in the evaluation protocol's range (`MetricsConfig::default()`: 0.2-5 m).
 pub fn compare_sketch_to_scaffold(out: &Path, mesh_cfg: &MeshConfig, mode: FillMode) -> Result<SketchComparison> {
     let protocol = MetricsConfig::default();
+    let budget = manifest_budget(out);
     let frames = features_files(out)?;
     let scores: Vec<FrameScore> = frames
         .par_iter()
-        .map(|(seq, ts)| score(seq, ts, mesh_cfg, mode, &protocol))
+        .map(|(seq, ts)| score(seq, ts, &budget, mesh_cfg, mode, &protocol))
         .collect::<Result<Vec<_>>>()?;
     let mean = |f: &dyn Fn(&FrameScore) -> &ImageMetrics| {
         let mut acc = MetricsAccumulator::new();

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use structmdc_detect::DetectConfig;
+use structmdc_features::FeatureBudget;
 use structmdc_mesh::MeshConfig;
 
 pub use structmdc_raster::FillMode;
@@ -17,8 +18,29 @@ pub enum PointSource {
     #[default]
     Detect,
     /// VOID's own VIO points (its `sparse_depth` PNG at valid `validity_map` pixels, depth as
-    /// given); detected lines are added, and the feature budget then applies to the lines.
+    /// given), all of them, in farthest-point order (so any prefix a budget takes is spread over
+    /// the image); detected lines are added, pooled by the feature budget.
     Void,
+}
+
+/// The two feature budgets a preparation can serve (`--budget paper|unconstrained`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum BudgetPreset {
+    /// [`FeatureBudget::paper`]: the paper's VOID / NYUv2 budget of 150 features a frame.
+    #[default]
+    Paper,
+    /// [`FeatureBudget::unconstrained`]: every detected feature (the paper's PLAD runs).
+    Unconstrained,
+}
+
+impl BudgetPreset {
+    pub fn budget(self) -> FeatureBudget {
+        match self {
+            BudgetPreset::Paper => FeatureBudget::paper(),
+            BudgetPreset::Unconstrained => FeatureBudget::unconstrained(),
+        }
+    }
 }
 
 /// Options every preparation shares.
@@ -45,7 +67,13 @@ impl Default for RunOptions {
     }
 }
 
-/// `cargo xtask prepare-void --root VOID_RELEASE_DIR --density 150 --out DIR [--points detect|void] [--offset 5]`.
+/// `cargo xtask prepare-void --root VOID_RELEASE_DIR --density 150 --out DIR [--points detect|void] [--offset 5]
+/// [--budget paper|unconstrained]`.
+///
+/// The feature budget is `detect.budget` ([`FeatureBudget::paper`] by default): the features JSON
+/// holds the ranked pool every variant's budget is applied to at load time (the first 150 points
+/// for P, up to 150 lines, and the 150 points and lines together P+L gets); the sparse depth,
+/// validity and mesh PNGs hold the P+L+M input (`apply_budget(pool, budget, with_lines = true)`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PrepareVoidConfig {
@@ -56,7 +84,8 @@ pub struct PrepareVoidConfig {
     /// The prepared layout's folder (`docs/prepared-layout.md`).
     pub out: PathBuf,
     pub points: PointSource,
-    /// `k` of the training triplets `(t-k, t, t+k)`, in frames of one sequence.
+    /// `k` of the training triplets `(t-k, t, t+k)`, in frames of one sequence (5, the authors'
+    /// `offset_idx`).
     pub offset: usize,
     /// Every frame must be this `[width, height]`; `None`: the size of the first listed image.
     pub image_size: Option<[u32; 2]>,
@@ -85,14 +114,16 @@ impl Default for PrepareVoidConfig {
     }
 }
 
-/// `cargo xtask prepare-nyu --root DIR --out DIR`: the sparse-to-dense HDF5 release of NYUv2
-/// (`ROOT/{train,val}/<scene>/<n>.h5`, or `ROOT/nyudepthv2/{train,val}/...`).
+/// `cargo xtask prepare-nyu --root DIR --out DIR [--offset 5] [--budget paper|unconstrained]`: the
+/// sparse-to-dense HDF5 release of NYUv2 (`ROOT/{train,val}/<scene>/<n>.h5`, or
+/// `ROOT/nyudepthv2/{train,val}/...`). The budget is `detect.budget`, as for VOID.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PrepareNyuConfig {
     pub root: PathBuf,
     pub out: PathBuf,
-    /// `k` of the training triplets, in consecutive files of one scene.
+    /// `k` of the training triplets, in consecutive files of one scene (5, the authors'
+    /// `offset_idx`).
     pub offset: usize,
     pub detect: DetectConfig,
     pub mesh: MeshConfig,
@@ -106,7 +137,7 @@ impl Default for PrepareNyuConfig {
         Self {
             root: PathBuf::new(),
             out: PathBuf::new(),
-            offset: 1,
+            offset: 5,
             detect: DetectConfig::default(),
             mesh: MeshConfig::default(),
             mode: FillMode::default(),
@@ -118,14 +149,21 @@ impl Default for PrepareNyuConfig {
 /// The four PLAD sequences the paper tests on; every other sequence is training data.
 pub const PLAD_TEST_SEQUENCES: [&str; 4] = ["corridor_3", "building_wall_3", "room_5_2", "rest_4_1"];
 
-/// `cargo xtask prepare-plad --root DIR --out DIR`: the authors' PLAD release
-/// (`ROOT/<seq>/{image,ground_truth,sparse_depth,validity_map,mesh_uv}/`).
+/// `cargo xtask prepare-plad --root DIR --out DIR [--offset 5] [--budget unconstrained|paper]`: the
+/// authors' PLAD release (`ROOT/<seq>/{image,ground_truth,sparse_depth,validity_map,mesh_uv}/`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct PreparePladConfig {
     pub root: PathBuf,
     pub out: PathBuf,
+    /// `k` of the training triplets, in file-name order within a sequence (5, the authors'
+    /// `offset_idx`).
     pub offset: usize,
+    /// The budget the features JSON serves: [`FeatureBudget::unconstrained`] by default (the paper
+    /// uses every SLAM feature on PLAD). A finite budget keeps that many SLAM points, spread over
+    /// the image (farthest-point order: PLAD's points carry no response to rank them by); the mesh
+    /// is the release's `mesh_uv` either way.
+    pub budget: FeatureBudget,
     /// Sequences of the test split (default: [`PLAD_TEST_SEQUENCES`]).
     pub test_sequences: Vec<String>,
     /// Every frame must be this size (PLAD: 1280x720); `None`: the first listed image's size.
@@ -140,7 +178,8 @@ impl Default for PreparePladConfig {
         Self {
             root: PathBuf::new(),
             out: PathBuf::new(),
-            offset: 1,
+            offset: 5,
+            budget: FeatureBudget::unconstrained(),
             test_sequences: PLAD_TEST_SEQUENCES.iter().map(|s| s.to_string()).collect(),
             image_size: None,
             mode: FillMode::default(),

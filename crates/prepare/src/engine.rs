@@ -19,10 +19,14 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use structmdc_detect::SamplingStats;
-use structmdc_features::{atomic_write, atomic_write_bytes, Split};
+use structmdc_features::{atomic_write, atomic_write_bytes, FeatureBudget, Split};
 
 use crate::error::{FailedFrame, FrameError, PrepareError, Result};
 use crate::RunOptions;
+
+/// What a frame's outputs hold, hashed into every stamp (2: the features JSON is the ranked pool
+/// for the budget, the PNGs the budgeted P+L+M input; before it, the shared 150 budget).
+pub(crate) const LAYOUT: u32 = 2;
 
 /// One frame to prepare: where it goes in the output and which splits list it (a frame listed in
 /// both, as a one-sequence synthetic set is, is prepared once). `index` points into the dataset
@@ -100,9 +104,15 @@ impl StageSeconds {
 /// What one frame contributed (also stored in its stamp).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameStats {
-    /// Point and line features written to the features JSON.
+    /// Point and line features written to the features JSON (the ranked pool).
     pub points: usize,
     pub lines: usize,
+    /// Point and line features of the budgeted P+L+M input (`apply_budget(pool, budget, true)`):
+    /// what the sparse depth, validity and mesh files were made from.
+    #[serde(default)]
+    pub input_points: usize,
+    #[serde(default)]
+    pub input_lines: usize,
     /// Non-zero pixels of the sparse depth map (points and line pixels).
     pub sparse_pixels: usize,
     /// Pixels inside the mesh (mesh mask set).
@@ -115,11 +125,62 @@ pub struct FrameStats {
     pub seconds: StageSeconds,
 }
 
+/// Smallest, largest and summed count over frames (mean = `total / frames`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CountRange {
+    pub min: usize,
+    pub max: usize,
+    pub total: usize,
+}
+
+impl CountRange {
+    fn add(&mut self, first: bool, n: usize) {
+        self.min = if first { n } else { self.min.min(n) };
+        self.max = self.max.max(n);
+        self.total += n;
+    }
+    /// Mean over `frames` (0 when there are none).
+    pub fn mean(&self, frames: usize) -> f64 {
+        if frames == 0 {
+            0.0
+        } else {
+            self.total as f64 / frames as f64
+        }
+    }
+}
+
+/// Per-frame feature counts over the prepared and skipped frames: the stored pool (features JSON)
+/// and the budgeted P+L+M input (the PNGs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PerFrameCounts {
+    pub frames: usize,
+    /// Stored points and lines a frame.
+    pub points: CountRange,
+    pub lines: CountRange,
+    /// Points and lines a frame of the P+L+M input.
+    pub input_points: CountRange,
+    pub input_lines: CountRange,
+}
+
+impl PerFrameCounts {
+    fn add(&mut self, s: &FrameStats) {
+        let first = self.frames == 0;
+        self.points.add(first, s.points);
+        self.lines.add(first, s.lines);
+        self.input_points.add(first, s.input_points);
+        self.input_lines.add(first, s.input_lines);
+        self.frames += 1;
+    }
+}
+
 /// The summed statistics of all frames prepared or skipped (failed frames contribute nothing).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct FeatureTotals {
+    /// Points and lines stored in the features JSON, summed over frames.
     pub points: usize,
     pub lines: usize,
+    /// Per-frame counts of the stored pool and of the P+L+M input.
+    pub per_frame: PerFrameCounts,
     pub sparse_pixels: usize,
     pub mesh_pixels: usize,
     pub triangles: usize,
@@ -134,6 +195,7 @@ impl FeatureTotals {
     fn add(&mut self, s: &FrameStats) {
         self.points += s.points;
         self.lines += s.lines;
+        self.per_frame.add(s);
         self.sparse_pixels += s.sparse_pixels;
         self.mesh_pixels += s.mesh_pixels;
         self.triangles += s.triangles;
@@ -275,6 +337,9 @@ pub struct PrepareReport {
     pub version: String,
     /// The configuration, as given.
     pub config: serde_json::Value,
+    /// The feature budget the features JSON serves and the PNGs hold the P+L+M input of
+    /// (`FeatureBudget::paper()` for VOID and NYUv2 by default, `unconstrained` for PLAD).
+    pub budget: FeatureBudget,
     /// Hash of the output-relevant part of the configuration (the per-frame stamps carry it).
     pub config_hash: String,
     pub out: PathBuf,
@@ -299,7 +364,8 @@ impl PrepareReport {
         let mut s = format!(
             "prepared {} {} frames into {} ({} train, {} test): {} prepared, {} skipped, {} failed; \
              {} train triplets, {} test frames\n\
-             features: {} points, {} lines; {:.1} frames/s over {:.1} s on {} threads",
+             features (budget {}): {} points, {} lines stored ({:.1} and {:.1} a frame); \
+             P+L+M input {:.1} points and {:.1} lines a frame; {:.1} frames/s over {:.1} s on {} threads",
             self.prepared + self.skipped,
             self.dataset,
             self.out.display(),
@@ -310,8 +376,13 @@ impl PrepareReport {
             self.failed,
             self.train_triplets,
             self.test_listed,
+            self.budget.label(),
             self.features.points,
             self.features.lines,
+            self.features.per_frame.points.mean(self.features.per_frame.frames),
+            self.features.per_frame.lines.mean(self.features.per_frame.frames),
+            self.features.per_frame.input_points.mean(self.features.per_frame.frames),
+            self.features.per_frame.input_lines.mean(self.features.per_frame.frames),
             self.timing.frames_per_s,
             self.timing.frames_s,
             self.timing.threads,
@@ -579,6 +650,7 @@ fn write_lines(path: &Path, lines: &[String]) -> Result<()> {
 pub(crate) fn finish(
     dataset: &str,
     config: serde_json::Value,
+    budget: FeatureBudget,
     hash: String,
     out: &Path,
     jobs: &[Job],
@@ -596,6 +668,7 @@ pub(crate) fn finish(
         dataset: dataset.to_string(),
         version: env!("CARGO_PKG_VERSION").to_string(),
         config,
+        budget,
         config_hash: hash,
         out: out.to_path_buf(),
         train_frames: count(Split::Train),

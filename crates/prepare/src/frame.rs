@@ -5,8 +5,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use structmdc_features::{
-    write_depth_png, write_features_json, write_intrinsics, write_mask_png8, write_rgb, write_validity_png, DepthMap,
-    FrameFeatures, Intrinsics, Mask, RgbImage,
+    apply_budget, write_depth_png, write_features_json, write_intrinsics, write_mask_png8, write_rgb,
+    write_validity_png, DepthMap, FeatureBudget, FrameFeatures, Intrinsics, Mask, PointFeature, RgbImage,
 };
 use structmdc_mesh::{write_mesh_uv_csv, Mesh};
 use structmdc_mesh::MeshConfig;
@@ -20,6 +20,55 @@ use crate::link::link_or_copy;
 pub(crate) enum Source<'a, T> {
     File(&'a Path),
     Data(&'a T),
+}
+
+/// The paper's P+L+M input of a frame: the budget's points-and-lines selection of the stored pool
+/// (what the sparse depth, validity and mesh files show).
+pub(crate) fn budget_input(pool: &FrameFeatures, budget: &FeatureBudget) -> FrameFeatures {
+    apply_budget(pool, budget, true)
+}
+
+/// Points in farthest-point order, for point sets without a response to rank them by (VOID's VIO
+/// points, PLAD's SLAM pixels): first the point nearest the image centre, then each time the one
+/// farthest from all chosen so far (ties: the earlier in `points`). Only the first `limit` are
+/// ordered (`O(n * limit)`); the rest follow in their given order. Deterministic.
+pub(crate) fn spread_order(points: Vec<PointFeature>, width: u32, height: u32, limit: Option<usize>) -> Vec<PointFeature> {
+    let n = points.len();
+    let k = limit.unwrap_or(n).min(n);
+    if k == 0 {
+        return points;
+    }
+    let (cx, cy) = (f64::from(width.saturating_sub(1)) / 2.0, f64::from(height.saturating_sub(1)) / 2.0);
+    let d2 = |a: &PointFeature, x: f64, y: f64| (a.x - x).powi(2) + (a.y - y).powi(2);
+    let argmax = |v: &[f64], taken: &[bool]| {
+        let mut best: Option<usize> = None;
+        for i in 0..v.len() {
+            if !taken[i] && best.is_none_or(|b| v[i] > v[b]) {
+                best = Some(i);
+            }
+        }
+        best
+    };
+    let mut taken = vec![false; n];
+    // Nearest to the centre: the largest negative distance.
+    let centre: Vec<f64> = points.iter().map(|p| -d2(p, cx, cy)).collect();
+    let mut order = Vec::with_capacity(n);
+    let mut dist = vec![f64::INFINITY; n];
+    let mut next = argmax(&centre, &taken);
+    while let Some(i) = next {
+        taken[i] = true;
+        order.push(i);
+        if order.len() == k {
+            break;
+        }
+        let (x, y) = (points[i].x, points[i].y);
+        for (j, p) in points.iter().enumerate() {
+            dist[j] = dist[j].min(d2(p, x, y));
+        }
+        next = argmax(&dist, &taken);
+    }
+    order.extend((0..n).filter(|&i| !taken[i]));
+    order.into_iter().map(|i| points[i]).collect()
 }
 
 /// Mesh depth, mesh mask, sparse depth (points and line pixels) and its validity map.
@@ -55,7 +104,10 @@ pub(crate) struct FrameOut<'a> {
     pub ground_truth: Source<'a, DepthMap>,
     pub intrinsics: Source<'a, Intrinsics>,
     pub pose: Option<&'a Path>,
+    /// The stored pool (features JSON).
     pub features: &'a FrameFeatures,
+    /// The budgeted P+L+M input the sketch was made from.
+    pub input: &'a FrameFeatures,
     pub sketch: &'a Sketch,
 }
 
@@ -114,6 +166,8 @@ pub(crate) fn write_frame(
     let stats = FrameStats {
         points: f.features.points.len(),
         lines: f.features.lines.len(),
+        input_points: f.input.points.len(),
+        input_lines: f.input.lines.len(),
         sparse_pixels: s.validity.count(),
         mesh_pixels: s.mesh_mask.count(),
         triangles: s.mesh.triangles.len(),
@@ -122,4 +176,27 @@ pub(crate) fn write_frame(
         seconds,
     };
     Ok(FrameDone { stats, outputs })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_order_starts_at_the_centre_and_goes_far() {
+        let p = |x: f64, y: f64| PointFeature::new(x, y, 1.0);
+        // Raster order, as a sparse depth map lists them.
+        let pts = vec![p(0.0, 0.0), p(1.0, 0.0), p(50.0, 0.0), p(99.0, 0.0), p(49.0, 40.0), p(0.0, 79.0), p(99.0, 79.0)];
+        let o = spread_order(pts.clone(), 100, 80, None);
+        assert_eq!(o.len(), pts.len());
+        assert_eq!((o[0].x, o[0].y), (49.0, 40.0));
+        // The four corners come before the neighbour of one of them.
+        assert!(o[1..5].iter().all(|q| (q.x == 0.0 || q.x == 99.0) && (q.y == 0.0 || q.y == 79.0)));
+        assert_eq!((o[6].x, o[6].y), (1.0, 0.0));
+        // A limit orders only the prefix; the rest keep their order.
+        let o2 = spread_order(pts.clone(), 100, 80, Some(2));
+        assert_eq!(o2[..2], o[..2]);
+        assert_eq!(o2.len(), pts.len());
+        assert!(spread_order(Vec::new(), 10, 10, None).is_empty());
+    }
 }

@@ -5,7 +5,15 @@
 //! training and evaluation read (`docs/prepared-layout.md`): per frame the point and line
 //! features with depth (features JSON, the source of truth), their sparse depth and validity map,
 //! the structural sketch (CDT mesh depth and mask, `mesh_uv` CSV), the image, ground truth, K and
-//! pose; per dataset the training triplets `(t-k, t, t+k)`, the test list and `manifest.json`.
+//! pose; per dataset the training triplets `(t-k, t, t+k)` (`k` = 5 by default, the authors'
+//! `offset_idx`), the test list and `manifest.json`.
+//!
+//! The feature budget ([`structmdc_features::FeatureBudget`]; `--budget paper|unconstrained`):
+//! the features JSON holds the ranked pool that every variant's budget is applied to at load time
+//! (`apply_budget(ff, &budget, with_lines)`: for the paper's budget the 150 strongest points, 25 px
+//! apart, for P; up to 150 lines, longest first; and the 150 points and lines together P+L and the
+//! mesh variants get); the sparse depth, validity and mesh files hold the P+L+M input
+//! (`apply_budget(pool, budget, true)`). The manifest records the budget and per-frame counts.
 //!
 //! Entry points, one per dataset, each taking a serde configuration and returning a
 //! [`PrepareReport`] (also written as `manifest.json`): [`prepare_void`], [`prepare_nyu`] (needs
@@ -43,9 +51,10 @@ mod void;
 
 pub use compare::{compare_sketch_to_scaffold, SketchComparison};
 pub use config::{
-    FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidConfig, RunOptions, PLAD_TEST_SEQUENCES,
+    BudgetPreset, FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidConfig, RunOptions,
+    PLAD_TEST_SEQUENCES,
 };
-pub use engine::{FeatureTotals, FrameStats, PrepareReport, StageSeconds, Timing};
+pub use engine::{CountRange, FeatureTotals, FrameStats, PerFrameCounts, PrepareReport, StageSeconds, Timing};
 pub use error::{FailedFrame, PrepareError, Result};
 #[cfg(feature = "hdf5")]
 pub use nyu::{read_nyu_h5, write_nyu_h5};

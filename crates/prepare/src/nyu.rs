@@ -118,7 +118,7 @@ mod imp {
     use super::*;
     use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, StageSeconds};
     use crate::error::FrameError;
-    use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
+    use crate::frame::{budget_input, rasterize_sketch, write_frame, FrameOut, Source};
 
     #[derive(Serialize)]
     struct Hashed<'a> {
@@ -128,6 +128,7 @@ mod imp {
         detect: &'a structmdc_detect::DetectConfig,
         mesh: &'a structmdc_mesh::MeshConfig,
         mode: crate::FillMode,
+        layout: u32,
     }
 
     fn h5err(path: &Path, e: impl std::fmt::Display) -> PrepareError {
@@ -214,13 +215,14 @@ mod imp {
             detect: &cfg.detect,
             mesh: &cfg.mesh,
             mode: cfg.mode,
+            layout: crate::engine::LAYOUT,
         };
         let hash = config_hash(&hashed);
         let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-nyu", |job| {
             prepare_frame(cfg, job, &files[job.index])
         })?;
         let config = serde_json::to_value(cfg).unwrap_or_default();
-        finish("nyu", config, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+        finish("nyu", config, cfg.detect.budget, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
     }
 
     fn prepare_frame(cfg: &PrepareNyuConfig, job: &Job, f: &NyuFile) -> std::result::Result<FrameDone, FrameError> {
@@ -234,9 +236,10 @@ mod imp {
         let (features, stats) = extract_features(&rgb, &gt, &k, &cfg.detect).map_err(|e| FrameError::about(&f.path, e))?;
         sec.detect = t.elapsed().as_secs_f64();
         let t = Instant::now();
-        let mesh = build_mesh(&features, &cfg.mesh).map_err(|e| FrameError::about(&f.path, e))?;
+        let input = budget_input(&features, &cfg.detect.budget);
+        let mesh = build_mesh(&input, &cfg.mesh).map_err(|e| FrameError::about(&f.path, e))?;
         sec.mesh = t.elapsed().as_secs_f64();
-        let sketch = rasterize_sketch(&features, mesh, cfg.mode, &cfg.mesh, &mut sec);
+        let sketch = rasterize_sketch(&input, mesh, cfg.mode, &cfg.mesh, &mut sec);
         let out = FrameOut {
             sequence: &job.sequence,
             timestamp: &job.timestamp,
@@ -245,6 +248,7 @@ mod imp {
             intrinsics: Source::Data(&k),
             pose: None,
             features: &features,
+            input: &input,
             sketch: &sketch,
         };
         write_frame(&cfg.out, &out, cfg.run.hard_link, Some(stats), sec)

@@ -16,7 +16,7 @@ use structmdc_mesh::{depth_lookup, mesh_from_uv_triangles, read_mesh_uv_csv};
 
 use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, PrepareReport, StageSeconds};
 use crate::error::{FrameError, PrepareError, Result};
-use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
+use crate::frame::{budget_input, rasterize_sketch, spread_order, write_frame, FrameOut, Source};
 use crate::PreparePladConfig;
 
 /// PLAD's native image size (its [`Intrinsics::PLAD`] refer to it).
@@ -30,6 +30,8 @@ struct Hashed<'a> {
     test_sequences: &'a [String],
     image_size: Option<[u32; 2]>,
     mode: crate::FillMode,
+    budget: &'a structmdc_features::FeatureBudget,
+    layout: u32,
 }
 
 struct PladFrame {
@@ -73,6 +75,7 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
     let started = Instant::now();
     validate_common(&cfg.out, cfg.offset, &cfg.root)?;
     crate::engine::validate_image_size(cfg.image_size)?;
+    cfg.budget.validate().map_err(PrepareError::Config)?;
     let seqs = find_sequences(&cfg.root)?;
     if seqs.is_empty() {
         return Err(PrepareError::Dataset {
@@ -121,13 +124,15 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
         test_sequences: &cfg.test_sequences,
         image_size: cfg.image_size,
         mode: cfg.mode,
+        budget: &cfg.budget,
+        layout: crate::engine::LAYOUT,
     };
     let hash = config_hash(&hashed);
     let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-plad", |job| {
         prepare_frame(cfg, &job.sequence, &frames[job.index], size)
     })?;
     let config = serde_json::to_value(cfg).unwrap_or_default();
-    finish("plad", config, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+    finish("plad", config, cfg.budget, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
 }
 
 fn prepare_frame(
@@ -166,19 +171,30 @@ fn prepare_frame(
     let triangles = read_mesh_uv_csv(&uv_path).map_err(|e| FrameError::about(&uv_path, e))?;
     sec.read = t.elapsed().as_secs_f64();
 
-    let mut features = FrameFeatures::new(w, h, k);
+    let mut points = Vec::new();
     for y in 0..h {
         for x in 0..w {
             let z = sparse.get(x, y);
             if z > 0.0 {
-                features.points.push(PointFeature::new(f64::from(x), f64::from(y), f64::from(z)));
+                points.push(PointFeature::new(f64::from(x), f64::from(y), f64::from(z)));
             }
         }
     }
+    // A finite budget keeps a spread-out prefix of the SLAM points (they have no response).
+    let mut features = FrameFeatures::new(w, h, k);
+    features.points = match cfg.budget.max_features {
+        Some(m) => {
+            let mut p = spread_order(points, w, h, Some(m));
+            p.truncate(m);
+            p
+        }
+        None => points,
+    };
+    let input = budget_input(&features, &cfg.budget);
     let t = Instant::now();
     let mesh = mesh_from_uv_triangles(&triangles, depth_lookup(&sparse));
     sec.mesh = t.elapsed().as_secs_f64();
-    let sketch = rasterize_sketch(&features, mesh, cfg.mode, &structmdc_mesh::MeshConfig::default(), &mut sec);
+    let sketch = rasterize_sketch(&input, mesh, cfg.mode, &structmdc_mesh::MeshConfig::default(), &mut sec);
     let out = FrameOut {
         sequence,
         timestamp: &f.timestamp,
@@ -187,6 +203,7 @@ fn prepare_frame(
         intrinsics: Source::Data(&k),
         pose: None,
         features: &features,
+        input: &input,
         sketch: &sketch,
     };
     write_frame(&cfg.out, &out, cfg.run.hard_link, None, sec)

@@ -13,7 +13,7 @@ use structmdc_mesh::build_mesh;
 
 use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, PrepareReport, StageSeconds};
 use crate::error::{FrameError, PrepareError, Result};
-use crate::frame::{rasterize_sketch, write_frame, FrameOut, Source};
+use crate::frame::{budget_input, rasterize_sketch, spread_order, write_frame, FrameOut, Source};
 use crate::{PointSource, PrepareVoidConfig};
 
 /// The part of the configuration the outputs depend on (not `out`, `offset`, threads, limit or
@@ -29,6 +29,9 @@ struct Hashed<'a> {
     detect: &'a structmdc_detect::DetectConfig,
     mesh: &'a structmdc_mesh::MeshConfig,
     mode: crate::FillMode,
+    /// What the outputs hold (2: the features JSON is the ranked pool, the PNGs the budgeted
+    /// P+L+M input; 1, unnamed: the shared 150 budget), so earlier stamps go stale.
+    layout: u32,
 }
 
 /// Prepares a VOID-layout dataset into the prepared layout (`docs/prepared-layout.md`).
@@ -94,6 +97,7 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         detect: &cfg.detect,
         mesh: &cfg.mesh,
         mode: cfg.mode,
+        layout: crate::engine::LAYOUT,
     };
     let hash = config_hash(&hashed);
     let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-void", |job| match &samples[job.index] {
@@ -101,10 +105,11 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         Err(b) => Err(FrameError { file: b.list.clone(), message: format!("{}: {}", b.list.display(), b.message) }),
     })?;
     let config = serde_json::to_value(cfg).unwrap_or_default();
-    finish("void", config, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+    finish("void", config, cfg.detect.budget, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
 }
 
-/// VOID's VIO points: valid pixels of its sparse depth, depth as given.
+/// VOID's VIO points: valid pixels of its sparse depth, depth as given, in farthest-point order
+/// (VIO points have no response to rank them by; a budget's prefix of them is then spread out).
 fn void_points(sparse: &DepthMap, validity: &Mask) -> Vec<PointFeature> {
     let mut pts = Vec::new();
     for y in 0..sparse.height {
@@ -115,7 +120,7 @@ fn void_points(sparse: &DepthMap, validity: &Mask) -> Vec<PointFeature> {
             }
         }
     }
-    pts
+    spread_order(pts, sparse.width, sparse.height, None)
 }
 
 fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>) -> Result<FrameDone, FrameError> {
@@ -146,7 +151,7 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
     let (features, stats) = match vio {
         None => extract_features(&rgb, &gt, &k, &cfg.detect).map_err(blame)?,
         Some(points) => {
-            // Lines only from detection (no corners), so the whole budget goes to lines.
+            // Lines only from detection (no corners): the pool's lines; every VIO point is kept.
             let mut det = detect_features(&rgb, &cfg.detect).map_err(blame)?;
             det.corners.clear();
             let (mut ff, st) = sample_depth(&det, &gt, &k, &cfg.detect).map_err(blame)?;
@@ -157,9 +162,10 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
     sec.detect = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let mesh = build_mesh(&features, &cfg.mesh).map_err(|e| FrameError::about(&s.image, e))?;
+    let input = budget_input(&features, &cfg.detect.budget);
+    let mesh = build_mesh(&input, &cfg.mesh).map_err(|e| FrameError::about(&s.image, e))?;
     sec.mesh = t.elapsed().as_secs_f64();
-    let sketch = rasterize_sketch(&features, mesh, cfg.mode, &cfg.mesh, &mut sec);
+    let sketch = rasterize_sketch(&input, mesh, cfg.mode, &cfg.mesh, &mut sec);
     let out = FrameOut {
         sequence: &s.sequence,
         timestamp: &s.timestamp,
@@ -168,6 +174,7 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
         intrinsics: Source::File(&s.intrinsics),
         pose: s.absolute_pose.as_deref(),
         features: &features,
+        input: &input,
         sketch: &sketch,
     };
     write_frame(&cfg.out, &out, cfg.run.hard_link, Some(stats), sec)

@@ -97,10 +97,13 @@ fn second_run_skips_everything_and_a_changed_config_reprepares() {
     let changed = prepare_void(&cfg).unwrap();
     assert_eq!((changed.prepared, changed.skipped), (6, 0));
     assert_ne!(changed.config_hash, first.config_hash);
-    cfg.detect.budget.max_features = 40;
+    cfg.detect.budget.max_features = Some(40);
     let budget = prepare_void(&cfg).unwrap();
     assert_eq!((budget.prepared, budget.skipped), (6, 0));
-    assert!(budget.features.points + budget.features.lines <= 6 * 40);
+    assert_eq!(budget.budget.max_features, Some(40));
+    let pf = &budget.features.per_frame;
+    assert!(pf.points.max <= 40 + 40 && pf.lines.max <= 40, "{pf:?}");
+    assert!(pf.input_points.max + pf.input_lines.max <= 2 * 40 && pf.input_points.total + pf.input_lines.total <= 6 * 40);
 }
 
 #[test]

@@ -40,6 +40,8 @@ fn nyu_h5_round_trip_and_prepare() {
     let cfg = PrepareNyuConfig {
         root: dir.path().to_path_buf(),
         out: out.clone(),
+        // The default is 5 (the authors' offset_idx); this scene has 4 files.
+        offset: 1,
         run: RunOptions { progress: false, ..RunOptions::default() },
         ..PrepareNyuConfig::default()
     };

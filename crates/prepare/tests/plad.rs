@@ -73,6 +73,8 @@ fn fake_plad_tree_prepares_with_the_authors_mesh() {
     let cfg = PreparePladConfig {
         root: root.clone(),
         out: out.clone(),
+        // The default is 5 (the authors' offset_idx); these sequences are 3 and 4 frames long.
+        offset: 1,
         run: RunOptions { progress: false, ..RunOptions::default() },
         ..PreparePladConfig::default()
     };

@@ -4,7 +4,7 @@
 mod common;
 
 use structmdc_features::{
-    read_depth_png, read_features_json, read_intrinsics, read_list_raw, read_pose, read_rgb, read_validity_png,
+    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_list_raw, read_pose, read_rgb, read_validity_png,
     VoidDataset,
 };
 use structmdc_mesh::read_mesh_uv_csv;
@@ -44,24 +44,28 @@ fn synthetic_void_prepares_reads_back_and_mesh_beats_scaffold() {
         let ff = read_features_json(f("features", "json")).unwrap();
         assert_eq!((ff.width, ff.height), (160, 120));
         assert_eq!(ff.intrinsics, k);
-        assert!(ff.len() <= 150, "budget: {} features", ff.len());
+        // The pool: P's 150 points at most (more only where P+L reaches below them), 150 lines.
+        assert!(ff.lines.len() <= 150, "pool: {} lines", ff.lines.len());
         points += ff.points.len();
         lines += ff.lines.len();
+        // The PNGs hold the paper's P+L+M input: 150 features in total.
+        let input = apply_budget(&ff, &report.budget, true);
+        assert!(input.len() <= 150, "budget: {} features", input.len());
 
         let sparse = read_depth_png(f("sparse_depth", "png")).unwrap();
         let validity = read_validity_png(f("validity_map", "png")).unwrap();
         assert_eq!(validity.data, sparse.valid_mask(), "validity == sparse depth > 0");
-        // Every point feature's pixel carries depth in the sparse map.
-        for p in &ff.points {
+        // Every input point's pixel carries depth in the sparse map.
+        for p in &input.points {
             assert!(sparse.get(p.x.round() as u32, p.y.round() as u32) > 0.0);
         }
-        assert!(validity.count() >= ff.points.len());
+        assert!(validity.count() >= input.points.len());
 
         let md = read_depth_png(f("mesh_depth", "png")).unwrap();
         let mask = read_validity_png(f("mesh_mask", "png")).unwrap();
         assert_eq!(mask.data, md.valid_mask(), "mesh mask == mesh depth > 0");
         let tris = read_mesh_uv_csv(&f("mesh_uv", "csv")).unwrap();
-        if ff.len() >= 3 {
+        if input.len() >= 3 {
             assert!(!tris.is_empty() && mask.count() > 0);
         }
         // Triangle corners are feature positions inside the image.
@@ -126,10 +130,13 @@ fn void_points_keep_vio_depth_and_add_lines() {
             .map(|(x, y)| (x, y, sparse.get(x, y)))
             .collect();
         assert_eq!(ff.points.len(), vio.len());
-        for (p, &(x, y, z)) in ff.points.iter().zip(&vio) {
-            assert_eq!((p.x, p.y), (f64::from(x), f64::from(y)));
-            assert_eq!(p.z as f32, z, "VIO depth as given");
-        }
+        // Every VIO point, depth as given, in farthest-point order (so a budget's prefix of them
+        // is spread over the image): sorted back to raster order they are the VIO points.
+        let mut stored: Vec<(u32, u32, f32)> = ff.points.iter().map(|p| (p.x as u32, p.y as u32, p.z as f32)).collect();
+        stored.sort_by_key(|&(x, y, _)| (y, x));
+        assert_eq!(stored, vio, "VIO positions and depth as given");
+        let d2 = |p: &structmdc_features::PointFeature| (p.x - 79.5).powi(2) + (p.y - 59.5).powi(2);
+        assert!(ff.points.iter().all(|p| d2(&ff.points[0]) <= d2(p)), "the first point is the one nearest the centre");
         assert!(ff.lines.len() <= 150);
         lines += ff.lines.len();
     }
