@@ -138,12 +138,16 @@ pub struct PrepareVoidArgs {
     /// Point features: detected Shi-Tomasi corners (detect) or VOID's own VIO points (void); lines are always detected.
     #[arg(long, default_value = "detect", value_parser = parse_kebab::<structmdc_prepare::PointSource>)]
     pub points: structmdc_prepare::PointSource,
-    /// k of the training triplets (t-k, t, t+k).
+    /// k of the training triplets (t-k, t, t+k); 5 is the authors' offset_idx.
     #[arg(long, default_value_t = 5)]
     pub offset: usize,
     /// Mesh depth fill: plane or image-linear.
     #[arg(long, default_value = "plane", value_parser = parse_kebab::<structmdc_raster::FillMode>)]
     pub mode: structmdc_raster::FillMode,
+    /// Feature budget the features JSON serves: paper (150 a frame: P gets 150 points, P+L 150
+    /// points and lines in total) or unconstrained (every detected feature).
+    #[arg(long, default_value = "paper", value_parser = parse_kebab::<structmdc_prepare::BudgetPreset>)]
+    pub budget: structmdc_prepare::BudgetPreset,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -180,6 +184,14 @@ pub struct PrepareDirArgs {
     /// The prepared layout's folder (docs/prepared-layout.md).
     #[arg(long)]
     pub out: PathBuf,
+    /// k of the training triplets (t-k, t, t+k), in files of one scene or sequence; 5 is the
+    /// authors' offset_idx.
+    #[arg(long, default_value_t = 5)]
+    pub offset: usize,
+    /// Feature budget the features JSON serves: paper (150 a frame) or unconstrained (every
+    /// feature). Default: paper for prepare-nyu, unconstrained for prepare-plad (as the paper).
+    #[arg(long, value_parser = parse_kebab::<structmdc_prepare::BudgetPreset>)]
+    pub budget: Option<structmdc_prepare::BudgetPreset>,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -193,7 +205,7 @@ fn finish(what: &str, report: structmdc_prepare::PrepareReport) -> Result<()> {
 }
 
 pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
-    let cfg = structmdc_prepare::PrepareVoidConfig {
+    let mut cfg = structmdc_prepare::PrepareVoidConfig {
         root: a.root,
         density: a.density,
         out: a.out,
@@ -203,23 +215,40 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
         run: a.run.options(),
         ..Default::default()
     };
+    cfg.detect.budget = a.budget.budget();
     eprintln!(
-        "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {}",
+        "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {} (budget {}, offset {})",
         cfg.root.display(),
         cfg.density,
-        cfg.out.display()
+        cfg.out.display(),
+        cfg.detect.budget.label(),
+        cfg.offset
     );
     finish("prepare-void", structmdc_prepare::prepare_void(&cfg).context("prepare-void")?)
 }
 
 pub fn prepare_nyu(a: PrepareDirArgs) -> Result<()> {
-    let cfg = structmdc_prepare::PrepareNyuConfig { root: a.root, out: a.out, run: a.run.options(), ..Default::default() };
+    let mut cfg = structmdc_prepare::PrepareNyuConfig {
+        root: a.root,
+        out: a.out,
+        offset: a.offset,
+        run: a.run.options(),
+        ..Default::default()
+    };
+    cfg.detect.budget = a.budget.unwrap_or(structmdc_prepare::BudgetPreset::Paper).budget();
     eprintln!("prepare-nyu: reading the HDF5 release at {} into {}", cfg.root.display(), cfg.out.display());
     finish("prepare-nyu", structmdc_prepare::prepare_nyu(&cfg).context("prepare-nyu")?)
 }
 
 pub fn prepare_plad(a: PrepareDirArgs) -> Result<()> {
-    let cfg = structmdc_prepare::PreparePladConfig { root: a.root, out: a.out, run: a.run.options(), ..Default::default() };
+    let cfg = structmdc_prepare::PreparePladConfig {
+        root: a.root,
+        out: a.out,
+        offset: a.offset,
+        budget: a.budget.unwrap_or(structmdc_prepare::BudgetPreset::Unconstrained).budget(),
+        run: a.run.options(),
+        ..Default::default()
+    };
     eprintln!("prepare-plad: reading PLAD at {} into {}", cfg.root.display(), cfg.out.display());
     finish("prepare-plad", structmdc_prepare::prepare_plad(&cfg).context("prepare-plad")?)
 }
