@@ -1,6 +1,7 @@
 //! Validation, deduplication, crossing/occlusion handling and the spade CDT.
 
 use std::collections::{HashMap, HashSet};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use glam::DVec2;
 use spade::handles::FixedVertexHandle;
@@ -136,21 +137,82 @@ pub fn prepare_line(
     Ok((clipped, true))
 }
 
+/// A fast hasher for the small integer keys of the meshing's maps and sets (grid cells, vertex
+/// index pairs): a multiply-rotate per word, as rustc's FxHash. Nothing here iterates a map, so
+/// the hasher changes no result, only the time (SipHash was a tenth of the meshing).
+#[derive(Default, Clone, Copy)]
+struct FastHasher(u64);
+
+impl FastHasher {
+    #[inline]
+    fn add(&mut self, w: u64) {
+        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0xf135_7aea_2e62_a9c5);
+    }
+}
+
+impl Hasher for FastHasher {
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        for c in bytes.chunks(8) {
+            let mut w = [0u8; 8];
+            w[..c.len()].copy_from_slice(c);
+            self.add(u64::from_le_bytes(w));
+        }
+    }
+    #[inline]
+    fn write_u32(&mut self, i: u32) {
+        self.add(i as u64);
+    }
+    #[inline]
+    fn write_u64(&mut self, i: u64) {
+        self.add(i);
+    }
+    #[inline]
+    fn write_i64(&mut self, i: i64) {
+        self.add(i as u64);
+    }
+    #[inline]
+    fn write_usize(&mut self, i: usize) {
+        self.add(i as u64);
+    }
+    #[inline]
+    fn finish(&self) -> u64 {
+        // The multiply leaves the entropy in the high bits; the table indexes with the low ones.
+        self.0.rotate_left(26)
+    }
+}
+
+type FastMap<K, V> = HashMap<K, V, BuildHasherDefault<FastHasher>>;
+type FastSet<K> = HashSet<K, BuildHasherDefault<FastHasher>>;
+
+/// No vertex (end of a cell's list).
+const NONE: u32 = u32::MAX;
+
 /// Vertex deduplication on a hash grid with cell size = merge distance.
 struct VertexSet {
     pos: Vec<DVec2>,
     z: Vec<f64>,
-    grid: HashMap<(i64, i64), Vec<u32>>,
+    /// First and last vertex of each occupied cell; a cell's vertices are listed through `next`
+    /// in insertion order (no allocation per cell).
+    grid: FastMap<(i64, i64), (u32, u32)>,
+    next: Vec<u32>,
     cell: f64,
     r2: f64,
 }
 
 impl VertexSet {
-    fn new(merge_distance: f64) -> Self {
+    fn new(merge_distance: f64, capacity: usize) -> Self {
         let r = if merge_distance.is_finite() && merge_distance > 0.0 { merge_distance } else { 0.0 };
         // The cell only has to be at least the merge distance; a floor keeps the keys of a tiny
         // merge distance (1e-20) far from i64's range, where `k + 1` would overflow.
-        Self { pos: Vec::new(), z: Vec::new(), grid: HashMap::new(), cell: r.max(1.0 / 64.0), r2: r * r }
+        Self {
+            pos: Vec::with_capacity(capacity),
+            z: Vec::with_capacity(capacity),
+            grid: FastMap::with_capacity_and_hasher(capacity, Default::default()),
+            next: Vec::with_capacity(capacity),
+            cell: r.max(1.0 / 64.0),
+            r2: r * r,
+        }
     }
     fn key(&self, p: DVec2) -> (i64, i64) {
         ((p.x / self.cell).floor() as i64, (p.y / self.cell).floor() as i64)
@@ -161,12 +223,14 @@ impl VertexSet {
         let mut best: Option<(f64, u32)> = None;
         for gx in kx.saturating_sub(1)..=kx.saturating_add(1) {
             for gy in ky.saturating_sub(1)..=ky.saturating_add(1) {
-                if let Some(ids) = self.grid.get(&(gx, gy)) {
-                    for &i in ids {
+                if let Some(&(head, _)) = self.grid.get(&(gx, gy)) {
+                    let mut i = head;
+                    while i != NONE {
                         let d2 = self.pos[i as usize].distance_squared(p);
                         if (d2 < self.r2 || d2 == 0.0) && best.is_none_or(|(bd, _)| d2 < bd) {
                             best = Some((d2, i));
                         }
+                        i = self.next[i as usize];
                     }
                 }
             }
@@ -177,8 +241,18 @@ impl VertexSet {
         let i = self.pos.len() as u32;
         self.pos.push(p);
         self.z.push(z);
+        self.next.push(NONE);
         let k = self.key(p);
-        self.grid.entry(k).or_default().push(i);
+        match self.grid.entry(k) {
+            std::collections::hash_map::Entry::Occupied(mut e) => {
+                let tail = e.get().1;
+                self.next[tail as usize] = i;
+                e.get_mut().1 = i;
+            }
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert((i, i));
+            }
+        }
         i
     }
     /// Returns the vertex index and whether it was merged into an existing one.
@@ -229,7 +303,8 @@ fn build(
         lines_in: if with_lines { ff.lines.len() } else { 0 },
         ..Default::default()
     };
-    let mut vs = VertexSet::new(cfg.merge_distance);
+    let capacity = ff.points.len().min(cfg.max_points) + 2 * ff.lines.len().min(cfg.max_lines);
+    let mut vs = VertexSet::new(cfg.merge_distance, capacity.min(1 << 20));
 
     for p in &ff.points {
         if let Err(r) = classify_point(p, w, h, cfg) {
@@ -250,7 +325,7 @@ fn build(
 
     let mut segs: Vec<Seg> = Vec::new();
     if with_lines {
-        let mut seen: HashSet<(u32, u32)> = HashSet::new();
+        let mut seen: FastSet<(u32, u32)> = FastSet::default();
         for l in &ff.lines {
             let (l, clipped) = match prepare_line(l, w, h, cfg) {
                 Ok(v) => v,
@@ -423,7 +498,7 @@ fn build(
         }
     }
     let mut edges: Vec<(u32, u32)> = Vec::new();
-    let mut edge_seen: HashSet<(u32, u32)> = HashSet::new();
+    let mut edge_seen: FastSet<(u32, u32)> = FastSet::default();
     for i in 0..n {
         if !kept[i] {
             stats.lines_dropped.add(DropReason::OccludedConstraint);
