@@ -169,12 +169,12 @@ pub fn read_frame_features(path: &Path, w: u32, h: u32, k: Intrinsics) -> Result
 }
 
 /// The network input of one frame, from its features or from precomputed depth maps.
-fn frame_input(source: &FrameSource, img: &RgbImage, k: Intrinsics, cfg: &ModelConfig) -> Result<InferenceInput> {
+fn frame_input(source: &FrameSource, img: &RgbImage, k: Intrinsics, cfg: &ModelConfig, spec: &InputSpec) -> Result<InferenceInput> {
     let (w, h) = img.dimensions();
     Ok(match source {
         FrameSource::Features(path) => {
             let ff = read_frame_features(path, w, h, k)?;
-            let spec = InputSpec { variant: cfg.variant, mesh: Default::default(), fill_mode: Default::default() };
+            let spec = *spec;
             inference_input(img, &ff, &ff.intrinsics, &spec)?
         }
         FrameSource::Mesh { depth, validity } => {
@@ -219,13 +219,16 @@ pub fn run(a: CompleteArgs) -> Result<()> {
             bail!("{}: checkpoint is of variant {}, but --variant {} was asked for", a.checkpoint.display(), cfg.variant.name(), v.name());
         }
     }
+    // The settings the checkpoint was trained with (sketch, feature budget), as evaluation uses them.
+    let ckpt_dir = structmdc_models::weights_path(&a.checkpoint)?.parent().map(Path::to_path_buf).unwrap_or_default();
+    let (spec, _) = InputSpec::for_checkpoint(&ckpt_dir, cfg.variant)?;
     let jobs = jobs(&a)?;
     eprintln!("complete: {} frame(s) with a {} checkpoint on {}", jobs.len(), cfg.variant.name(), a.device);
     let mut failures = Vec::new();
     for job in &jobs {
         let result = (|| -> Result<()> {
             let img = read_rgb(&job.image)?;
-            let input = frame_input(&job.source, &img, k, &cfg)?;
+            let input = frame_input(&job.source, &img, k, &cfg, &spec)?;
             let depth = DepthMap::from_vec(input.width, input.height, input.predict(&model, device)?);
             write_depth_png(&job.out, &depth)?;
             if a.exr {

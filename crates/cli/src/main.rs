@@ -153,6 +153,10 @@ struct EvalArgs {
     /// cpu or cuda.
     #[arg(long, default_value = "cpu")]
     device: String,
+    /// Score the centre crop without this many pixels on each side, the networks running on it (the
+    /// authors' VOID and NYUv2 protocol: 16, i.e. 608x448 of 640x480; 0 for PLAD).
+    #[arg(long, default_value_t = 16)]
+    crop_margin: u32,
 }
 
 fn main() -> Result<()> {
@@ -221,6 +225,7 @@ fn eval(a: EvalArgs) -> Result<()> {
         device: a.device,
         out: a.out,
         figures,
+        crop_margin: a.crop_margin,
         ..Default::default()
     };
     eprintln!(

@@ -4,6 +4,7 @@ use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
 
+use structmdc_features::FeatureBudget;
 use serde::{Deserialize, Serialize};
 use structmdc_mesh::MeshConfig;
 use structmdc_raster::FillMode;
@@ -127,6 +128,12 @@ pub struct EvalConfig {
     pub ply_format: PlyFormat,
     /// libtorch intra-op threads (`None`: libtorch's default).
     pub threads: Option<usize>,
+    /// Evaluate a centre crop: networks run on the image without this many pixels on every side
+    /// (K shifted accordingly) and only those pixels are scored, as the authors evaluate VOID and
+    /// NYUv2 (16 px: 608x448 of 640x480). 0: the whole frame.
+    pub crop_margin: u32,
+    /// The features the classical mesh rows are built from (those P+L+M gets: the paper's 150).
+    pub budget: FeatureBudget,
 }
 
 impl Default for EvalConfig {
@@ -146,6 +153,8 @@ impl Default for EvalConfig {
             fill_mode: FillMode::Plane,
             ply_format: PlyFormat::BinaryLittleEndian,
             threads: None,
+            crop_margin: 0,
+            budget: FeatureBudget::paper(),
         }
     }
 }

@@ -8,11 +8,10 @@ use std::time::Instant;
 use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures};
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
-use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
+use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path, DepthCompletionModel, ModelError};
 use structmdc_raster::{rasterize, FillMode};
-use structmdc_train::checkpoint::STATE_FILE;
-use structmdc_train::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
-use structmdc_train::{latest_checkpoint, read_state, validation_subset};
+use structmdc_train::data::{load_val_frame, FrameRef, InferenceInput, InputSpec, PreparedData};
+use structmdc_train::{latest_checkpoint, validation_subset};
 use tch::Device;
 
 use crate::config::{EvalConfig, EvalSplit, FigureSelect, TableFormat};
@@ -86,6 +85,41 @@ fn read_frame(data: &PreparedData, f: &FrameRef) -> Result<(FrameFeatures, Depth
     Ok((ff, gt))
 }
 
+/// Ground truth without `margin` pixels on every side (0 = not scored), for the centre-crop protocol.
+fn without_margin(mut gt: DepthMap, margin: u32) -> DepthMap {
+    if margin == 0 {
+        return gt;
+    }
+    let (w, h) = (gt.width, gt.height);
+    for y in 0..h {
+        for x in 0..w {
+            if x < margin || y < margin || x >= w.saturating_sub(margin) || y >= h.saturating_sub(margin) {
+                gt.data[(y * w + x) as usize] = 0.0;
+            }
+        }
+    }
+    gt
+}
+
+/// The network's prediction for the centre crop, pasted into a full-size map (0 in the margin).
+fn predict_centre(input: &InferenceInput, margin: u32, model: &DepthCompletionModel, device: Device) -> std::result::Result<Vec<f32>, ModelError> {
+    if margin == 0 {
+        return input.predict(model, device);
+    }
+    if 2 * margin + structmdc_models::MIN_INPUT_SIZE as u32 > input.width.min(input.height) {
+        return Err(ModelError::InvalidConfig(format!("crop margin {margin} leaves too little of a {}x{} frame", input.width, input.height)));
+    }
+    let inner = input.cropped(margin);
+    let pred = inner.predict(model, device)?;
+    let mut full = vec![0.0f32; (input.width * input.height) as usize];
+    for y in 0..inner.height {
+        let src = (y * inner.width) as usize;
+        let dst = ((y + margin) * input.width + margin) as usize;
+        full[dst..dst + inner.width as usize].copy_from_slice(&pred[src..src + inner.width as usize]);
+    }
+    Ok(full)
+}
+
 fn score(pred: &[f32], gt: &DepthMap, mask: Option<&[bool]>, m: &MetricsConfig, gt_path: &Path) -> Result<ImageMetrics> {
     evaluate_image(pred, &gt.data, mask, m).map_err(|source| EvalError::Metrics { path: gt_path.to_path_buf(), source })
 }
@@ -149,6 +183,9 @@ fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m:
     }
     for f in frames {
         let (ff, gt) = read_frame(data, f)?;
+        // The mesh P+L+M and Struct-MDC are given: the budgeted points and lines.
+        let ff = structmdc_features::apply_budget(&ff, &cfg.budget, true);
+        let gt = without_margin(gt, cfg.crop_margin);
         let gp = f.ground_truth_path(&data.root);
         for (k, (scaffold, mode, _)) in CLASSICAL.iter().enumerate() {
             let start = Instant::now();
@@ -182,21 +219,20 @@ fn model_row(
     let (_vs, model_cfg, model) = load_checkpoint(&path, device).map_err(|e| EvalError::model(&path, e))?;
     // A training checkpoint records the sketch settings its inputs were made with.
     let dir = weights_path(&path).map_err(|e| EvalError::model(&path, e))?.parent().map(Path::to_path_buf).unwrap_or_default();
-    let (mut mesh, mut fill_mode, mut step) = (cfg.mesh, cfg.fill_mode, None);
-    if dir.join(STATE_FILE).is_file() {
-        let state = read_state(&dir)?;
-        mesh = state.config.mesh;
-        fill_mode = state.config.fill_mode;
-        step = Some(state.step);
-    }
     let variant = model_cfg.variant;
-    let spec = InputSpec { variant, mesh, fill_mode };
+    let (mut spec, step) = InputSpec::for_checkpoint(&dir, variant)?;
+    if step.is_none() {
+        // Not a training checkpoint: the evaluation's own sketch settings.
+        spec.mesh = cfg.mesh;
+        spec.fill_mode = cfg.fill_mode;
+    }
     let name = format!("{} [{}]", paper_name(variant), checkpoint_label(&path));
     let mut per_frame = Vec::new();
     let mut warmed = false;
     for f in frames {
-        let v = load_val_frame(data, f, &spec)?;
-        let forward = || v.input.predict(&model, device).map_err(|e| EvalError::model(&path, e));
+        let mut v = load_val_frame(data, f, &spec)?;
+        v.ground_truth = without_margin(v.ground_truth, cfg.crop_margin);
+        let forward = || predict_centre(&v.input, cfg.crop_margin, &model, device).map_err(|e| EvalError::model(&path, e));
         if !warmed {
             // One untimed forward: the first call pays for allocation and kernel selection.
             forward()?;
@@ -211,7 +247,7 @@ fn model_row(
             kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.input.width, v.input.height, pred)));
         }
     }
-    Ok(Row { name, kind: MethodKind::Model { variant, checkpoint: path, step, fill_mode }, per_frame })
+    Ok(Row { name, kind: MethodKind::Model { variant, checkpoint: path, step, fill_mode: spec.fill_mode }, per_frame })
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {

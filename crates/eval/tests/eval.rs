@@ -212,7 +212,7 @@ fn two_variants_tables_figures_and_point_clouds() {
     let (_vs, mcfg, model) = structmdc_models::load_checkpoint(&p, tch::Device::Cpu).unwrap();
     let prepared = structmdc_train::data::PreparedData::open(&data).unwrap();
     let frame = prepared.test_frames[1].clone();
-    let spec = structmdc_train::data::InputSpec { variant: mcfg.variant, mesh: MeshConfig::default(), fill_mode: FillMode::Plane };
+    let spec = structmdc_train::data::InputSpec { fill_mode: FillMode::Plane, ..structmdc_train::data::InputSpec::for_variant(mcfg.variant) };
     let v = structmdc_train::data::load_val_frame(&prepared, &frame, &spec).unwrap();
     let (h, w) = (H as i64, W as i64);
     let pred = tch::no_grad(|| {
@@ -318,4 +318,26 @@ fn bad_input_is_an_error_naming_the_problem() {
     assert_eq!("latex".parse::<TableFormat>().unwrap(), TableFormat::Latex);
     assert!("html".parse::<TableFormat>().is_err());
     assert_eq!("train".parse::<EvalSplit>().unwrap(), EvalSplit::Train);
+}
+
+#[test]
+fn the_centre_crop_protocol_scores_only_the_inner_pixels() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = prepared(dir.path());
+    let p = dir.path().join("p");
+    tiny_checkpoint(&p, Variant::P, 1);
+    let run = |margin: u32| run_eval(&EvalConfig { data: data.clone(), checkpoints: vec![p.clone()], crop_margin: margin, ..EvalConfig::default() }).unwrap();
+    let (full, centre) = (run(0), run(4));
+    for (a, b) in full.methods.iter().zip(&centre.methods) {
+        assert_eq!(a.name, b.name);
+        let (na, nb): (u64, u64) = (a.per_frame.iter().map(|f| f.valid_pixels).sum(), b.per_frame.iter().map(|f| f.valid_pixels).sum());
+        // A mesh row's covered pixels may all lie inside the crop; every row that scores the whole frame loses the border.
+        let whole_frame = !a.name.contains("covered pixels");
+        assert!(nb > 0 && nb <= na && (!whole_frame || nb < na), "{}: {nb} scored pixels with the margin, {na} without", a.name);
+    }
+    // The network ran on the cropped frame (K shifted), so its errors differ, not just its pixel count.
+    let (e0, e4) = (full.methods[0].metrics.mean.as_ref().unwrap().mae_mm, centre.methods[0].metrics.mean.as_ref().unwrap().mae_mm);
+    assert!(e0 != e4, "{e0} {e4}");
+    // A margin that leaves too little of the frame is an error, not a panic.
+    assert!(run_eval(&EvalConfig { data, checkpoints: vec![p], crop_margin: 1000, ..EvalConfig::default() }).is_err());
 }

@@ -72,11 +72,10 @@ pub struct ImportOptions {
 impl ImportOptions {
     /// The authors' run scripts' values for a data set (`void`, `nyu`, `plad`).
     pub fn for_dataset(dataset: &str) -> Result<Self, ImportError> {
-        // Pool sizes: KBNet's VOID/NYUv2 scripts; depth range: Struct-MDC's and KBNet's run_*.sh.
+        // Pool sizes: KBNet's run_kbnet_*.sh; depth range: Struct-MDC's run_{void,nyu,plad}.sh and
+        // train_*.sh, which all use min_predict_depth 0.1 and max_predict_depth 8.0.
         let (d_min, d_max) = match dataset {
-            "void" => (0.1, 8.0),
-            "nyu" | "nyuv2" => (0.1, 8.0),
-            "plad" => (0.1, 100.0),
+            "void" | "nyu" | "nyuv2" | "plad" => (0.1, 8.0),
             other => return Err(ImportError::Options(format!("unknown data set {other:?}: expected void, nyu or plad"))),
         };
         Ok(ImportOptions { min_pool_sizes: vec![15, 17], max_pool_sizes: vec![23, 27, 29], d_min, d_max })
@@ -183,7 +182,11 @@ impl fmt::Display for ImportReport {
             )?;
         }
         writeln!(f, "  encoder image {:?}, depth {:?}; decoder {:?}", c.encoder_image_filters, c.encoder_depth_filters, c.decoder_filters)?;
-        writeln!(f, "  depth range {} .. {} m; intrinsics scaling: {:?} (the authors' code)", c.d_min, c.d_max, c.intrinsics_scaling)?;
+        let scaling = match c.intrinsics_scaling {
+            IntrinsicsScaling::HalfResolution => "half-resolution K at every level (the authors' code)",
+            IntrinsicsScaling::PerLevel => "per level",
+        };
+        writeln!(f, "  depth range {} .. {} m; intrinsics scaling: {scaling}", c.d_min, c.d_max)?;
         writeln!(
             f,
             "  {} tensors loaded; parameters: ours {}, the authors' {} (with unused weights)",

@@ -253,7 +253,7 @@ mod tests {
         let file: BTreeMap<String, Tensor> = Tensor::read_safetensors(&path).unwrap().into_iter().collect();
         assert_eq!(file["step"].size(), Vec::<i64>::new());
         assert_eq!(file["step"].kind(), Kind::Int64);
-        let mut with_step = |step: Tensor| {
+        let with_step = |step: Tensor| {
             let mut named: Vec<(String, Tensor)> = file.iter().filter(|(k, _)| *k != "step").map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
             named.push(("step".into(), step));
             Tensor::write_safetensors(&named, &path).unwrap();

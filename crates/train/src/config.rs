@@ -3,6 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use structmdc_features::FeatureBudget;
 use structmdc_losses::LossConfig;
 use structmdc_mesh::MeshConfig;
 use structmdc_metrics::MetricsConfig;
@@ -47,7 +48,7 @@ impl Default for AdamConfig {
 }
 
 /// Training-time augmentation.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AugmentConfig {
     /// Random crop of `crop` size (same window for the three frames of a triplet); off: the
@@ -58,11 +59,33 @@ pub struct AugmentConfig {
     /// Fraction of the features removed from such a sample, drawn uniformly in this range
     /// (paper: 30-60%).
     pub feature_removal_fraction: [f64; 2],
+    /// Where random crops fall (the authors' `--augmentation_random_crop_type`; their VOID, NYUv2
+    /// and PLAD scripts: horizontal, vertical, anchored). See [`crate::data::Crop::choose_typed`].
+    pub crop_types: Vec<CropType>,
+}
+
+/// One of the authors' crop types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CropType {
+    /// A random column.
+    Horizontal,
+    /// A random row, on 30% of the samples.
+    Vertical,
+    /// Random positions only at anchors (left / centre / right, centre / bottom).
+    Anchored,
+    /// Always the bottom rows.
+    Bottom,
 }
 
 impl Default for AugmentConfig {
     fn default() -> Self {
-        Self { random_crop: true, feature_removal_probability: 0.5, feature_removal_fraction: [0.3, 0.6] }
+        Self {
+            random_crop: true,
+            feature_removal_probability: 0.5,
+            feature_removal_fraction: [0.3, 0.6],
+            crop_types: vec![CropType::Horizontal, CropType::Vertical, CropType::Anchored],
+        }
     }
 }
 
@@ -70,6 +93,10 @@ impl Default for AugmentConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
+    /// Free text: where the configuration comes from (the released configs name the authors'
+    /// script they follow). Not read by the training.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub comment: Option<String>,
     /// The prepared layout (`docs/prepared-layout.md`); relative paths are taken from the working
     /// directory.
     pub data: PathBuf,
@@ -105,6 +132,9 @@ pub struct TrainConfig {
     pub loss: LossConfig,
     #[serde(default)]
     pub augment: AugmentConfig,
+    /// Which of a frame's ranked features the variant gets (the paper: 150; P takes points only).
+    #[serde(default)]
+    pub budget: FeatureBudget,
     /// Structural-sketch settings used when the loader recomputes mesh depth.
     #[serde(default)]
     pub mesh: MeshConfig,
@@ -283,6 +313,7 @@ impl TrainConfig {
 
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(TrainError::Config(m));
+        self.budget.validate().map_err(TrainError::Config)?;
         match (self.steps, self.epochs) {
             (Some(_), Some(_)) => return bad("give either `steps` or `epochs`, not both".into()),
             (None, None) => return bad("give `steps` or `epochs`".into()),

@@ -262,7 +262,7 @@ impl Trainer {
             batch_size: self.cfg.batch_size,
             crop: self.cfg.crop,
             input: self.input,
-            augment: self.cfg.augment,
+            augment: self.cfg.augment.clone(),
             seed: self.cfg.seed,
         }
     }
@@ -284,7 +284,8 @@ impl Trainer {
         let loading_s = load_start.elapsed().as_secs_f64();
         let lr = self.cfg.lr_at(self.step, self.data.triplets.len());
         let t0 = Instant::now();
-        let depth = self.model.try_forward(&t.image, &t.input_depth, &t.input_validity, &t.k)?;
+        let validity = crate::data::network_validity(&self.input, &t.input_depth, &t.input_validity)?;
+        let depth = self.model.try_forward(&t.image, &t.input_depth, &validity, &t.k)?;
         let pose_prev = self.pose.forward_t(&t.image, &t.image_prev, true);
         let pose_next = self.pose.forward_t(&t.image, &t.image_next, true);
         let neighbours = [

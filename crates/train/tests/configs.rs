@@ -29,9 +29,35 @@ fn every_config_file_parses_and_validates() {
 }
 
 #[test]
+fn plad_released_follows_train_plad_sh() {
+    let c = load("plad-released.json");
+    assert!(c.comment.as_deref().is_some_and(|t| t.contains("bash/plad/train_plad.sh")), "{:?}", c.comment);
+    assert_eq!((c.batch_size, c.crop), (4, [720, 1280]));
+    assert_eq!(c.epochs, Some(40.0));
+    assert_eq!(c.lr_schedule, vec![[0.0, 1e-4], [20.0, 5e-5], [30.0, 2e-5]]);
+    assert_eq!(c.loss.weights, LossWeights::paper(), "train_plad.sh uses w_sparse_depth 0.6, w_smoothness 0.04");
+    assert_eq!((c.loss.outlier_kernel_size, c.loss.outlier_threshold_m), (7, 1.5));
+    assert_eq!(c.budget.max_features, None, "all features on PLAD");
+    assert_eq!(c.model_config().d_max, 8.0);
+    use structmdc_train::CropType;
+    assert_eq!(c.augment.crop_types, vec![CropType::Horizontal, CropType::Vertical, CropType::Anchored]);
+}
+
+#[test]
+fn every_released_config_names_its_script() {
+    for name in ["void-released.json", "nyu-released.json", "plad-released.json"] {
+        let c = load(name);
+        let script = format!("bash/{}/train_{}.sh", &name[..name.find('-').unwrap()], &name[..name.find('-').unwrap()]);
+        assert!(c.comment.as_deref().is_some_and(|t| t.contains(&script)), "{name}: {:?}", c.comment);
+    }
+}
+
+#[test]
 fn paper_hyperparameters() {
     for (name, batch, crop) in [("void", 4, [448, 608]), ("nyu", 4, [448, 608]), ("plad", 2, [720, 1280])] {
-        for released in [false, true] {
+        // plad-released.json follows train_plad.sh, which differs: see its own test.
+        let variants: &[bool] = if name == "plad" { &[false] } else { &[false, true] };
+        for &released in variants {
             let file = if released { format!("{name}-released.json") } else { format!("{name}.json") };
             let c = load(&file);
             assert_eq!(c.batch_size, batch, "{file}");
