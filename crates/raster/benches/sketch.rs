@@ -1,9 +1,38 @@
-//! The whole structural sketch (CDT mesh + scan conversion) at 640x480, against the naive
-//! locate-every-pixel rasteriser. `cargo bench -p structmdc-raster`.
+//! The whole structural sketch (CDT mesh + scan conversion) at 640x480, beside two baselines:
+//! - `griddata_equiv`: what the authors' SciPy `griddata(..., method="linear")` computes, in Rust:
+//!   a Delaunay triangulation of the points alone (valid points and line endpoints, no constraints;
+//!   spade's bulk load, as qhull builds it in one go) and every pixel located in it and
+//!   interpolated linearly in its triangle (`z` linear in pixels; pixels outside the hull stay 0);
+//! - `naive_locate`: the CDT with every pixel located in it (the reference rasteriser).
+//!
+//! `cargo bench -p structmdc-raster --bench sketch`; read the sketch against `griddata_equiv` as a
+//! ratio taken in the same run (the machine may be shared).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use structmdc_mesh::{build_cdt, build_mesh, MeshConfig};
-use structmdc_raster::{bench_frame, rasterize, rasterize_by_locate, FillMode};
+use spade::{Point2, Triangulation};
+use structmdc_mesh::{build_cdt, build_mesh, classify_point, prepare_line, Cdt, CdtVertex, FrameFeatures, MeshConfig};
+use structmdc_raster::{bench_frame, rasterize, rasterize_by_locate, FillMode, MeshDepth};
+
+/// The griddata-equivalent baseline: Delaunay of the points alone, linear interpolation of every
+/// pixel in the hull.
+fn griddata_equivalent(ff: &FrameFeatures, cfg: &MeshConfig) -> MeshDepth {
+    let (w, h) = (ff.width, ff.height);
+    let mut v: Vec<CdtVertex> = Vec::with_capacity(ff.points.len() + 2 * ff.lines.len());
+    let vertex = |x: f64, y: f64, z: f64| CdtVertex { position: Point2::new(x, y), z };
+    for p in &ff.points {
+        if classify_point(p, w, h, cfg).is_ok() {
+            v.push(vertex(p.x, p.y, p.z));
+        }
+    }
+    for l in &ff.lines {
+        if let Ok((l, _)) = prepare_line(l, w, h, cfg) {
+            v.push(vertex(l.x_s, l.y_s, l.z_s));
+            v.push(vertex(l.x_e, l.y_e, l.z_e));
+        }
+    }
+    let dt = Cdt::bulk_load(v).expect("valid vertices");
+    rasterize_by_locate(&dt, w, h, FillMode::ImageLinear)
+}
 
 fn bench(c: &mut Criterion) {
     let cfg = MeshConfig::default();
@@ -14,6 +43,9 @@ fn bench(c: &mut Criterion) {
                 let m = build_mesh(std::hint::black_box(&ff), &cfg).unwrap();
                 rasterize(&m, 640, 480, FillMode::Plane)
             })
+        });
+        c.bench_function(&format!("griddata_equiv_{name}_features_640x480"), |b| {
+            b.iter(|| griddata_equivalent(std::hint::black_box(&ff), &cfg))
         });
         c.bench_function(&format!("naive_locate_{name}_features_640x480"), |b| {
             b.iter(|| {
