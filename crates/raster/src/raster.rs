@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 use spade::{PositionInTriangulation, Triangulation};
 use structmdc_features::{DepthMap, Mask};
-use structmdc_mesh::{Cdt, Mesh};
+use structmdc_mesh::{Cdt, Mesh, MeshVertex};
 
 use crate::sparse::draw_line_pixels;
 
@@ -460,11 +460,14 @@ unsafe fn fill_triangles<const K: u8>(
     let (mut run_lo, mut run_hi) = (vec![0i32; padded], vec![0i32; padded]);
     let valid_z = |z: f64| z.is_finite() && z > 0.0 && (z as f32).is_finite() && z as f32 > 0.0;
     for (ti, tri) in mesh.triangles.iter().enumerate() {
-        if tri.iter().any(|&i| i as usize >= nv) {
+        let (Some(&v0), Some(&v1), Some(&v2)) =
+            (mesh.vertices.get(tri[0] as usize), mesh.vertices.get(tri[1] as usize), mesh.vertices.get(tri[2] as usize))
+        else {
             continue;
-        }
-        let v = tri.map(|i| mesh.vertices[i as usize]);
-        if v.iter().any(|p| !p.x.is_finite() || !p.y.is_finite() || !valid_z(p.z)) {
+        };
+        let v = [v0, v1, v2];
+        let usable = |p: &MeshVertex| p.x.is_finite() && p.y.is_finite() && valid_z(p.z);
+        if !(usable(&v0) && usable(&v1) && usable(&v2)) {
             continue;
         }
         let area2 = (v[1].x - v[0].x) * (v[2].y - v[0].y) - (v[1].y - v[0].y) * (v[2].x - v[0].x);
@@ -474,7 +477,7 @@ unsafe fn fill_triangles<const K: u8>(
         let orient = area2.signum();
         // Edge k runs from vertex k+1 to k+2 (opposite vertex k); with orient > 0 the interior is
         // on its left.
-        let edges: [Edge; 3] = std::array::from_fn(|k| {
+        let edge = |k: usize| {
             let (a, b) = ((k + 1) % 3, (k + 2) % 3);
             let (lo, hi, s) = if tri[a] <= tri[b] { (a, b, 1.0) } else { (b, a, -1.0) };
             let (dx, dy) = (v[hi].x - v[lo].x, v[hi].y - v[lo].y);
@@ -489,14 +492,16 @@ unsafe fn fill_triangles<const K: u8>(
                 Side::Left
             };
             Edge { ox: v[lo].x, oy: v[lo].y, dx, dy, sign, owned: on_hull || owned(sign * dx, sign * dy), side, inv_dy: 1.0 / dy }
-        });
+        };
+        // Written out, not `array::from_fn`: this runs once per triangle.
+        let edges: [Edge; 3] = [edge(0), edge(1), edge(2)];
         // Attribute q (1/z or z) as an affine function of the pixel; the written depth is clamped
         // to the triangle's vertex range (in f32, so it is finite and > 0 whatever rounding does).
-        let q = v.map(|p| match opts.mode {
-            FillMode::Plane => 1.0 / p.z,
-            FillMode::ImageLinear => p.z,
-        });
-        let zf = v.map(|p| p.z as f32);
+        let q = match opts.mode {
+            FillMode::Plane => [1.0 / v0.z, 1.0 / v1.z, 1.0 / v2.z],
+            FillMode::ImageLinear => [v0.z, v1.z, v2.z],
+        };
+        let zf = [v0.z as f32, v1.z as f32, v2.z as f32];
         let (zmin, zmax) = (zf[0].min(zf[1]).min(zf[2]), zf[0].max(zf[1]).max(zf[2]));
         let ga = ((q[1] - q[0]) * (v[2].y - v[0].y) - (q[2] - q[0]) * (v[1].y - v[0].y)) / area2;
         let gb = ((q[2] - q[0]) * (v[1].x - v[0].x) - (q[1] - q[0]) * (v[2].x - v[0].x)) / area2;
@@ -584,12 +589,29 @@ fn overlay_features(mesh: &Mesh, depth: &mut DepthMap, mask: &mut Mask) {
     }
 }
 
+/// `v.floor()` for a non-NaN `v` (up to the sign of a zero result), without the libm call that
+/// baseline x86-64 (no `roundsd`) makes of it: below 2^52 in magnitude through a truncating
+/// integer conversion, exact.
+#[inline(always)]
+fn floor(v: f64) -> f64 {
+    if v.abs() < 4.0e15 {
+        let t = v as i64 as f64;
+        if t > v {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        v.floor()
+    }
+}
+
 /// The pixel containing `(x, y)` (centres at integers), if inside the image.
 pub(crate) fn pixel_of(x: f64, y: f64, width: u32, height: u32) -> Option<(u32, u32)> {
     if !x.is_finite() || !y.is_finite() {
         return None;
     }
-    let (rx, ry) = ((x + 0.5).floor(), (y + 0.5).floor());
+    let (rx, ry) = (floor(x + 0.5), floor(y + 0.5));
     // Positions on the far image border (x = w - 0.5) belong to the last pixel.
     let rx = if rx == width as f64 && x <= width as f64 - 0.5 { rx - 1.0 } else { rx };
     let ry = if ry == height as f64 && y <= height as f64 - 0.5 { ry - 1.0 } else { ry };
@@ -710,6 +732,24 @@ mod kernel_tests {
                     assert_eq!(run(k, plane, n, qa, ga, zmin, zmax), want, "{k:?} plane={plane} n={n} qa={qa} ga={ga}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn floor_is_f64_floor() {
+        let mut vals = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1e-300, -1e-300, 4.0e15, -4.0e15, 3.9e15 + 0.5, 1e300, -1e300];
+        vals.extend([f64::INFINITY, f64::NEG_INFINITY, 2f64.powi(52) - 0.5, -(2f64.powi(52) - 0.5)]);
+        let mut s: u64 = 12345;
+        for i in 0..100_000 {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            vals.push((u - 0.5) * 10f64.powi(i % 18));
+            vals.push((u * 2000.0).round() / 4.0 - 250.0);
+        }
+        for v in vals {
+            assert!(floor(v) == v.floor(), "{v}");
         }
     }
 
