@@ -116,3 +116,35 @@ fn fake_plad_tree_prepares_with_the_authors_mesh() {
     assert!(worst <= 2.0 / 256.0, "mesh depth off the plane by {worst} m");
     assert_eq!(report.features.points, 6 * 24);
 }
+
+/// The authors' setup scripts use `offset_idx = 5`: triplets `(t-5, t, t+5)` by default for PLAD,
+/// NYUv2 and VOID alike.
+#[test]
+fn default_triplets_are_five_frames_apart() {
+    assert_eq!(PreparePladConfig::default().offset, 5);
+    assert_eq!(structmdc_prepare::PrepareNyuConfig::default().offset, 5);
+    assert_eq!(structmdc_prepare::PrepareVoidConfig::default().offset, 5);
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("plad");
+    for i in 0..12 {
+        write_frame(&root.join("lab_1"), &format!("{i:06}"), 0.001);
+    }
+    write_frame(&root.join("corridor_3"), "000000", 0.004);
+    let out = dir.path().join("prepared");
+    let cfg = PreparePladConfig {
+        root,
+        out: out.clone(),
+        run: RunOptions { progress: false, ..RunOptions::default() },
+        ..PreparePladConfig::default()
+    };
+    let report = prepare_plad(&cfg).unwrap();
+    assert_eq!((report.prepared, report.failed, report.train_triplets), (13, 0, 2), "{}", report.summary());
+    assert_eq!(
+        std::fs::read_to_string(out.join("train_triplets.txt")).unwrap(),
+        "lab_1/000000 lab_1/000005 lab_1/000010\nlab_1/000001 lab_1/000006 lab_1/000011\n"
+    );
+    // Unconstrained by default: every SLAM point is stored.
+    let ff = read_features_json(out.join("lab_1/features/000003.json")).unwrap();
+    assert_eq!(ff.points.len(), 6 * 4);
+    assert!(report.budget.max_features.is_none());
+}
