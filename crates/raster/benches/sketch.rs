@@ -2,14 +2,17 @@
 //! - `griddata_equiv`: what the authors' SciPy `griddata(..., method="linear")` computes, in Rust:
 //!   a Delaunay triangulation of the points alone (valid points and line endpoints, no constraints;
 //!   spade's bulk load, as qhull builds it in one go) and every pixel located in it and
-//!   interpolated linearly in its triangle (`z` linear in pixels; pixels outside the hull stay 0);
+//!   interpolated linearly in its triangle (`z` linear in pixels; pixels outside the hull stay 0),
+//!   each located by a walk from the previous pixel's triangle, as qhull's `find_simplex` does;
 //! - `naive_locate`: the CDT with every pixel located in it (the reference rasteriser).
 //!
 //! `cargo bench -p structmdc-raster --bench sketch`; read the sketch against `griddata_equiv` as a
 //! ratio taken in the same run (the machine may be shared).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use spade::{Point2, Triangulation};
+use spade::handles::FixedVertexHandle;
+use spade::{PositionInTriangulation, Point2, Triangulation};
+use structmdc_features::{DepthMap, Mask};
 use structmdc_mesh::{build_cdt, build_mesh, classify_point, prepare_line, Cdt, CdtVertex, FrameFeatures, MeshConfig};
 use structmdc_raster::{bench_frame, rasterize, rasterize_by_locate, FillMode, MeshDepth};
 
@@ -31,7 +34,44 @@ fn griddata_equivalent(ff: &FrameFeatures, cfg: &MeshConfig) -> MeshDepth {
         }
     }
     let dt = Cdt::bulk_load(v).expect("valid vertices");
-    rasterize_by_locate(&dt, w, h, FillMode::ImageLinear)
+    // Each pixel located by a walk from the previous pixel's triangle, as qhull's `find_simplex`
+    // does for griddata, then barycentric in `z`.
+    let mut depth = DepthMap::zeros(w, h);
+    if dt.num_vertices() == 0 {
+        return MeshDepth { mask: Mask::from_depth(&depth), depth };
+    }
+    let mut hint = FixedVertexHandle::from_index(0);
+    for yi in 0..h {
+        for xi in 0..w {
+            let (px, py) = (xi as f64, yi as f64);
+            let face = match dt.locate_with_hint(Point2::new(px, py), hint) {
+                PositionInTriangulation::OnFace(f) => Some(dt.face(f)),
+                PositionInTriangulation::OnEdge(e) => {
+                    let e = dt.directed_edge(e);
+                    e.face().as_inner().or_else(|| e.rev().face().as_inner())
+                }
+                PositionInTriangulation::OnVertex(v) => {
+                    depth.set(xi, yi, dt.vertex(v).data().z as f32);
+                    hint = v;
+                    None
+                }
+                _ => None,
+            };
+            if let Some(f) = face {
+                let [a, b, c] = f.vertices();
+                hint = a.fix();
+                let (pa, pb, pc) = (a.position(), b.position(), c.position());
+                let area = (pb.x - pa.x) * (pc.y - pa.y) - (pb.y - pa.y) * (pc.x - pa.x);
+                let l0 = ((pb.x - px) * (pc.y - py) - (pb.y - py) * (pc.x - px)) / area;
+                let l1 = ((pc.x - px) * (pa.y - py) - (pc.y - py) * (pa.x - px)) / area;
+                let z = l0 * a.data().z + l1 * b.data().z + (1.0 - l0 - l1) * c.data().z;
+                if z.is_finite() && z > 0.0 {
+                    depth.set(xi, yi, z as f32);
+                }
+            }
+        }
+    }
+    MeshDepth { mask: Mask::from_depth(&depth), depth }
 }
 
 fn bench(c: &mut Criterion) {
