@@ -200,6 +200,9 @@ fn main() -> Result<()> {
                 report.steps_per_second,
                 report.final_checkpoint.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into())
             );
+            if report.final_step > report.start_step {
+                eprintln!("train: {}", report.mean_times.breakdown());
+            }
             if let Some(v) = report.validations.last() {
                 eprintln!("train: last validation {}", serde_json::to_string(v)?);
             }

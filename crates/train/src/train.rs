@@ -33,10 +33,34 @@ pub struct StepTimes {
     pub loading_s: f64,
     /// Depth network, pose network and loss.
     pub forward_s: f64,
-    /// Backward pass and optimiser step.
+    /// Backward pass.
     pub backward_s: f64,
+    /// Adam's update (old logs without it read 0).
+    #[serde(default)]
+    pub optimizer_s: f64,
     /// A worker's time to build the batch (overlaps training when the loader keeps up).
     pub worker_build_s: f64,
+}
+
+impl StepTimes {
+    /// The stages of a step on the training thread (what the worker time overlaps with).
+    pub fn step_s(&self) -> f64 {
+        self.loading_s + self.forward_s + self.backward_s + self.optimizer_s
+    }
+
+    /// "forward 61% backward 35% optimiser 2% loading 2%" of a mean step, with its length.
+    pub fn breakdown(&self) -> String {
+        let t = self.step_s().max(1e-12);
+        format!(
+            "{:.0} ms a step: forward {:.0}%, backward {:.0}%, optimiser {:.0}%, data loading {:.1}% (workers spend {:.0} ms a batch beside it)",
+            t * 1e3,
+            100.0 * self.forward_s / t,
+            100.0 * self.backward_s / t,
+            100.0 * self.optimizer_s / t,
+            100.0 * self.loading_s / t,
+            self.worker_build_s * 1e3
+        )
+    }
 }
 
 /// One line of `train_log.jsonl`.
@@ -309,8 +333,10 @@ impl Trainer {
         let t1 = Instant::now();
         self.adam.zero_grad();
         terms.total.backward();
-        self.adam.step(lr);
         let backward_s = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        self.adam.step(lr);
+        let optimizer_s = t2.elapsed().as_secs_f64();
         self.step += 1;
         Ok(TrainRecord {
             step: self.step,
@@ -327,7 +353,7 @@ impl Trainer {
             valid_fraction: terms.valid_fraction,
             features_kept: batch.features_kept,
             features_removed: batch.features_removed,
-            time: StepTimes { loading_s, forward_s, backward_s, worker_build_s: batch.build_seconds },
+            time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
         })
     }
 }
@@ -444,6 +470,7 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         sums.loading_s += rec.time.loading_s;
         sums.forward_s += rec.time.forward_s;
         sums.backward_s += rec.time.backward_s;
+        sums.optimizer_s += rec.time.optimizer_s;
         sums.worker_build_s += rec.time.worker_build_s;
         bar.set_message(format!(
             "loss {:.4} photo {:.4} sparse {:.4} smooth {:.4} lr {:.1e}",
@@ -483,13 +510,14 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         last,
         // Training time only (validation and checkpoints excluded).
         steps_per_second: {
-            let busy = sums.loading_s + sums.forward_s + sums.backward_s;
+            let busy = sums.loading_s + sums.forward_s + sums.backward_s + sums.optimizer_s;
             if busy > 0.0 { steps_run as f64 / busy } else { 0.0 }
         },
         mean_times: StepTimes {
             loading_s: sums.loading_s / n,
             forward_s: sums.forward_s / n,
             backward_s: sums.backward_s / n,
+            optimizer_s: sums.optimizer_s / n,
             worker_build_s: sums.worker_build_s / n,
         },
         seconds: run_start.elapsed().as_secs_f64(),
