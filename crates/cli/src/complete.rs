@@ -200,6 +200,28 @@ fn with_suffix(out: &Path, suffix: &str) -> PathBuf {
     out.with_file_name(format!("{stem}{suffix}"))
 }
 
+/// Writes a frame's depth (PNG, and EXR / NPY / preview as asked).
+fn write_outputs(a: &CompleteArgs, job: &Job, img: &RgbImage, depth: &DepthMap) -> Result<()> {
+    write_depth_png(&job.out, depth)?;
+    if a.exr {
+        write_depth_exr(&with_suffix(&job.out, ".exr"), depth)?;
+    }
+    if a.npy {
+        atomic_write_bytes(&with_suffix(&job.out, ".npy"), &npy_bytes(depth))?;
+    }
+    if a.preview {
+        let hi = depth.data.iter().cloned().fold(0.0f32, f32::max);
+        let lo = depth.data.iter().cloned().filter(|&z| z > 0.0).fold(f32::INFINITY, f32::min);
+        let cm = structmdc_synth::colormap_depth(depth, lo.min(hi), hi);
+        let mut sheet = RgbImage::new(img.width() * 2, img.height());
+        image::imageops::replace(&mut sheet, img, 0, 0);
+        image::imageops::replace(&mut sheet, &cm, img.width() as i64, 0);
+        write_rgb(&with_suffix(&job.out, ".preview.png"), &sheet)?;
+    }
+    eprintln!("complete: {} -> {}", job.image.display(), job.out.display());
+    Ok(())
+}
+
 pub fn run(a: CompleteArgs) -> Result<()> {
     let device = parse_device(&a.device)?;
     let k = read_intrinsics(&a.intrinsics)?;
@@ -225,35 +247,44 @@ pub fn run(a: CompleteArgs) -> Result<()> {
     let jobs = jobs(&a)?;
     eprintln!("complete: {} frame(s) with a {} checkpoint on {}", jobs.len(), cfg.variant.name(), a.device);
     let mut failures = Vec::new();
-    for job in &jobs {
-        let result = (|| -> Result<()> {
-            let img = read_rgb(&job.image)?;
-            let input = frame_input(&job.source, &img, k, &cfg, &spec)?;
-            let depth = DepthMap::from_vec(input.width, input.height, input.predict(&model, device)?);
-            write_depth_png(&job.out, &depth)?;
-            if a.exr {
-                write_depth_exr(&with_suffix(&job.out, ".exr"), &depth)?;
+    let start = std::time::Instant::now();
+    // Frames stream through a bounded queue: a reader thread decodes the next frames and builds their
+    // sketches while the network runs on this one (at most QUEUE frames wait, so memory stays flat).
+    const QUEUE: usize = 2;
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(RgbImage, InferenceInput)>>(QUEUE);
+        let (jobs_ref, cfg_ref, spec_ref) = (&jobs, &cfg, &spec);
+        scope.spawn(move || {
+            for job in jobs_ref {
+                let prepared = read_rgb(&job.image)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|img| frame_input(&job.source, &img, k, cfg_ref, spec_ref).map(|input| (img, input)));
+                if tx.send(prepared).is_err() {
+                    return;
+                }
             }
-            if a.npy {
-                atomic_write_bytes(&with_suffix(&job.out, ".npy"), &npy_bytes(&depth))?;
+        });
+        let mut processed = 0;
+        for (job, prepared) in jobs.iter().zip(rx.iter()) {
+            processed += 1;
+            let result = prepared.and_then(|(img, input)| {
+                let depth = DepthMap::from_vec(input.width, input.height, input.predict(&model, device)?);
+                write_outputs(&a, job, &img, &depth)
+            });
+            if let Err(e) = result {
+                eprintln!("complete: FAILED {}: {e:#}", job.image.display());
+                failures.push(job.image.clone());
             }
-            if a.preview {
-                let hi = depth.data.iter().cloned().fold(0.0f32, f32::max);
-                let lo = depth.data.iter().cloned().filter(|&z| z > 0.0).fold(f32::INFINITY, f32::min);
-                let cm = structmdc_synth::colormap_depth(&depth, lo.min(hi), hi);
-                let mut sheet = RgbImage::new(img.width() * 2, img.height());
-                image::imageops::replace(&mut sheet, &img, 0, 0);
-                image::imageops::replace(&mut sheet, &cm, img.width() as i64, 0);
-                write_rgb(&with_suffix(&job.out, ".preview.png"), &sheet)?;
-            }
-            eprintln!("complete: {} -> {}", job.image.display(), job.out.display());
-            Ok(())
-        })();
-        if let Err(e) = result {
-            eprintln!("complete: FAILED {}: {e:#}", job.image.display());
+        }
+        // A reader that stopped early (it panicked) leaves frames unprocessed: they failed.
+        for job in &jobs[processed..] {
+            eprintln!("complete: FAILED {}: the frame reader stopped", job.image.display());
             failures.push(job.image.clone());
         }
-    }
+    });
+    let seconds = start.elapsed().as_secs_f64();
+    let done = jobs.len() - failures.len();
+    eprintln!("complete: {done} frame(s) in {seconds:.2} s: {:.2} frames/s", done as f64 / seconds.max(1e-9));
     if !failures.is_empty() {
         bail!("{} of {} frame(s) failed", failures.len(), jobs.len());
     }
