@@ -169,10 +169,18 @@ fn main() -> Result<()> {
             job.mode = a.mode;
             job.points_only = a.points_only;
             let r = structmdc_raster::run_sketch(&job).context("sketch")?;
+            let cfg = job.mesh;
             eprintln!(
                 "sketch: {} triangles, {} pixels covered, mesh {:.2} ms + raster {:.2} ms",
                 r.stats.triangles, r.covered_pixels, r.mesh_ms, r.raster_ms
             );
+            let (pc, lc) = (r.stats.points_dropped.over_cap, r.stats.lines_dropped.over_cap);
+            if pc + lc > 0 {
+                eprintln!(
+                    "sketch: the per-frame cap applied: {pc} point(s) beyond max_points {} and {lc} line(s) beyond max_lines {} were left out",
+                    cfg.max_points, cfg.max_lines
+                );
+            }
             for f in &r.outputs {
                 eprintln!("  wrote {}", f.display());
             }

@@ -181,3 +181,32 @@ fn a_frame_without_usable_features_writes_nothing() {
     fails_with(&out, "none of the 2 features has a positive, finite depth");
     assert!(!f.path("out/depth.png").exists());
 }
+
+#[test]
+fn sketch_reports_when_the_per_frame_cap_applies() {
+    let f = frame();
+    let k = Intrinsics::VOID.scaled(W as f64 / 640.0, H as f64 / 480.0);
+    let mut ff = FrameFeatures::new(W, H, k);
+    let max_lines = structmdc_mesh::MeshConfig::default().max_lines;
+    ff.points = vec![PointFeature::new(0.0, 0.0, 2.0), PointFeature::new(63.0, 47.0, 2.0), PointFeature::new(0.0, 47.0, 2.0)];
+    ff.lines = (0..max_lines + 25)
+        .map(|i| {
+            // Short distinct segments on a 1.5 px grid: none merge with another (merge distance 0.5 px).
+            let (x, y) = (1.0 + (i % 40) as f64 * 1.5, 1.0 + (i / 40) as f64 * 0.8);
+            LineFeature::new(PointFeature::new(x, y, 2.0), PointFeature::new(x + 0.7, y, 2.5))
+        })
+        .collect();
+    write_features_json(f.path("many.json"), &ff).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_structmdc"))
+        .args(["sketch", "--image"])
+        .arg(f.path("frame.png"))
+        .arg("--features")
+        .arg(f.path("many.json"))
+        .arg("--out")
+        .arg(f.path("sketch-out"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("25 line(s) beyond max_lines {max_lines}")), "{stderr}");
+}
