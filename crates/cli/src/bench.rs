@@ -25,6 +25,13 @@ pub struct BenchModelsArgs {
     /// Features of the frame whose sketch is timed (about two thirds points, one third lines).
     #[arg(long, default_value_t = 150)]
     features: usize,
+    /// Time the reference forward path (`forward_reference`) too, interleaved with the default fast
+    /// path in the same run, and print both medians and fast / reference per variant.
+    #[arg(long)]
+    reference: bool,
+    /// With --reference: also time the front end, encoder and decoder of both paths separately.
+    #[arg(long)]
+    stages: bool,
     /// Write the report as JSON here too.
     #[arg(long)]
     json: Option<std::path::PathBuf>,
@@ -44,6 +51,8 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         warmup: a.warmup,
         device: a.device.clone(),
         threads: a.threads,
+        reference: a.reference,
+        stages: a.stages,
     };
     eprintln!("bench-models: {}x{} batch 1, {} iterations after {} warm-up, on {}", a.width, a.height, a.iters, a.warmup, a.device);
     let report = run_bench(&args)?;
@@ -67,6 +76,28 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         println!("| {} | {:.2} | {:.2} | {:.2} | {} |", e.variant.name(), e.median_ms, e.min_ms, e.max_ms, e.parameters);
     }
     println!("| structural sketch ({} features, mesh + raster) | {:.2} | | | 0 |", a.features, sketch);
+    if a.reference {
+        println!();
+        println!("Reference vs fast forward path ({} threads, {} interleaved iterations of each):", report.threads, a.iters);
+        println!();
+        println!("| model | reference median ms | fast median ms | fast / reference |");
+        println!("|---|---|---|---|");
+        for e in &report.entries {
+            if let (Some(r), Some(q)) = (e.reference_median_ms, e.fast_over_reference) {
+                println!("| {} | {:.1} | {:.1} | {:.3} |", e.variant.name(), r, e.median_ms, q);
+            }
+        }
+        if report.entries.iter().any(|e| !e.stages.is_empty()) {
+            println!();
+            println!("| model | stage | reference median ms | fast median ms | fast / reference |");
+            println!("|---|---|---|---|---|");
+            for e in &report.entries {
+                for (stage, r, f) in &e.stages {
+                    println!("| {} | {} | {:.1} | {:.1} | {:.3} |", e.variant.name(), stage, r, f, f / r);
+                }
+            }
+        }
+    }
     let p = report.entries.iter().find(|e| e.variant == Variant::P).map(|e| e.median_ms);
     let s = report.entries.iter().find(|e| e.variant == Variant::PLMR).map(|e| e.median_ms);
     let mut summary = serde_json::json!({ "bench": report, "sketch_ms": sketch, "features": a.features });

@@ -42,7 +42,11 @@ impl DecoderBlock {
             let s = x.size();
             let c_up = self.up_conv.weight().size()[0];
             let c_skip: i64 = skip.iter().map(|t| t.size()[1]).sum();
-            let buf = Tensor::empty([s[0], c_up + c_skip, size.0, size.1], (x.kind(), x.device()));
+            let buf = if crate::layers::is_channels_last(x) {
+                Tensor::empty([s[0], size.0, size.1, c_up + c_skip], (x.kind(), x.device())).permute([0, 3, 1, 2])
+            } else {
+                Tensor::empty([s[0], c_up + c_skip, size.0, size.1], (x.kind(), x.device()))
+            };
             self.up_conv.upsample2_conv_into(x, &buf);
             let mut c = c_up;
             for t in skip {

@@ -224,6 +224,7 @@ impl KbnetEncoder {
                 scale_intrinsics(k, full, scaled_to)
             };
             let coords = camera_coordinates(&k_l, size);
+            let coords = if path == ForwardPath::Fast { crate::layers::channels_last(&coords) } else { coords };
             let out = block.forward_path(&img, &dep, &coords, fused.as_ref(), path);
             skips.push((out.fused.shallow_clone(), out.depth.shallow_clone()));
             if let Some(next) = out.image {

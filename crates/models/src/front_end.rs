@@ -4,7 +4,7 @@ use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
 use crate::layers::{
-    max_pool, max_pool_separable, min_pool_ignoring_zeros, negated_zero_flagged, unflag_min, Activation, Conv, ForwardPath,
+    max_pool, max_pool_separable, min_pool_ignoring_zeros, negated_zero_flagged, unflag_min, channels_last, Activation, Conv, ForwardPath,
 };
 
 /// Densifies `[depth, validity]` with min- and max-pools of several kernel sizes (stride 1, same
@@ -81,9 +81,17 @@ impl SparseToDensePool {
             ForwardPath::Reference => self.pyramid(depth),
             ForwardPath::Fast => self.pyramid_fast(depth),
         };
+        if path == ForwardPath::Fast {
+            x = channels_last(&x);
+        }
         for conv in &self.pool_convs {
             x = conv.forward_path(&x, path);
         }
-        self.conv.forward_path(&Tensor::cat(&[x, depth.shallow_clone(), validity.shallow_clone()], 1), path)
+        let (d, v) = if path == ForwardPath::Fast {
+            (channels_last(depth), channels_last(validity))
+        } else {
+            (depth.shallow_clone(), validity.shallow_clone())
+        };
+        self.conv.forward_path(&Tensor::cat(&[x, d, v], 1), path)
     }
 }

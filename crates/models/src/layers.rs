@@ -192,9 +192,42 @@ pub(crate) fn max_pool_separable(x: &Tensor, k: i64) -> Tensor {
     x.max_pool2d([1, k], [1, 1], [0, p], [1, 1], false).max_pool2d([k, 1], [1, 1], [p, 0], [1, 1], false)
 }
 
+/// [`min_pool_ignoring_zeros`]`(x, 2, 2, 0)` (2x2, stride 2, floor mode), exactly, without the flag
+/// value's full-size masked fills (the slowest part of the reference, and ones that lose the
+/// channels-last layout).
+///
+/// Without autograd (`x` does not require grad): zeros become NaN through `x * (x / x)` (x / x is
+/// exactly 1 for finite non-zero x, NaN for ±0), the four pixels of each window are combined with
+/// `fmin`, which returns the other operand where one is NaN, and windows of zeros only (NaN) become 0.
+/// With autograd that form would send NaN gradients to the zeros, so zeros are flagged with `where`
+/// (layout-preserving) and the negation max-pooled, as the reference does.
+pub(crate) fn min_pool2_ignoring_zeros_fast(x: &Tensor) -> Tensor {
+    if x.requires_grad() {
+        let flagged = x.where_scalarother(&x.ne(0.0), NO_VALUE);
+        return unflag_min(&(-flagged).max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], false));
+    }
+    let g = x * (x / x);
+    let (h, w) = hw(x);
+    let v = |a: i64, b: i64| g.slice(2, a, 2 * (h / 2), 2).slice(3, b, 2 * (w / 2), 2);
+    v(0, 0).fmin(&v(0, 1)).fmin(&v(1, 0).fmin(&v(1, 1))).nan_to_num(0.0, f64::INFINITY, f64::NEG_INFINITY)
+}
+
 /// Max-pooling with the same arguments (padding pads with -inf, so it never wins).
 pub(crate) fn max_pool(x: &Tensor, k: i64, stride: i64, padding: i64) -> Tensor {
     x.max_pool2d([k, k], [stride, stride], [padding, padding], [1, 1], false)
+}
+
+/// The same NCHW tensor with its values stored channels-last (NHWC strides), which oneDNN's
+/// convolutions take without reordering; outputs of convolutions, pools, resizes and element-wise ops
+/// of channels-last inputs stay channels-last. Values are unchanged.
+pub(crate) fn channels_last(x: &Tensor) -> Tensor {
+    x.permute([0, 2, 3, 1]).contiguous().permute([0, 3, 1, 2])
+}
+
+/// Whether `x` [B,C,H,W] is stored channels-last (for C > 1).
+pub(crate) fn is_channels_last(x: &Tensor) -> bool {
+    let (s, st) = (x.size(), x.stride());
+    s[1] > 1 && st[1] == 1
 }
 
 /// (height, width) of an NCHW tensor.
@@ -264,6 +297,28 @@ mod tests {
         let y = Tensor::randn([1, 3, 20, 31], opts);
         assert!(max_pool(&y, 7, 1, 3).equal(&max_pool_separable(&y, 7)));
         assert!(min_pool_ignoring_zeros(&y, 7, 1, 3).equal(&min_pool_ignoring_zeros_separable(&y, 7)));
+    }
+
+    #[test]
+    fn fast_2x2_min_pool_equals_the_reference_with_and_without_autograd() {
+        tch::manual_seed(5);
+        let opts = (Kind::Float, Device::Cpu);
+        // Signed values with exact zeros (single ones and whole windows), odd sizes (floor mode).
+        let x = Tensor::randn([2, 3, 17, 22], opts) * Tensor::rand([2, 3, 17, 22], opts).gt(0.3).to_kind(Kind::Float);
+        let _ = x.narrow(2, 0, 4).narrow(3, 0, 6).fill_(0.0);
+        let want = min_pool_ignoring_zeros(&x, 2, 2, 0);
+        let got = tch::no_grad(|| min_pool2_ignoring_zeros_fast(&x));
+        assert!(got.equal(&want), "no-grad form");
+        let cl = channels_last(&x);
+        assert!(tch::no_grad(|| min_pool2_ignoring_zeros_fast(&cl)).equal(&want), "channels-last");
+        let xs = x.detach().set_requires_grad(true);
+        let got = min_pool2_ignoring_zeros_fast(&xs);
+        assert!(got.equal(&want), "autograd form");
+        let xr = x.detach().set_requires_grad(true);
+        let w = Tensor::randn(want.size().as_slice(), opts);
+        (&got * &w).sum(Kind::Float).backward();
+        (min_pool_ignoring_zeros(&xr, 2, 2, 0) * &w).sum(Kind::Float).backward();
+        assert!(xs.grad().equal(&xr.grad()), "gradients");
     }
 
     #[test]

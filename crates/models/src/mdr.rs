@@ -4,7 +4,7 @@
 use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
-use crate::layers::{hw, max_pool, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv, ForwardPath};
+use crate::layers::{channels_last, hw, max_pool, min_pool2_ignoring_zeros_fast, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv, ForwardPath};
 
 /// MDR with n = `front_end_channels` (8); all 3x3 convolutions unless noted, LeakyReLU 0.2, tanh on
 /// the last layer.
@@ -83,7 +83,7 @@ impl MeshDepthRefinement {
     /// (pools act per channel): [max(parts...), min(parts...)].
     fn parallel_pool_parts(parts: &[&Tensor]) -> Tensor {
         let mut pooled: Vec<Tensor> = parts.iter().map(|t| max_pool(t, 2, 2, 0)).collect();
-        pooled.extend(parts.iter().map(|t| min_pool_ignoring_zeros(t, 2, 2, 0)));
+        pooled.extend(parts.iter().map(|t| min_pool2_ignoring_zeros_fast(t)));
         Tensor::cat(&pooled, 1)
     }
 
@@ -95,6 +95,8 @@ impl MeshDepthRefinement {
     fn forward_fast(&self, image: &Tensor, mesh_depth: &Tensor) -> Tensor {
         let p = ForwardPath::Fast;
         let size = hw(mesh_depth);
+        let md = channels_last(mesh_depth);
+        let mesh_depth = &md;
         let mask = mesh_depth / (mesh_depth + 1e-6);
         let a = Tensor::cat(
             &[self.conv_depth1.forward_path(mesh_depth, p), self.conv_image.forward_path(&Tensor::cat(&[image, &mask], 1), p)],

@@ -7,7 +7,7 @@ use crate::decoder::Decoder;
 use crate::encoder::{EncoderOutput, KbnetEncoder};
 use crate::error::ModelError;
 use crate::front_end::SparseToDensePool;
-use crate::layers::{hw, ForwardPath};
+use crate::layers::{channels_last, hw, ForwardPath};
 use crate::mdr::MeshDepthRefinement;
 
 /// The front end chosen by the variant.
@@ -75,7 +75,7 @@ impl DepthCompletionModel {
 
     /// The front end's n-channel output (the encoder's depth input).
     pub fn front_end(&self, image: &Tensor, depth: &Tensor, validity: &Tensor) -> Tensor {
-        self.front_end_with(ForwardPath::Fast, image, depth, validity)
+        self.front_end_with(ForwardPath::Fast, &channels_last(image), depth, validity).contiguous()
     }
 
     /// [`Self::front_end`] on the reference path.
@@ -92,8 +92,10 @@ impl DepthCompletionModel {
 
     /// Front end + encoder: the skips and the latent (for inspecting every level's shape).
     pub fn encode(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> EncoderOutput {
-        let features = self.front_end(image, depth, validity);
-        self.encoder.encode(image, &features, k)
+        let image = channels_last(image);
+        let features = self.front_end_with(ForwardPath::Fast, &image, depth, validity);
+        let enc = self.encoder.encode(&image, &features, k);
+        EncoderOutput { skips: enc.skips.iter().map(|s| s.contiguous()).collect(), latent: enc.latent.contiguous() }
     }
 
     /// [`Self::encode`] on the reference path.
@@ -132,12 +134,41 @@ impl DepthCompletionModel {
     }
 
     pub(crate) fn forward_with(&self, path: ForwardPath, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Tensor {
-        let features = self.front_end_with(path, image, depth, validity);
-        let logits = match path {
-            ForwardPath::Reference => self.decoder.decode(&self.encoder.encode_reference(image, &features, k), hw(image)),
-            ForwardPath::Fast => self.decoder.decode_parts_fast(&self.encoder.encode_parts(image, &features, k, path), hw(image)),
+        self.forward_staged(path, image, depth, validity, k).0
+    }
+
+    /// [`Self::forward_with`] with the milliseconds spent in the front end, the encoder and the
+    /// decoder with the head (for the benchmark's per-stage table; CPU timings, no synchronisation).
+    ///
+    /// The fast path stores activations channels-last from the image on (oneDNN's convolutions then
+    /// skip their layout conversions); the output is the same [B,1,H,W] tensor either way.
+    pub(crate) fn forward_staged(&self, path: ForwardPath, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> (Tensor, [f64; 3]) {
+        let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+        let full = hw(image);
+        let t = std::time::Instant::now();
+        let image = match path {
+            ForwardPath::Reference => image.shallow_clone(),
+            ForwardPath::Fast => channels_last(image),
         };
-        self.depth_from_logits(&logits)
+        let features = self.front_end_with(path, &image, depth, validity);
+        let t_front = ms(t);
+        let t = std::time::Instant::now();
+        let (logits, t_enc, t) = match path {
+            ForwardPath::Reference => {
+                let enc = self.encoder.encode_reference(&image, &features, k);
+                let t_enc = ms(t);
+                let t = std::time::Instant::now();
+                (self.decoder.decode(&enc, full), t_enc, t)
+            }
+            ForwardPath::Fast => {
+                let enc = self.encoder.encode_parts(&image, &features, k, path);
+                let t_enc = ms(t);
+                let t = std::time::Instant::now();
+                (self.decoder.decode_parts_fast(&enc, full).contiguous(), t_enc, t)
+            }
+        };
+        let out = self.depth_from_logits(&logits);
+        (out, [t_front, t_enc, ms(t)])
     }
 
     /// `forward` after checking shapes, kinds and devices.

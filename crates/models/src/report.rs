@@ -8,6 +8,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::config::{device_name, ModelConfig, PoseNetConfig, Variant};
 use crate::error::ModelError;
+use crate::layers::ForwardPath;
 use crate::model::{DepthCompletionModel, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX, POOL_PREFIX};
 use crate::pose::PoseNet;
 
@@ -78,11 +79,27 @@ pub fn parameter_table() -> Result<Vec<ParameterReport>, ModelError> {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LatencyEntry {
     pub variant: Variant,
+    /// The default (fast) forward path.
     pub median_ms: f64,
     pub min_ms: f64,
     pub max_ms: f64,
     pub iters: usize,
     pub parameters: usize,
+    /// With [`BenchArgs::reference`]: the reference path (`forward_reference`), timed in the same
+    /// run with its iterations interleaved with the fast path's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_median_ms: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_min_ms: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_max_ms: Option<f64>,
+    /// median(fast) / median(reference).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fast_over_reference: Option<f64>,
+    /// With [`BenchArgs::stages`]: (stage, reference median ms, fast median ms) for the front end, the
+    /// encoder and the decoder with the head, from separately timed passes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stages: Vec<(String, f64, f64)>,
 }
 
 /// Forward latency (batch 1, no_grad, after warm-up) of several variants in one run.
@@ -139,6 +156,27 @@ pub fn bench_latency_with(
     warmup: usize,
     device: Device,
 ) -> Result<BenchReport, ModelError> {
+    bench_paths(variants, height, width, iters, warmup, device, false, false)
+}
+
+fn min_max(v: &[f64]) -> (f64, f64) {
+    (v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(0.0, f64::max))
+}
+
+/// [`bench_latency_with`], with the reference path timed too when `reference` (each iteration runs
+/// both paths, alternating which goes first, so a change of machine load hits both alike) and the
+/// per-stage split of both paths when `stages`.
+#[allow(clippy::too_many_arguments)]
+fn bench_paths(
+    variants: &[Variant],
+    height: i64,
+    width: i64,
+    iters: usize,
+    warmup: usize,
+    device: Device,
+    reference: bool,
+    stages: bool,
+) -> Result<BenchReport, ModelError> {
     if iters == 0 {
         return Err(ModelError::InvalidConfig("bench: iters must be at least 1".into()));
     }
@@ -149,22 +187,75 @@ pub fn bench_latency_with(
         let model = DepthCompletionModel::try_new(&vs.root(), &cfg)?;
         let (image, depth, validity, k) = synthetic_inputs(variant, height, width, device);
         crate::model::check_inputs(&image, &depth, &validity, &k)?;
-        let mut times = Vec::with_capacity(iters);
+        let run = |path: ForwardPath| {
+            let start = Instant::now();
+            let out = model.forward_with(path, &image, &depth, &validity, &k);
+            // Reading one value waits for asynchronous (CUDA) work to finish.
+            let _ = out.double_value(&[0, 0, 0, 0]);
+            start.elapsed().as_secs_f64() * 1e3
+        };
+        let mut fast = Vec::with_capacity(iters);
+        let mut slow = Vec::with_capacity(iters);
+        let mut staged: [[Vec<f64>; 3]; 2] = Default::default();
         tch::no_grad(|| {
             for i in 0..warmup + iters {
-                let start = Instant::now();
-                let out = model.forward(&image, &depth, &validity, &k);
-                // Reading one value waits for asynchronous (CUDA) work to finish.
-                let _ = out.double_value(&[0, 0, 0, 0]);
-                if i >= warmup {
-                    times.push(start.elapsed().as_secs_f64() * 1e3);
+                let order: &[ForwardPath] = match (reference, i % 2) {
+                    (false, _) => &[ForwardPath::Fast],
+                    (true, 0) => &[ForwardPath::Reference, ForwardPath::Fast],
+                    (true, _) => &[ForwardPath::Fast, ForwardPath::Reference],
+                };
+                for &path in order {
+                    let t = run(path);
+                    if i >= warmup {
+                        match path {
+                            ForwardPath::Fast => fast.push(t),
+                            ForwardPath::Reference => slow.push(t),
+                        }
+                    }
+                }
+            }
+            if stages {
+                for _ in 0..iters {
+                    for (j, path) in [ForwardPath::Reference, ForwardPath::Fast].into_iter().enumerate() {
+                        let (out, t) = model.forward_staged(path, &image, &depth, &validity, &k);
+                        let _ = out.double_value(&[0, 0, 0, 0]);
+                        for (s, v) in t.into_iter().enumerate() {
+                            staged[j][s].push(v);
+                        }
+                    }
                 }
             }
         });
         let parameters = vs.trainable_variables().iter().map(|t| t.numel()).sum();
-        let min_ms = times.iter().copied().fold(f64::INFINITY, f64::min);
-        let max_ms = times.iter().copied().fold(0.0, f64::max);
-        entries.push(LatencyEntry { variant, median_ms: median(&mut times), min_ms, max_ms, iters, parameters });
+        let (min_ms, max_ms) = min_max(&fast);
+        let median_ms = median(&mut fast);
+        let (reference_median_ms, reference_min_ms, reference_max_ms, fast_over_reference) = if reference {
+            let (lo, hi) = min_max(&slow);
+            let m = median(&mut slow);
+            (Some(m), Some(lo), Some(hi), Some(median_ms / m))
+        } else {
+            (None, None, None, None)
+        };
+        let stages = if stages {
+            let names = ["front end", "encoder", "decoder + head"];
+            let [mut r, mut f] = staged;
+            (0..3).map(|s| (names[s].to_string(), median(&mut r[s]), median(&mut f[s]))).collect()
+        } else {
+            Vec::new()
+        };
+        entries.push(LatencyEntry {
+            variant,
+            median_ms,
+            min_ms,
+            max_ms,
+            iters,
+            parameters,
+            reference_median_ms,
+            reference_min_ms,
+            reference_max_ms,
+            fast_over_reference,
+            stages,
+        });
     }
     let find = |v: Variant| entries.iter().find(|e| e.variant == v).map(|e| e.median_ms);
     let ratio = match (find(Variant::PLMR), find(Variant::P)) {
@@ -191,11 +282,17 @@ pub struct BenchArgs {
     pub device: String,
     /// libtorch intra-op threads (None: libtorch's default).
     pub threads: Option<i32>,
+    /// Time the reference forward path too, interleaved with the fast one.
+    #[serde(default)]
+    pub reference: bool,
+    /// Time the front end, encoder and decoder of both paths separately.
+    #[serde(default)]
+    pub stages: bool,
 }
 
 impl Default for BenchArgs {
     fn default() -> Self {
-        BenchArgs { variants: vec![Variant::P, Variant::PLMR], height: 448, width: 608, iters: 10, warmup: 2, device: "cpu".into(), threads: None }
+        BenchArgs { variants: vec![Variant::P, Variant::PLMR], height: 448, width: 608, iters: 10, warmup: 2, device: "cpu".into(), threads: None, reference: false, stages: false }
     }
 }
 
@@ -208,5 +305,5 @@ pub fn run_bench(args: &BenchArgs) -> Result<BenchReport, ModelError> {
         }
         tch::set_num_threads(t);
     }
-    bench_latency_with(&args.variants, args.height, args.width, args.iters, args.warmup, device)
+    bench_paths(&args.variants, args.height, args.width, args.iters, args.warmup, device, args.reference, args.stages)
 }
