@@ -85,9 +85,10 @@ impl ImportOptions {
 /// Why an import failed. Nothing is written when it does.
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
-    /// The file is not a readable PyTorch checkpoint (the message names the file).
-    #[error("{source}")]
-    Read { path: PathBuf, source: PthError },
+    /// The file is not a readable PyTorch checkpoint (the message names the file; not chained as
+    /// a source, which would print the reason twice).
+    #[error("{error}")]
+    Read { path: PathBuf, error: PthError },
     #[error("{path}: {message}")]
     Layout { path: PathBuf, message: String },
     #[error("{path}: the weights do not fit the {what}: {problems}")]
@@ -217,7 +218,7 @@ struct AuthorsFile {
 
 impl AuthorsFile {
     fn read(path: &Path) -> Result<Self, ImportError> {
-        let value = structmdc_pth::load(path).map_err(|source| ImportError::Read { path: path.to_path_buf(), source })?;
+        let value = structmdc_pth::load(path).map_err(|error| ImportError::Read { path: path.to_path_buf(), error })?;
         let layout = |message: String| ImportError::Layout { path: path.to_path_buf(), message };
         let Value::Dict(items) = value else {
             return Err(layout("the file holds no dictionary (not a checkpoint written by the authors' save_model)".into()));
