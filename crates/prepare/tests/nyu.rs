@@ -12,7 +12,9 @@ fn nyu_h5_round_trip_and_prepare() {
     let dir = tempfile::tempdir().unwrap();
     let synth = common::synth(dir.path(), 1, 5, 160, 120);
     let ds = VoidDataset::open(&synth.root, 150).unwrap();
-    let root = dir.path().join("nyudepthv2");
+    // The release under src/ (an output folder beside it, not inside it).
+    let base = dir.path().join("src");
+    let root = base.join("nyudepthv2");
     let mut written = Vec::new();
     for (i, s) in ds.train.iter().enumerate() {
         let rgb = read_rgb(&s.image).unwrap();
@@ -38,7 +40,7 @@ fn nyu_h5_round_trip_and_prepare() {
     let out = dir.path().join("prepared");
     // The root may be the folder holding nyudepthv2/ or nyudepthv2/ itself.
     let cfg = PrepareNyuConfig {
-        root: dir.path().to_path_buf(),
+        root: base.clone(),
         out: out.clone(),
         // The default is 5 (the authors' offset_idx); this scene has 4 files.
         offset: 1,
