@@ -206,6 +206,7 @@ pub(crate) fn min_pool2_ignoring_zeros_fast(x: &Tensor) -> Tensor {
         let flagged = x.where_scalarother(&x.ne(0.0), NO_VALUE);
         return unflag_min(&(-flagged).max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], false));
     }
+    #[allow(clippy::eq_op)] // x / x is the point: 1, or NaN at zeros
     let g = x * (x / x);
     let (h, w) = hw(x);
     let v = |a: i64, b: i64| g.slice(2, a, 2 * (h / 2), 2).slice(3, b, 2 * (w / 2), 2);
