@@ -6,8 +6,8 @@ use std::io::Write;
 use std::path::Path;
 
 use structmdc_features::{
-    read_depth_png, read_features_json, read_intrinsics, read_validity_png, write_depth_png, write_rgb,
-    write_validity_png, DepthMap, Intrinsics, Mask, RgbImage,
+    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_validity_png, write_depth_png, write_rgb,
+    write_validity_png, DepthMap, FeatureBudget, Intrinsics, Mask, RgbImage,
 };
 use structmdc_prepare::{prepare_plad, PreparePladConfig, RunOptions, PLAD_SIZE};
 
@@ -147,4 +147,158 @@ fn default_triplets_are_five_frames_apart() {
     let ff = read_features_json(out.join("lab_1/features/000003.json")).unwrap();
     assert_eq!(ff.points.len(), 6 * 4);
     assert!(report.budget.max_features.is_none());
+}
+
+/// Pixels of the 8-connected digital segment from `a` to `b` (Bresenham).
+fn run(a: (i64, i64), b: (i64, i64)) -> Vec<(u32, u32)> {
+    let (mut x, mut y) = a;
+    let (dx, dy) = ((b.0 - a.0).abs(), -(b.1 - a.1).abs());
+    let (sx, sy) = ((b.0 - a.0).signum(), (b.1 - a.1).signum());
+    let mut err = dx + dy;
+    let mut out = vec![(x as u32, y as u32)];
+    while (x, y) != b {
+        let e2 = 2 * err;
+        if e2 >= dy {
+            err += dy;
+            x += sx;
+        }
+        if e2 <= dx {
+            err += dx;
+            y += sy;
+        }
+        out.push((x as u32, y as u32));
+    }
+    out
+}
+
+/// Depth at pixel `p` of the image segment `a`-`b` whose ends lie at depths `za`, `zb` on a
+/// straight 3D segment: perspective keeps inverse depth affine along the image segment.
+fn segment_depth(a: (i64, i64), b: (i64, i64), za: f64, zb: f64, p: (u32, u32)) -> f32 {
+    let (dx, dy) = ((b.0 - a.0) as f64, (b.1 - a.1) as f64);
+    let s = (((p.0 as f64 - a.0 as f64) * dx + (p.1 as f64 - a.1 as f64) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+    (1.0 / ((1.0 - s) / za + s / zb)) as f32
+}
+
+const HORIZONTAL: ((i64, i64), (i64, i64), f64, f64) = ((20, 15), (120, 15), 2.0, 3.0);
+const DIAGONAL: ((i64, i64), (i64, i64), f64, f64) = ((30, 40), (100, 90), 1.5, 4.0);
+const ISOLATED: [(u32, u32); 5] = [(5, 5), (150, 5), (10, 60), (110, 60), (150, 112)];
+
+/// A 160x120 PLAD frame whose sparse depth holds isolated SLAM points, two drawn lines (horizontal
+/// and diagonal, perspective-correct depth), a curved run (an arc of radius 20) and a straight run
+/// with a depth jump.
+fn write_line_frame(seq: &Path, ts: &str) {
+    let (w, h) = (160u32, 120u32);
+    let mut sparse = DepthMap::zeros(w, h);
+    let mut validity = Mask::empty(w, h);
+    let mut put = |x: u32, y: u32, z: f32| {
+        sparse.set(x, y, z);
+        validity.set(x, y, true);
+    };
+    for &(x, y) in &ISOLATED {
+        put(x, y, 2.5);
+    }
+    for (a, b, za, zb) in [HORIZONTAL, DIAGONAL] {
+        for p in run(a, b) {
+            put(p.0, p.1, segment_depth(a, b, za, zb, p));
+        }
+    }
+    // An arc, upper half of a circle around (130, 80), at constant depth.
+    for i in 0..=400 {
+        let a = std::f64::consts::PI * f64::from(i) / 400.0;
+        put((130.0 + 20.0 * a.cos()).round() as u32, (80.0 - 20.0 * a.sin()).round() as u32, 2.0);
+    }
+    // A straight run at y = 105 whose depth jumps from 2 m to 3 m halfway.
+    for x in 20..=80u32 {
+        put(x, 105, if x < 50 { 2.0 } else { 3.0 });
+    }
+    let gt = DepthMap::from_vec(w, h, vec![2.0; (w * h) as usize]);
+    let img = RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 256) as u8, (y % 256) as u8, 0]));
+    write_rgb(seq.join("image").join(format!("{ts}.png")), &img).unwrap();
+    write_depth_png(seq.join("ground_truth").join(format!("{ts}.png")), &gt).unwrap();
+    write_depth_png(seq.join("sparse_depth").join(format!("{ts}.png")), &sparse).unwrap();
+    write_validity_png(seq.join("validity_map").join(format!("{ts}.png")), &validity).unwrap();
+    std::fs::create_dir_all(seq.join("mesh_uv")).unwrap();
+    let mut csv = std::fs::File::create(seq.join("mesh_uv").join(format!("{ts}.csv"))).unwrap();
+    for (x, y) in [(5, 5), (150, 5), (110, 60), (5, 5), (110, 60), (10, 60)] {
+        writeln!(csv, "{x},{y}").unwrap();
+    }
+}
+
+#[test]
+fn drawn_line_runs_become_line_features() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("plad");
+    write_line_frame(&root.join("lab_1"), "000000");
+    let out = dir.path().join("prepared");
+    let cfg = PreparePladConfig {
+        root,
+        out: out.clone(),
+        offset: 1,
+        run: RunOptions { progress: false, ..RunOptions::default() },
+        ..PreparePladConfig::default()
+    };
+    let report = prepare_plad(&cfg).unwrap();
+    assert_eq!((report.prepared, report.failed), (1, 0), "{}", report.summary());
+    let ff = read_features_json(out.join("lab_1/features/000000.json")).unwrap();
+
+    // The two drawn lines, longest first (horizontal 100 px, diagonal 86 px), endpoints within
+    // 1 px and depths within 1% (either direction).
+    let long: Vec<_> = ff.lines.iter().filter(|l| l.length() > 25.0).collect();
+    assert_eq!(long.len(), 2, "{:?}", ff.lines);
+    for (l, (a, b, za, zb)) in long.iter().zip([HORIZONTAL, DIAGONAL]) {
+        let near = |x: f64, y: f64, z: f64, p: (i64, i64), zp: f64| {
+            (x - p.0 as f64).hypot(y - p.1 as f64) <= 1.0 && (z - zp).abs() <= 0.01 * zp
+        };
+        let fwd = near(l.x_s, l.y_s, l.z_s, a, za) && near(l.x_e, l.y_e, l.z_e, b, zb);
+        let back = near(l.x_s, l.y_s, l.z_s, b, zb) && near(l.x_e, l.y_e, l.z_e, a, za);
+        assert!(fwd || back, "{l:?} is not the line {a:?}-{b:?}");
+    }
+    assert!(ff.lines.windows(2).all(|w| w[0].length() >= w[1].length()), "lines longest first");
+
+    // The arc is not one line: whatever lines it gives are short chords.
+    let on_arc = |x: f64, y: f64| ((x - 130.0).hypot(y - 80.0) - 20.0).abs() <= 1.5;
+    assert!(ff.lines.iter().filter(|l| on_arc(l.x_s, l.y_s)).all(|l| l.length() < 15.0), "{:?}", ff.lines);
+    // The run with the depth jump is not a line: its 61 pixels stay points.
+    assert!(ff.lines.iter().all(|l| !(l.y_s == 105.0 && l.y_e == 105.0)), "{:?}", ff.lines);
+    assert_eq!(ff.points.iter().filter(|p| p.y == 105.0).count(), 61);
+
+    // The isolated points are points; no pixel of the two lines is.
+    for &(x, y) in &ISOLATED {
+        assert!(ff.points.iter().any(|p| (p.x, p.y) == (f64::from(x), f64::from(y))), "point ({x}, {y})");
+    }
+    for (a, b, _, _) in [HORIZONTAL, DIAGONAL] {
+        let pixels = run(a, b);
+        assert!(ff.points.iter().all(|p| !pixels.contains(&(p.x as u32, p.y as u32))), "line pixels left as points");
+    }
+
+    // So P (points only) and P+L differ on PLAD.
+    let budget = FeatureBudget::unconstrained();
+    let p = apply_budget(&ff, &budget, false);
+    let pl = apply_budget(&ff, &budget, true);
+    assert!(p.lines.is_empty() && pl.lines.len() >= 2);
+    // The mesh is still the release's two triangles.
+    let uv = std::fs::read_to_string(out.join("lab_1/mesh_uv/000000.csv")).unwrap();
+    assert_eq!(uv.lines().filter(|l| !l.trim().is_empty()).count(), 6, "{uv}");
+}
+
+/// Under the paper's finite budget the pool keeps the lines as well (longest first) and P's
+/// spread-out points.
+#[test]
+fn a_finite_budget_pools_lines_and_points() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("plad");
+    write_line_frame(&root.join("lab_1"), "000000");
+    let out = dir.path().join("prepared");
+    let cfg = PreparePladConfig {
+        root,
+        out: out.clone(),
+        offset: 1,
+        budget: FeatureBudget { max_features: Some(10), ..FeatureBudget::paper() },
+        run: RunOptions { progress: false, ..RunOptions::default() },
+        ..PreparePladConfig::default()
+    };
+    prepare_plad(&cfg).unwrap();
+    let ff = read_features_json(out.join("lab_1/features/000000.json")).unwrap();
+    assert!(ff.points.len() >= 10 && ff.lines.len() >= 2, "{} points, {} lines", ff.points.len(), ff.lines.len());
+    assert!(ff.lines[0].length() > 99.0);
 }
