@@ -103,8 +103,10 @@ fn resolve(path: &Path) -> Result<PathBuf, GuardError> {
     Ok(abs)
 }
 
+/// Whether two paths name the same file (same device and inode; hard links count). False where
+/// either cannot be read, and on platforms without inodes.
 #[cfg(unix)]
-fn same_file(a: &Path, b: &Path) -> bool {
+pub fn same_file(a: &Path, b: &Path) -> bool {
     use std::os::unix::fs::MetadataExt;
     match (std::fs::metadata(a), std::fs::metadata(b)) {
         (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
@@ -113,6 +115,6 @@ fn same_file(a: &Path, b: &Path) -> bool {
 }
 
 #[cfg(not(unix))]
-fn same_file(_: &Path, _: &Path) -> bool {
+pub fn same_file(_: &Path, _: &Path) -> bool {
     false
 }

@@ -48,7 +48,7 @@ pub use features_io::{
     features_to_json_string, parse_features_csv, parse_features_json, read_features_csv, read_features_json,
     validate_frame, write_features_csv, write_features_json, FEATURES_JSON_VERSION,
 };
-pub use guard::{refuse_output_over_inputs, GuardError};
+pub use guard::{refuse_output_over_inputs, same_file, GuardError};
 pub use list::{
     check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry,
     write_list,

@@ -12,19 +12,7 @@ use crate::error::FrameError;
 
 static COUNTER: AtomicU64 = AtomicU64::new(0);
 
-#[cfg(unix)]
-fn same_file(a: &Path, b: &Path) -> bool {
-    use std::os::unix::fs::MetadataExt;
-    match (std::fs::metadata(a), std::fs::metadata(b)) {
-        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
-        _ => false,
-    }
-}
-
-#[cfg(not(unix))]
-fn same_file(_: &Path, _: &Path) -> bool {
-    false
-}
+use structmdc_features::same_file;
 
 /// Puts `src`'s content at `dst` (hard link when `hard_link` and possible, else copy). An error
 /// names `src` when it cannot be read, `dst` when it cannot be written.
