@@ -32,6 +32,9 @@ pub struct BenchModelsArgs {
     /// With --reference: also time the front end, encoder and decoder of both paths separately.
     #[arg(long)]
     stages: bool,
+    /// Checkpoint folders (ours, or `structmdc import`'s) to time instead of the paper configurations.
+    #[arg(long, num_args = 1..)]
+    checkpoint: Vec<std::path::PathBuf>,
     /// Write the report as JSON here too.
     #[arg(long)]
     json: Option<std::path::PathBuf>,
@@ -53,6 +56,7 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         threads: a.threads,
         reference: a.reference,
         stages: a.stages,
+        checkpoints: a.checkpoint.clone(),
     };
     eprintln!("bench-models: {}x{} batch 1, {} iterations after {} warm-up, on {}", a.width, a.height, a.iters, a.warmup, a.device);
     let report = run_bench(&args)?;

@@ -55,6 +55,9 @@ fn imported_struct_mdc_completes_the_mesh_depth_to_the_authors_output() {
         assert!(o.status.success(), "{}", text(&o));
         let got = structmdc_pth::npy::read_npy_f32(depth.with_extension("npy")).unwrap();
         assert_eq!(got.shape, vec![64, 96]);
+        // bench-models times the imported network like any checkpoint.
+        let o = structmdc(&["bench-models", "--checkpoint", s(&out), "--height", "64", "--width", "96", "--iters", "1", "--warmup", "0"]);
+        assert!(o.status.success() && text(&o).contains("| P+L+M+R |") && text(&o).contains("205536"), "{}", text(&o));
         let d = max_abs_diff(&got.data, &want.data);
         eprintln!("{file}: complete --mesh-depth vs the authors' forward: max |diff| {d:.3e} m");
         assert!(d <= 1e-4, "{file}: {d}");

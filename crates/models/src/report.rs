@@ -156,7 +156,8 @@ pub fn bench_latency_with(
     warmup: usize,
     device: Device,
 ) -> Result<BenchReport, ModelError> {
-    bench_paths(variants, height, width, iters, warmup, device, false, false)
+    let networks: Vec<(ModelConfig, Option<std::path::PathBuf>)> = variants.iter().map(|&v| (ModelConfig::for_variant(v), None)).collect();
+    bench_paths(&networks, height, width, iters, warmup, device, false, false)
 }
 
 fn min_max(v: &[f64]) -> (f64, f64) {
@@ -168,7 +169,7 @@ fn min_max(v: &[f64]) -> (f64, f64) {
 /// per-stage split of both paths when `stages`.
 #[allow(clippy::too_many_arguments)]
 fn bench_paths(
-    variants: &[Variant],
+    networks: &[(ModelConfig, Option<std::path::PathBuf>)],
     height: i64,
     width: i64,
     iters: usize,
@@ -180,11 +181,14 @@ fn bench_paths(
     if iters == 0 {
         return Err(ModelError::InvalidConfig("bench: iters must be at least 1".into()));
     }
-    let mut entries = Vec::with_capacity(variants.len());
-    for &variant in variants {
-        let cfg = ModelConfig::for_variant(variant);
-        let vs = VarStore::new(device);
-        let model = DepthCompletionModel::try_new(&vs.root(), &cfg)?;
+    let mut entries = Vec::with_capacity(networks.len());
+    for (cfg, checkpoint) in networks {
+        let variant = cfg.variant;
+        let mut vs = VarStore::new(device);
+        let model = DepthCompletionModel::try_new(&vs.root(), cfg)?;
+        if let Some(c) = checkpoint {
+            crate::checkpoint::load_var_store_checked(&mut vs, &crate::checkpoint::weights_path(c)?, variant.name())?;
+        }
         let (image, depth, validity, k) = synthetic_inputs(variant, height, width, device);
         crate::model::check_inputs(&image, &depth, &validity, &k)?;
         let run = |path: ForwardPath| {
@@ -288,11 +292,26 @@ pub struct BenchArgs {
     /// Time the front end, encoder and decoder of both paths separately.
     #[serde(default)]
     pub stages: bool,
+    /// Checkpoint folders (ours or imported) to time instead of the paper configuration of
+    /// `variants`: each with its own widths and weights.
+    #[serde(default)]
+    pub checkpoints: Vec<std::path::PathBuf>,
 }
 
 impl Default for BenchArgs {
     fn default() -> Self {
-        BenchArgs { variants: vec![Variant::P, Variant::PLMR], height: 448, width: 608, iters: 10, warmup: 2, device: "cpu".into(), threads: None, reference: false, stages: false }
+        BenchArgs {
+            variants: vec![Variant::P, Variant::PLMR],
+            height: 448,
+            width: 608,
+            iters: 10,
+            warmup: 2,
+            device: "cpu".into(),
+            threads: None,
+            reference: false,
+            stages: false,
+            checkpoints: Vec::new(),
+        }
     }
 }
 
@@ -305,5 +324,13 @@ pub fn run_bench(args: &BenchArgs) -> Result<BenchReport, ModelError> {
         }
         tch::set_num_threads(t);
     }
-    bench_paths(&args.variants, args.height, args.width, args.iters, args.warmup, device, args.reference, args.stages)
+    let networks: Vec<(ModelConfig, Option<std::path::PathBuf>)> = if args.checkpoints.is_empty() {
+        args.variants.iter().map(|&v| (ModelConfig::for_variant(v), None)).collect()
+    } else {
+        args.checkpoints
+            .iter()
+            .map(|c| crate::checkpoint::read_checkpoint_config(c).map(|cfg| (cfg, Some(c.clone()))))
+            .collect::<Result<_, _>>()?
+    };
+    bench_paths(&networks, args.height, args.width, args.iters, args.warmup, device, args.reference, args.stages)
 }
