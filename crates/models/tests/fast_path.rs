@@ -95,7 +95,9 @@ fn gradients(model: &DepthCompletionModel, vs: &VarStore, inputs: &(Tensor, Tens
 
 #[test]
 fn fast_path_gradients_equal_the_reference() {
-    common::init();
+    // One intra-op thread: the comparison then does not depend on how a loaded machine schedules the
+    // reductions of libtorch's multi-threaded backward kernels (seen once to move a small gradient).
+    tch::set_num_threads(1);
     for (variant, h, w) in [(Variant::P, 64, 96), (Variant::PLMR, 64, 96), (Variant::P, 61, 83), (Variant::PLMR, 61, 83)] {
         let cfg = ModelConfig::for_variant(variant);
         tch::manual_seed(7);

@@ -56,6 +56,9 @@ impl FrameRef {
     pub fn features_path(&self, root: &Path) -> PathBuf {
         self.file(root, "features", "json")
     }
+    pub fn mesh_depth_path(&self, root: &Path) -> PathBuf {
+        self.file(root, "mesh_depth", "png")
+    }
 }
 
 impl std::fmt::Display for FrameRef {
@@ -79,6 +82,9 @@ pub struct PreparedData {
     pub triplets: Vec<Triplet>,
     pub test_frames: Vec<FrameRef>,
     intrinsics: HashMap<String, Intrinsics>,
+    /// The mesh variants take the prepared `mesh_depth/` (the release's own mesh) instead of a CDT of
+    /// the features: PLAD, whose `mesh_uv` triangles are the authors' (the manifest says `plad`).
+    pub release_mesh: bool,
 }
 
 fn read_lines(path: &Path) -> Result<Vec<(usize, String)>> {
@@ -123,7 +129,12 @@ impl PreparedData {
                 intrinsics.insert(seq.clone(), read_intrinsics(root.join(seq).join("K.txt"))?);
             }
         }
-        Ok(PreparedData { root, triplets, test_frames, intrinsics })
+        // The manifest names the data set; a layout without one is meshed from its features.
+        let release_mesh = std::fs::read_to_string(root.join("manifest.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .is_some_and(|m| m["dataset"] == "plad");
+        Ok(PreparedData { root, triplets, test_frames, intrinsics, release_mesh })
     }
 
     pub fn intrinsics(&self, sequence: &str) -> Option<Intrinsics> {
@@ -250,6 +261,35 @@ pub fn remove_features(ff: &mut FrameFeatures, fraction: f64, rng: &mut impl Rng
         !drop[j - 1]
     });
     k
+}
+
+/// The authors' removal on a fixed mesh (`remove_random_nonzero`): with the augmentation's
+/// probability, a fraction (drawn from its range) of the non-zero pixels is set to 0. Used where the
+/// mesh is the release's own (PLAD), which cannot be re-built from fewer features.
+pub fn remove_mesh_pixels(depth: &mut DepthMap, aug: &AugmentConfig, rng: &mut impl Rng) -> usize {
+    let apply = rng.gen::<f64>() < aug.feature_removal_probability;
+    let [lo, hi] = aug.feature_removal_fraction;
+    let fraction = lo + (hi - lo) * rng.gen::<f64>();
+    if !apply {
+        return 0;
+    }
+    let mut removed = 0;
+    for z in depth.data.iter_mut().filter(|z| **z > 0.0) {
+        if rng.gen::<f64>() < fraction {
+            *z = 0.0;
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// A prepared mesh depth as the mesh variants' input `(depth, mask = depth > 0)`.
+fn release_mesh_input(data: &PreparedData, f: &FrameRef, w: u32, h: u32) -> Result<DepthMap> {
+    Ok(structmdc_features::read_depth_png_sized(f.mesh_depth_path(&data.root), w, h)?)
+}
+
+fn mask_of(depth: &DepthMap) -> Mask {
+    Mask { width: depth.width, height: depth.height, data: depth.data.iter().map(|&z| z > 0.0).collect() }
 }
 
 /// The feature-removal augmentation for one sample: with `probability`, removes a fraction drawn
@@ -411,9 +451,18 @@ pub fn load_sample(
     })?;
     let target = spec.budgeted(&all);
     let mut input = target.clone();
-    let features_removed = augment_features(&mut input, aug, rng);
-    let features_kept = input.len();
-    let inputs = frame_inputs(&target, &input, spec)?;
+    let (inputs, features_removed, features_kept) = if data.release_mesh && spec.variant.uses_mesh_depth() {
+        // The release's mesh: pixels removed from it, as the authors do; the target as always.
+        let mut mesh = release_mesh_input(data, &t.target, w, h)?;
+        let removed = remove_mesh_pixels(&mut mesh, aug, rng);
+        let mut inputs = frame_inputs(&target, &target, &InputSpec { variant: Variant::PL, ..*spec })?;
+        inputs.input_validity = mask_of(&mesh);
+        inputs.input_depth = mesh;
+        (inputs, removed, target.len())
+    } else {
+        let removed = augment_features(&mut input, aug, rng);
+        (frame_inputs(&target, &input, spec)?, removed, input.len())
+    };
     let mut s = Sample {
         image: Vec::new(),
         image_prev: Vec::new(),
@@ -581,6 +630,12 @@ pub fn load_val_frame(data: &PreparedData, f: &FrameRef, spec: &InputSpec) -> Re
         return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", ff.width, ff.height)));
     }
     let k = data.intrinsics(&f.sequence).ok_or_else(|| TrainError::data(root, format!("no K.txt for sequence {}", f.sequence)))?;
+    if data.release_mesh && spec.variant.uses_mesh_depth() {
+        let mesh = release_mesh_input(data, f, w, h)?;
+        let validity = mask_of(&mesh);
+        let input = inference_input_from_maps(&img, PrecomputedDepth::Mesh { depth: &mesh, validity: Some(&validity) }, &k, spec.variant)?;
+        return Ok(ValFrame { input: InferenceInput { validity_filter: spec.validity_filter, ..input }, ground_truth });
+    }
     Ok(ValFrame { input: inference_input(&img, &ff, &k, spec)?, ground_truth })
 }
 
