@@ -1,6 +1,9 @@
 //! Bounded work on any input: grid-based crossing detection (identical to the all-pairs reference
 //! kept here), the per-frame feature caps, validated configuration, contained spade failures.
 
+mod common;
+
+use common::accounted;
 use proptest::prelude::*;
 use structmdc_features::{FrameFeatures, Intrinsics, LineFeature, PointFeature};
 use structmdc_mesh::*;
@@ -9,13 +12,6 @@ fn frame(w: u32, h: u32) -> FrameFeatures {
     FrameFeatures::new(w, h, Intrinsics { fx: 100.0, fy: 100.0, cx: w as f64 / 2.0, cy: h as f64 / 2.0 })
 }
 
-fn accounted(m: &Mesh) {
-    let s = &m.stats;
-    assert_eq!(s.points_in, s.points_kept + s.points_dropped.total(), "{s:?}");
-    assert_eq!(s.lines_in, s.lines_kept + s.lines_dropped.total(), "{s:?}");
-    assert_eq!(s.vertices, m.vertices.len());
-    assert_eq!(s.triangles, m.triangles.len());
-}
 
 /// The reference: every unordered pair, as the crossing detection did before the grid.
 fn all_pairs(segs: &[[f64; 4]], _r: f64) -> Vec<(u32, u32)> {

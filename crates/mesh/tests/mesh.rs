@@ -1,3 +1,6 @@
+mod common;
+
+use common::accounted;
 use std::collections::HashSet;
 
 use proptest::prelude::*;
@@ -16,15 +19,6 @@ fn l(a: (f64, f64, f64), b: (f64, f64, f64)) -> LineFeature {
 fn corners(ff: &mut FrameFeatures, z: f64) {
     let (w, h) = (ff.width as f64 - 1.0, ff.height as f64 - 1.0);
     ff.points.extend([p(0.0, 0.0, z), p(w, 0.0, z), p(0.0, h, z), p(w, h, z)]);
-}
-fn accounted(m: &Mesh) {
-    let s = &m.stats;
-    assert_eq!(s.points_in, s.points_kept + s.points_dropped.total(), "{s:?}");
-    assert_eq!(s.lines_in, s.lines_kept + s.lines_dropped.total(), "{s:?}");
-    assert_eq!(s.vertices, m.vertices.len());
-    assert_eq!(s.triangles, m.triangles.len());
-    let n = m.vertices.len() as u32;
-    assert!(m.triangles.iter().flatten().chain(m.constraint_edges.iter().flatten()).all(|&i| i < n));
 }
 fn find_vertex(m: &Mesh, x: f64, y: f64) -> Option<usize> {
     m.vertices.iter().position(|v| (v.x - x).abs() < 1e-9 && (v.y - y).abs() < 1e-9)
