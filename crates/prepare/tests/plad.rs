@@ -224,8 +224,8 @@ fn write_line_frame(seq: &Path, ts: &str) {
     }
 }
 
-#[test]
-fn drawn_line_runs_become_line_features() {
+/// Prepares the one-frame release of `write_line_frame` with `budget`: (temp dir, prepared folder, features).
+fn prepare_line_frame(budget: FeatureBudget) -> (tempfile::TempDir, std::path::PathBuf, structmdc_features::FrameFeatures) {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("plad");
     write_line_frame(&root.join("lab_1"), "000000");
@@ -234,12 +234,19 @@ fn drawn_line_runs_become_line_features() {
         root,
         out: out.clone(),
         offset: 1,
+        budget,
         run: RunOptions { progress: false, ..RunOptions::default() },
         ..PreparePladConfig::default()
     };
     let report = prepare_plad(&cfg).unwrap();
     assert_eq!((report.prepared, report.failed), (1, 0), "{}", report.summary());
     let ff = read_features_json(out.join("lab_1/features/000000.json")).unwrap();
+    (dir, out, ff)
+}
+
+#[test]
+fn drawn_line_runs_become_line_features() {
+    let (_dir, out, ff) = prepare_line_frame(PreparePladConfig::default().budget);
 
     // The two drawn lines, longest first (horizontal 100 px, diagonal 86 px), endpoints within
     // 1 px and depths within 1% (either direction).
@@ -285,20 +292,7 @@ fn drawn_line_runs_become_line_features() {
 /// spread-out points.
 #[test]
 fn a_finite_budget_pools_lines_and_points() {
-    let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("plad");
-    write_line_frame(&root.join("lab_1"), "000000");
-    let out = dir.path().join("prepared");
-    let cfg = PreparePladConfig {
-        root,
-        out: out.clone(),
-        offset: 1,
-        budget: FeatureBudget { max_features: Some(10), ..FeatureBudget::paper() },
-        run: RunOptions { progress: false, ..RunOptions::default() },
-        ..PreparePladConfig::default()
-    };
-    prepare_plad(&cfg).unwrap();
-    let ff = read_features_json(out.join("lab_1/features/000000.json")).unwrap();
+    let (_dir, _out, ff) = prepare_line_frame(FeatureBudget { max_features: Some(10), ..FeatureBudget::paper() });
     assert!(ff.points.len() >= 10 && ff.lines.len() >= 2, "{} points, {} lines", ff.points.len(), ff.lines.len());
     assert!(ff.lines[0].length() > 99.0);
 }
