@@ -40,12 +40,7 @@ fn write_frame(seq: &Path, ts: &str, tilt: f64) {
     // A stray depth without validity must be ignored.
     sparse.set(1, 1, 9.0);
     let img = RgbImage::from_fn(W, H, |x, y| image::Rgb([(x * 7 % 256) as u8, (y * 11 % 256) as u8, ((x + y) % 256) as u8]));
-    write_rgb(seq.join("image").join(format!("{ts}.png")), &img).unwrap();
-    write_depth_png(seq.join("ground_truth").join(format!("{ts}.png")), &gt).unwrap();
-    write_depth_png(seq.join("sparse_depth").join(format!("{ts}.png")), &sparse).unwrap();
-    write_validity_png(seq.join("validity_map").join(format!("{ts}.png")), &validity).unwrap();
-    std::fs::create_dir_all(seq.join("mesh_uv")).unwrap();
-    let mut csv = std::fs::File::create(seq.join("mesh_uv").join(format!("{ts}.csv"))).unwrap();
+    let mut csv = write_release_frame(seq, ts, &img, &gt, &sparse, &validity);
     for r in rows.windows(2) {
         for c in grid.windows(2) {
             let (x0, x1, y0, y1) = (c[0], c[1], r[0], r[1]);
@@ -54,6 +49,17 @@ fn write_frame(seq: &Path, ts: &str, tilt: f64) {
             }
         }
     }
+}
+
+/// Writes one frame of a PLAD release (image, ground truth, sparse depth, validity) and returns its
+/// `mesh_uv` CSV, open for the triangles.
+fn write_release_frame(seq: &Path, ts: &str, img: &RgbImage, gt: &DepthMap, sparse: &DepthMap, validity: &Mask) -> std::fs::File {
+    write_rgb(seq.join("image").join(format!("{ts}.png")), img).unwrap();
+    write_depth_png(seq.join("ground_truth").join(format!("{ts}.png")), gt).unwrap();
+    write_depth_png(seq.join("sparse_depth").join(format!("{ts}.png")), sparse).unwrap();
+    write_validity_png(seq.join("validity_map").join(format!("{ts}.png")), validity).unwrap();
+    std::fs::create_dir_all(seq.join("mesh_uv")).unwrap();
+    std::fs::File::create(seq.join("mesh_uv").join(format!("{ts}.csv"))).unwrap()
 }
 
 #[test]
@@ -213,12 +219,7 @@ fn write_line_frame(seq: &Path, ts: &str) {
     }
     let gt = DepthMap::from_vec(w, h, vec![2.0; (w * h) as usize]);
     let img = RgbImage::from_fn(w, h, |x, y| image::Rgb([(x % 256) as u8, (y % 256) as u8, 0]));
-    write_rgb(seq.join("image").join(format!("{ts}.png")), &img).unwrap();
-    write_depth_png(seq.join("ground_truth").join(format!("{ts}.png")), &gt).unwrap();
-    write_depth_png(seq.join("sparse_depth").join(format!("{ts}.png")), &sparse).unwrap();
-    write_validity_png(seq.join("validity_map").join(format!("{ts}.png")), &validity).unwrap();
-    std::fs::create_dir_all(seq.join("mesh_uv")).unwrap();
-    let mut csv = std::fs::File::create(seq.join("mesh_uv").join(format!("{ts}.csv"))).unwrap();
+    let mut csv = write_release_frame(seq, ts, &img, &gt, &sparse, &validity);
     for (x, y) in [(5, 5), (150, 5), (110, 60), (5, 5), (110, 60), (10, 60)] {
         writeln!(csv, "{x},{y}").unwrap();
     }
