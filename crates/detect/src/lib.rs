@@ -1,6 +1,6 @@
 //! # structmdc-detect
 //!
-//! Feature extraction for datasets that ship no line-SLAM output (spec section 3). The paper ran
+//! Feature extraction for datasets that ship no line-SLAM output (docs/method.md §3). The paper ran
 //! UV-SLAM on VOID and sampled ground-truth depth at the front end's point and line features, at
 //! most 150 a frame. We cannot run that SLAM, so dataset preparation detects the features in each
 //! image and samples ground truth here:

@@ -1,6 +1,6 @@
 //! # structmdc-eval
 //!
-//! Evaluation of Struct-MDC (paper section IV, spec section 6): every checkpoint's ablation
+//! Evaluation of Struct-MDC (paper section IV, docs/method.md §6): every checkpoint's ablation
 //! variant and the classical structural-sketch rows on a split of the prepared layout, scored with
 //! `structmdc-metrics` (per image over ground truth in `(0.2, 5.0)` m, then averaged over images),
 //! the paper's tables in Markdown or LaTeX, figure grids and coloured point clouds.

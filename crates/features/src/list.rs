@@ -1,7 +1,7 @@
 //! VOID list files: one path a line (`train_image.txt`, `test_sparse_depth.txt`, ...).
 //!
 //! The release's lists live in `void_150/` and their entries are relative to the folder
-//! *holding* `void_150/` (`void_150/data/<seq>/image/<ts>.png`); spec section 7 also accepts
+//! *holding* `void_150/` (`void_150/data/<seq>/image/<ts>.png`); docs/method.md §7 also accepts
 //! entries relative to `void_150/` itself (`data/<seq>/image/<ts>.png`). Both resolve here.
 
 use std::io::Write;

@@ -61,11 +61,11 @@ pub struct Intrinsics {
 }
 
 impl Intrinsics {
-    /// VOID's intrinsics at 640x480 (spec section 7).
+    /// VOID's intrinsics at 640x480 (docs/method.md §7).
     pub const VOID: Intrinsics = Intrinsics { fx: 514.638, fy: 518.858, cx: 315.267, cy: 247.358 };
-    /// NYUv2's intrinsics at 640x480 (spec section 7).
+    /// NYUv2's intrinsics at 640x480 (docs/method.md §7).
     pub const NYU: Intrinsics = Intrinsics { fx: 518.858, fy: 519.470, cx: 325.582, cy: 253.736 };
-    /// PLAD's intrinsics at 1280x720 (spec section 7).
+    /// PLAD's intrinsics at 1280x720 (docs/method.md §7).
     pub const PLAD: Intrinsics = Intrinsics { fx: 624.83, fy: 625.38, cx: 638.59, cy: 364.40 };
 
     pub fn matrix(&self) -> DMat3 {

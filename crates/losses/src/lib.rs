@@ -1,6 +1,6 @@
 //! # structmdc-losses
 //!
-//! The unsupervised training objective of Struct-MDC (paper Sec. III-E, spec Sec. 5), on
+//! The unsupervised training objective of Struct-MDC (paper Sec. III-E, docs/method.md §5), on
 //! libtorch tensors through `tch`: no ground truth, only the target frame `I_t`, its neighbour
 //! frames `I_{t-k}`, `I_{t+k}` with their relative poses, the intrinsics `K`, and the point and
 //! line feature depth `z_f` from visual SLAM.

@@ -1,6 +1,6 @@
 //! # structmdc-mesh
 //!
-//! The mesh half of Struct-MDC's *structural sketch* (paper section III-B, spec section 2): a
+//! The mesh half of Struct-MDC's *structural sketch* (paper section III-B, docs/method.md §2): a
 //! constrained Delaunay triangulation (CDT) of a frame's point features and line-feature endpoints,
 //! with the line segments as constraint edges, so that no triangle bridges a line (a depth
 //! discontinuity or a crease the line detector saw). The raster crate turns the mesh into *mesh
@@ -73,7 +73,7 @@ impl Mesh {
     }
 }
 
-/// Meshing options. The defaults are the spec's.
+/// Meshing options. The defaults are those of docs/method.md §2.
 ///
 /// Validated ([`MeshConfig::validate`]) by [`build_mesh`] and when deserialised, so a NaN, an
 /// infinity or a negative value is a [`MeshConfigError`] naming the field, never a silent misuse.

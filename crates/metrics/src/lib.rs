@@ -1,6 +1,6 @@
 //! # structmdc-metrics
 //!
-//! The evaluation protocol of Struct-MDC (spec section 6), the same as KBNet's and VOID's:
+//! The evaluation protocol of Struct-MDC (docs/method.md §6), the same as KBNet's and VOID's:
 //! per image, over the pixels whose ground truth lies strictly inside `(min_depth, max_depth)`
 //! (default `(0.2 m, 5.0 m)`), then averaged over images with weight 1 each:
 //!

@@ -82,7 +82,7 @@ impl FromStr for Variant {
 
 /// Everything that fixes the depth network's variables and its output range.
 ///
-/// Defaults are the spec's VOID/NYUv2/PLAD values (section 4).
+/// Defaults are the VOID/NYUv2/PLAD values of docs/method.md §4.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelConfig {
@@ -132,7 +132,7 @@ pub enum IntrinsicsScaling {
 }
 
 impl ModelConfig {
-    /// The spec's configuration for one ablation variant.
+    /// The configuration of docs/method.md §4 for one ablation variant.
     pub fn for_variant(variant: Variant) -> Self {
         ModelConfig {
             variant,

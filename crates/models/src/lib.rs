@@ -3,7 +3,7 @@
 //! ablation variants P, P+L, P+L+M, P+L+M+R as one [`DepthCompletionModel`] configured by
 //! [`ModelConfig`].
 //!
-//! Layers follow the spec (section 4) and, where it is silent, the public KBNet and Struct-MDC code;
+//! Layers follow docs/method.md §4 and, where it is silent, the public KBNet and Struct-MDC code;
 //! each such choice is documented where it is made. All convolutions of the depth network are
 //! bias-free with Xavier-normal weights, LeakyReLU 0.2, no batch norm. The pose network is a separate
 //! struct ([`PoseNet`]), used only in training.

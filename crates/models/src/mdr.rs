@@ -1,4 +1,4 @@
-//! The mesh depth refinement (MDR) module (paper section III-C, spec section 4): the front end of
+//! The mesh depth refinement (MDR) module (paper section III-C, docs/method.md §4): the front end of
 //! P+L+M+R, replacing KBNet's sparse-to-dense pool.
 
 use tch::{nn, Tensor};
@@ -20,9 +20,9 @@ use crate::layers::{channels_last, hw, max_pool, min_pool2_ignoring_zeros_fast, 
 /// out = tanh(1x1 n->n (1x1 2n->n (1x1 14n->2n (cat(b, u1, u2)))))        n @1
 /// ```
 ///
-/// Choices where the spec is silent, from the authors' `RefineMeshDepth`:
+/// Choices the paper leaves open, from the authors' `RefineMeshDepth`:
 /// - the mask is the authors' soft `z / (z + 1e-6)` (0 where there is no mesh, 1 - 1e-6 / z inside),
-///   not the spec's binary `z_m > 0`: their released weights saw it, and the two differ by < 1e-5;
+///   not a binary `z_m > 0`: their released weights saw it, and the two differ by < 1e-5;
 /// - pooling is 2x2/2 without padding, floor mode (PyTorch default): an odd row/column is dropped
 ///   there and the bilinear upsampling restores the full size;
 /// - bilinear upsampling with align_corners = false;

@@ -59,7 +59,7 @@ fn devices_parse() {
 
 #[test]
 fn parameter_counts_match_hand_counts() {
-    // Counted by hand from spec section 4 (bias-free convs, k*k*in*out each).
+    // Counted by hand from docs/method.md §4 (bias-free convs, k*k*in*out each).
     let pose = PoseNetConfig::default();
     let p = parameter_counts(&ModelConfig::for_variant(Variant::P), &pose).unwrap();
     assert_eq!(p.front_end, 5 * 8 + 8 * 8 + 8 * 8 + 10 * 8 * 9);

@@ -1,4 +1,4 @@
-//! Every level's shape and channel count against the spec, at the paper's crop sizes and an odd size.
+//! Every level's shape and channel count against docs/method.md §4, at the paper's crop sizes and an odd size.
 
 mod common;
 

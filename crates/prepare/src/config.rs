@@ -14,7 +14,7 @@ pub use structmdc_raster::FillMode;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]
 pub enum PointSource {
-    /// Shi-Tomasi corners detected in the image, depth sampled from ground truth (spec section 3).
+    /// Shi-Tomasi corners detected in the image, depth sampled from ground truth (docs/method.md §3).
     #[default]
     Detect,
     /// VOID's own VIO points (its `sparse_depth` PNG at valid `validity_map` pixels, depth as

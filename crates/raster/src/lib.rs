@@ -1,6 +1,6 @@
 //! # structmdc-raster
 //!
-//! The raster half of Struct-MDC's *structural sketch* (paper section III-B, spec section 2): it
+//! The raster half of Struct-MDC's *structural sketch* (paper section III-B, docs/method.md §2): it
 //! scan-converts the CDT mesh of `structmdc-mesh` into **mesh depth** `z_m` and its mask, draws the
 //! sparse depth map of the point/line features (model input of the P / P+L ablations and target of
 //! the sparse loss), renders a preview, and runs the one-call sketch job behind

@@ -1,7 +1,7 @@
 //! # structmdc-train
 //!
-//! Unsupervised training of the Struct-MDC depth-completion networks (paper Sec. IV-A, spec
-//! Sec. 4-5): the depth network of one ablation variant and the pose network are trained
+//! Unsupervised training of the Struct-MDC depth-completion networks (paper Sec. IV-A,
+//! docs/method.md §4-5): the depth network of one ablation variant and the pose network are trained
 //! together on triplets `(t-k, t, t+k)` of the prepared layout with the photometric, sparse and
 //! smoothness losses of `structmdc-losses`; no ground truth is used except for validation.
 //!
