@@ -212,7 +212,7 @@ fn write_outputs(a: &CompleteArgs, job: &Job, img: &RgbImage, depth: &DepthMap) 
     if a.preview {
         let hi = depth.data.iter().cloned().fold(0.0f32, f32::max);
         let lo = depth.data.iter().cloned().filter(|&z| z > 0.0).fold(f32::INFINITY, f32::min);
-        let cm = structmdc_synth::colormap_depth(depth, lo.min(hi), hi);
+        let cm = structmdc_viz::colormap_depth(depth, lo.min(hi), hi);
         let mut sheet = RgbImage::new(img.width() * 2, img.height());
         image::imageops::replace(&mut sheet, img, 0, 0);
         image::imageops::replace(&mut sheet, &cm, img.width() as i64, 0);

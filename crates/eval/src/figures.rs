@@ -6,135 +6,26 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use image::{Rgb, RgbImage};
+use image::RgbImage;
 use structmdc_features::{atomic_write, DepthMap, FrameFeatures, Intrinsics};
 use structmdc_mesh::{classify_point, prepare_line, Mesh, MeshConfig};
 use structmdc_raster::draw_preview;
-use structmdc_synth::{colormap_depth, contact_sheet, draw_lines, turbo};
+use structmdc_viz::{
+    abs_error, colormap_depth, colormap_error, colour_bar, contact_sheet, depth_scale, draw_features, hot, quantile, titled, turbo,
+};
 
 use crate::config::PlyFormat;
 use crate::error::{EvalError, Result};
-use crate::font::{draw_text, line_height, text_width};
 use crate::report::{FigureReport, PointCloudFile};
 
-const POINT: [u8; 3] = [0, 255, 0];
-const LINE: [u8; 3] = [255, 0, 0];
-const NO_DATA: [u8; 3] = [48, 48, 48];
-const TITLE_BG: [u8; 3] = [24, 24, 24];
-const TEXT: [u8; 3] = [235, 235, 235];
-
-/// Black -> red -> yellow -> white ("hot"), `t` in [0, 1]: the error map, distinct from the depth map.
-pub fn hot(t: f32) -> [u8; 3] {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 1.0 };
-    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
-    [q(3.0 * t), q(3.0 * t - 1.0), q(3.0 * t - 2.0)]
-}
-
-/// The `p`-quantile (0..1) of `values` (sorted in place; empty: `None`).
-fn quantile(values: &mut [f32], p: f64) -> Option<f32> {
-    if values.is_empty() {
-        return None;
-    }
-    values.sort_by(|a, b| a.total_cmp(b));
-    let i = ((values.len() - 1) as f64 * p.clamp(0.0, 1.0)).round() as usize;
-    Some(values[i])
-}
-
-/// The shared depth scale of a frame: 1st..99th percentile of the in-range ground truth,
-/// or `(min_depth, max_depth)` where there is none.
-pub fn depth_scale(ground_truth: &DepthMap, min_depth: f64, max_depth: f64) -> [f32; 2] {
-    let (lo, hi) = (min_depth as f32, max_depth as f32);
-    let mut v: Vec<f32> = ground_truth.data.iter().copied().filter(|&g| g > lo && g < hi).collect();
-    match (quantile(&mut v, 0.01), quantile(&mut v, 0.99)) {
-        (Some(a), Some(b)) if b > a => [a, b],
-        (Some(a), _) => [a * 0.9, a * 1.1],
-        _ => [lo, hi],
-    }
-}
-
-/// Absolute error `|p - g|` where the ground truth is in range, else `None`.
-pub fn abs_error(prediction: &DepthMap, ground_truth: &DepthMap, min_depth: f64, max_depth: f64) -> Vec<Option<f32>> {
-    let (lo, hi) = (min_depth as f32, max_depth as f32);
-    prediction
-        .data
-        .iter()
-        .zip(&ground_truth.data)
-        .map(|(&p, &g)| (g > lo && g < hi).then(|| if p.is_finite() { (p - g).abs() } else { g }))
-        .collect()
-}
-
-/// The error tile: `hot` over `[0, high]`, grey where there is no ground truth.
-pub fn colormap_error(error: &[Option<f32>], width: u32, height: u32, high: f32) -> RgbImage {
-    RgbImage::from_fn(width, height, |x, y| match error[y as usize * width as usize + x as usize] {
-        Some(e) => Rgb(hot(e / high.max(1e-6))),
-        None => Rgb(NO_DATA),
-    })
-}
-
-/// The image with the features the mesh accepts: lines in red, points as green 3x3 dots.
-pub fn draw_features(image: &RgbImage, features: &FrameFeatures) -> RgbImage {
-    let mut out = image.clone();
-    let (w, h) = image.dimensions();
+/// The image with the features the mesh accepts (points, and lines clipped by the mesh's own
+/// rules) drawn over it.
+fn features_tile(image: &RgbImage, features: &FrameFeatures) -> RgbImage {
     let cfg = MeshConfig::default();
-    let lines: Vec<_> =
-        features.lines.iter().filter_map(|l| prepare_line(l, features.width, features.height, &cfg).ok().map(|(l, _)| l)).collect();
-    draw_lines(&mut out, &lines, LINE);
-    for p in features.points.iter().filter(|p| classify_point(p, features.width, features.height, &cfg).is_ok()) {
-        let (cx, cy) = (p.x.round() as i64, p.y.round() as i64);
-        for dy in -1..=1 {
-            for dx in -1..=1 {
-                let (x, y) = (cx + dx, cy + dy);
-                if x >= 0 && y >= 0 && (x as u32) < w && (y as u32) < h {
-                    out.put_pixel(x as u32, y as u32, Rgb(POINT));
-                }
-            }
-        }
-    }
-    out
-}
-
-fn text_scale(tile_width: u32) -> u32 {
-    (tile_width / 220).clamp(1, 4)
-}
-
-/// `tile` with `title` in a strip above it (cut to the tile's width).
-pub fn titled(tile: &RgbImage, title: &str) -> RgbImage {
-    let s = text_scale(tile.width());
-    let strip = line_height(s) + 4 * s;
-    let mut out = RgbImage::from_pixel(tile.width(), tile.height() + strip, Rgb(TITLE_BG));
-    image::imageops::replace(&mut out, tile, 0, strip as i64);
-    let fit = (tile.width() / (6 * s)).max(1) as usize;
-    let text: String = title.chars().take(fit).collect();
-    draw_text(&mut out, 2 * s as i64, 2 * s as i64, &text, s, TEXT);
-    out
-}
-
-/// A vertical colour bar `height` tall for `map` over `[low, high]` (top = high), labelled at
-/// the top, middle and bottom with the value and `unit`, with `title` in a strip above it.
-pub fn colour_bar(map: fn(f32) -> [u8; 3], low: f32, high: f32, unit: &str, height: u32, scale_from: u32, title: &str) -> RgbImage {
-    let s = text_scale(scale_from);
-    let bar_w = 10 * s;
-    let labels = [high, 0.5 * (low + high), low].map(|v| format!("{v:.2} {unit}"));
-    let label_w = labels.iter().map(|l| text_width(l, s)).max().unwrap_or(0);
-    let width = (bar_w + 4 * s + label_w + 2 * s).max(text_width(title, s) + 4 * s);
-    let mut bar = RgbImage::from_pixel(width, height.max(1), Rgb(TITLE_BG));
-    let h = height.max(2);
-    for y in 0..height {
-        let t = 1.0 - y as f32 / (h - 1) as f32;
-        for x in 0..bar_w {
-            bar.put_pixel(x, y, Rgb(map(t)));
-        }
-    }
-    let lh = line_height(s) as i64;
-    let ys = [0, height as i64 / 2 - lh / 2, height as i64 - lh];
-    for (label, y) in labels.iter().zip(ys) {
-        draw_text(&mut bar, (bar_w + 4 * s) as i64, y.max(0), label, s, TEXT);
-    }
-    let strip = line_height(s) + 4 * s;
-    let mut out = RgbImage::from_pixel(width, bar.height() + strip, Rgb(TITLE_BG));
-    image::imageops::replace(&mut out, &bar, 0, strip as i64);
-    draw_text(&mut out, 2 * s as i64, 2 * s as i64, title, s, TEXT);
-    out
+    let (w, h) = (features.width, features.height);
+    let lines: Vec<_> = features.lines.iter().filter_map(|l| prepare_line(l, w, h, &cfg).ok().map(|(l, _)| l)).collect();
+    let points: Vec<_> = features.points.iter().filter(|p| classify_point(p, w, h, &cfg).is_ok()).cloned().collect();
+    draw_features(image, &points, &lines)
 }
 
 /// Back-projects every pixel with a finite positive depth through `k` and writes the points with
@@ -304,7 +195,7 @@ pub fn write_figure(dir: &Path, f: &FigureInputs, ply: PlyFormat) -> Result<Figu
         row.push(titled(&img, &title));
         tiles.push(title);
     };
-    add(&mut row1, draw_features(f.image, f.features), "image, points, lines".into());
+    add(&mut row1, features_tile(f.image, f.features), "image, points, lines".into());
     add(&mut row1, draw_preview(f.image, f.mesh, f.features), "mesh".into());
     add(&mut row1, depth_tile(f.mesh_depth), "mesh depth".into());
     add(&mut row1, depth_tile(f.ground_truth), "ground truth".into());
@@ -357,17 +248,10 @@ pub fn write_figure(dir: &Path, f: &FigureInputs, ply: PlyFormat) -> Result<Figu
 #[cfg(test)]
 mod tests {
     use super::*;
+    use image::Rgb;
 
     #[test]
-    fn maps_and_scales() {
-        assert_eq!(hot(0.0), [0, 0, 0]);
-        assert_eq!(hot(1.0), [255, 255, 255]);
-        assert_eq!(hot(f32::NAN), [255, 255, 255]);
-        let gt = DepthMap::from_vec(4, 1, vec![0.0, 1.0, 2.0, 9.0]);
-        assert_eq!(depth_scale(&gt, 0.2, 5.0), [1.0, 2.0]);
-        assert_eq!(depth_scale(&DepthMap::zeros(2, 2), 0.2, 5.0), [0.2, 5.0]);
-        let p = DepthMap::from_vec(4, 1, vec![3.0, 1.5, f32::NAN, 1.0]);
-        assert_eq!(abs_error(&p, &gt, 0.2, 5.0), vec![None, Some(0.5), Some(2.0), None]);
+    fn slugs() {
         assert_eq!(slug("P+L+M+R (Struct-MDC) [run/step-3]"), "plmr-struct-mdc-run-step-3");
         assert_eq!(slug("seq_01/1552.25"), "seq-01-1552-25");
         assert_eq!(slug("***"), "x");
@@ -395,14 +279,5 @@ mod tests {
         assert!(write_ply(&dir.path().join("bad.ply"), &bad, &img, &k, PlyFormat::Ascii).is_err());
         std::fs::write(dir.path().join("trunc.ply"), b"ply\nformat binary_little_endian 1.0\nelement vertex 2\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\nabc").unwrap();
         assert!(read_ply(&dir.path().join("trunc.ply")).is_err());
-    }
-
-    #[test]
-    fn colour_bar_runs_from_high_at_top_to_low_at_bottom() {
-        let bar = colour_bar(turbo, 1.0, 3.0, "m", 50, 100, "depth");
-        let strip = bar.height() - 50;
-        assert_eq!(bar.get_pixel(0, strip).0, turbo(1.0));
-        assert_eq!(bar.get_pixel(0, bar.height() - 1).0, turbo(0.0));
-        assert!(bar.width() > 10);
     }
 }

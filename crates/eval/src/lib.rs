@@ -31,7 +31,6 @@
 pub mod config;
 pub mod error;
 pub mod figures;
-mod font;
 pub mod report;
 pub mod run;
 pub mod table;

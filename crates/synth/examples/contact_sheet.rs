@@ -1,7 +1,8 @@
 //! Writes a contact sheet (colour | depth | lines and points) of a few frames of a sequence:
 //! `cargo run -p structmdc-synth --release --example contact_sheet -- OUT.png [SEED] [SEQ] [WxH]`.
 
-use structmdc_synth::{contact_sheet, frame_tiles, random_sequence, synth_frame, SynthConfig};
+use structmdc_synth::{frame_tiles, random_sequence, synth_frame, SynthConfig};
+use structmdc_viz::contact_sheet;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();

@@ -31,7 +31,6 @@ mod render;
 mod scene;
 mod sparse;
 mod texture;
-mod viz;
 mod warp;
 
 use std::path::{Path, PathBuf};
@@ -52,7 +51,6 @@ pub use render::{render_frame, RenderedFrame};
 pub use scene::{yaw_rotation, Decal, DecalKind, FaceFrame, Hit, Light, Material, PosterShape, Primitive, Scene, Shape};
 pub use sparse::{sparse_depth_map, vio_points};
 pub use texture::Texture;
-pub use viz::{colormap_depth, contact_sheet, draw_lines, turbo};
 pub use warp::{covisibility_mask, perturbation, photometric_error, photometric_error_masked, WarpStats};
 
 /// Errors of [`generate`].
@@ -264,7 +262,7 @@ pub fn synth_frame(spec: &SequenceSpec, cfg: &SynthConfig, seq: usize, frame: us
 /// colour: one contact-sheet row.
 pub fn frame_tiles(frame: &SynthFrame, depth_min: f32, depth_max: f32) -> Vec<RgbImage> {
     let mut overlay = frame.rendered.rgb.clone();
-    draw_lines(&mut overlay, &frame.rendered.lines, [0, 255, 0]);
+    structmdc_viz::draw_lines(&mut overlay, &frame.rendered.lines, [0, 255, 0]);
     let (w, h) = overlay.dimensions();
     for p in &frame.points {
         let (x, y) = (p.x.round() as i64, p.y.round() as i64);
@@ -275,7 +273,7 @@ pub fn frame_tiles(frame: &SynthFrame, depth_min: f32, depth_max: f32) -> Vec<Rg
             }
         }
     }
-    vec![frame.rendered.rgb.clone(), colormap_depth(&frame.rendered.depth, depth_min, depth_max), overlay]
+    vec![frame.rendered.rgb.clone(), structmdc_viz::colormap_depth(&frame.rendered.depth, depth_min, depth_max), overlay]
 }
 
 fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {

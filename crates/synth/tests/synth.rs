@@ -10,6 +10,7 @@ use structmdc_features::{
     read_depth_png, read_features_json, read_intrinsics, read_pose, read_rgb, read_validity_png, Split, VoidDataset,
 };
 use structmdc_synth::*;
+use structmdc_viz::contact_sheet;
 
 const W: u32 = 160;
 const H: u32 = 120;

@@ -33,7 +33,8 @@ pub mod config;
 pub mod data;
 pub mod error;
 pub mod loader;
-pub mod plot;
+/// The loss-curve plot, drawn by `structmdc-viz`.
+pub use structmdc_viz::plot;
 mod train;
 
 pub use adam::Adam;

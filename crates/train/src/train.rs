@@ -19,7 +19,7 @@ use crate::config::{TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
-use crate::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
+use structmdc_viz::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
 
 pub const TRAIN_LOG: &str = "train_log.jsonl";
 pub const VAL_LOG: &str = "val_log.jsonl";
@@ -174,7 +174,7 @@ pub fn redraw_loss_curve(out: &Path) -> Result<()> {
         series(|r| r.smoothness, SMOOTHNESS_COLOR),
     ];
     let v = vec![Series { points: val.iter().filter_map(|r| r.mae_mm().map(|m| (r.step as f64, m))).collect(), color: VAL_COLOR }];
-    write_loss_curve(&out.join(LOSS_CURVE), &t, &v)
+    Ok(write_loss_curve(&out.join(LOSS_CURVE), &t, &v)?)
 }
 
 /// Test frames used for validation: all, or `max` evenly spaced ones.

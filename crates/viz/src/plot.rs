@@ -10,19 +10,26 @@ use std::path::Path;
 
 use image::{Rgb, RgbImage};
 
-use crate::error::Result;
+use structmdc_features::FeaturesError;
 
 /// One curve: `(step, value)` points and its colour.
 #[derive(Debug, Clone)]
 pub struct Series {
+    /// `(step, value)`, in step order.
     pub points: Vec<(f64, f64)>,
+    /// The curve's colour.
     pub color: [u8; 3],
 }
 
+/// Colour of the total training loss.
 pub const TOTAL_COLOR: [u8; 3] = [0, 0, 0];
+/// Colour of the photometric loss term.
 pub const PHOTOMETRIC_COLOR: [u8; 3] = [30, 90, 220];
+/// Colour of the sparse-depth loss term.
 pub const SPARSE_COLOR: [u8; 3] = [210, 30, 30];
+/// Colour of the smoothness loss term.
 pub const SMOOTHNESS_COLOR: [u8; 3] = [20, 150, 40];
+/// Colour of the validation MAE.
 pub const VAL_COLOR: [u8; 3] = [240, 140, 0];
 
 const W: u32 = 900;
@@ -233,7 +240,7 @@ pub fn render_loss_curve(train: &[Series], val: &[Series]) -> RgbImage {
 }
 
 /// Renders and writes the PNG atomically.
-pub fn write_loss_curve(path: &Path, train: &[Series], val: &[Series]) -> Result<()> {
+pub fn write_loss_curve(path: &Path, train: &[Series], val: &[Series]) -> Result<(), FeaturesError> {
     let img = render_loss_curve(train, val);
     structmdc_features::write_rgb(path, &img)?;
     Ok(())
