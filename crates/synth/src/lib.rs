@@ -263,14 +263,10 @@ pub fn synth_frame(spec: &SequenceSpec, cfg: &SynthConfig, seq: usize, frame: us
 pub fn frame_tiles(frame: &SynthFrame, depth_min: f32, depth_max: f32) -> Vec<RgbImage> {
     let mut overlay = frame.rendered.rgb.clone();
     structmdc_viz::draw_lines(&mut overlay, &frame.rendered.lines, [0, 255, 0]);
-    let (w, h) = overlay.dimensions();
     for p in &frame.points {
         let (x, y) = (p.x.round() as i64, p.y.round() as i64);
         for (dx, dy) in [(0, 0), (1, 0), (-1, 0), (0, 1), (0, -1)] {
-            let (xx, yy) = (x + dx, y + dy);
-            if xx >= 0 && yy >= 0 && (xx as u32) < w && (yy as u32) < h {
-                overlay.put_pixel(xx as u32, yy as u32, image::Rgb([255, 0, 0]));
-            }
+            structmdc_viz::put_pixel_clipped(&mut overlay, x + dx, y + dy, [255, 0, 0]);
         }
     }
     vec![frame.rendered.rgb.clone(), structmdc_viz::colormap_depth(&frame.rendered.depth, depth_min, depth_max), overlay]

@@ -4,13 +4,15 @@
 //! Top panel: training loss terms against step on a log10 axis (black total, blue photometric,
 //! red sparse, green smoothness; thin raw curve under a moving average). Bottom panel:
 //! validation MAE (mm, orange, linear axis) against step. Both have axes, tick marks, and tick
-//! labels in a built-in 3x5 bitmap font (digits, '.', '-', 'e').
+//! labels in the crate's bitmap font.
 
 use std::path::Path;
 
 use image::{Rgb, RgbImage};
-
 use structmdc_features::FeaturesError;
+
+use crate::draw::{draw_segment, put_pixel_clipped};
+use crate::font::{self, draw_text, line_height};
 
 /// One curve: `(step, value)` points and its colour.
 #[derive(Debug, Clone)]
@@ -34,30 +36,13 @@ pub const VAL_COLOR: [u8; 3] = [240, 140, 0];
 
 const W: u32 = 900;
 const PANEL_H: u32 = 300;
-const MARGIN_L: i64 = 60;
+const MARGIN_L: i64 = 76;
 const MARGIN_R: i64 = 20;
 const MARGIN_T: i64 = 15;
-const MARGIN_B: i64 = 30;
+const MARGIN_B: i64 = 34;
 
-/// 3x5 glyphs, rows top to bottom, 3 bits each (MSB = left).
-fn glyph(c: char) -> Option<[u8; 5]> {
-    Some(match c {
-        '0' => [7, 5, 5, 5, 7],
-        '1' => [2, 6, 2, 2, 7],
-        '2' => [7, 1, 7, 4, 7],
-        '3' => [7, 1, 7, 1, 7],
-        '4' => [5, 5, 7, 1, 1],
-        '5' => [7, 4, 7, 1, 7],
-        '6' => [7, 4, 7, 5, 7],
-        '7' => [7, 1, 1, 1, 1],
-        '8' => [7, 5, 7, 5, 7],
-        '9' => [7, 5, 7, 1, 7],
-        '.' => [0, 0, 0, 0, 2],
-        '-' => [0, 0, 7, 0, 0],
-        'e' => [0, 7, 7, 4, 7],
-        _ => return None,
-    })
-}
+/// Font scale of the labels (the 5x7 font at 2x: 10x14-pixel glyphs).
+const FONT: u32 = 2;
 
 struct Canvas {
     img: RgbImage,
@@ -65,41 +50,21 @@ struct Canvas {
 
 impl Canvas {
     fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
-        if x >= 0 && y >= 0 && (x as u32) < self.img.width() && (y as u32) < self.img.height() {
-            self.img.put_pixel(x as u32, y as u32, Rgb(c));
-        }
+        put_pixel_clipped(&mut self.img, x, y, c);
     }
 
-    fn line(&mut self, (x0, y0): (f64, f64), (x1, y1): (f64, f64), c: [u8; 3]) {
-        let n = ((x1 - x0).abs().max((y1 - y0).abs()).ceil() as i64).max(1);
-        for i in 0..=n {
-            let t = i as f64 / n as f64;
-            self.put((x0 + t * (x1 - x0)).round() as i64, (y0 + t * (y1 - y0)).round() as i64, c);
-        }
+    fn line(&mut self, from: (f64, f64), to: (f64, f64), c: [u8; 3]) {
+        draw_segment(&mut self.img, from, to, c);
     }
 
-    /// Text at 2x scale, top-left at `(x, y)`; unknown characters are skipped.
+    /// Text top-left at `(x, y)`.
     fn text(&mut self, x: i64, y: i64, s: &str, c: [u8; 3]) {
-        let mut cx = x;
-        for ch in s.chars() {
-            if let Some(g) = glyph(ch) {
-                for (row, bits) in g.iter().enumerate() {
-                    for col in 0..3 {
-                        if bits & (4 >> col) != 0 {
-                            for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-                                self.put(cx + col * 2 + dx, y + row as i64 * 2 + dy, c);
-                            }
-                        }
-                    }
-                }
-            }
-            cx += 8;
-        }
+        draw_text(&mut self.img, x, y, s, FONT, c);
     }
 }
 
 fn text_width(s: &str) -> i64 {
-    s.chars().count() as i64 * 8
+    font::text_width(s, FONT) as i64
 }
 
 /// "Nice" tick positions covering `[lo, hi]` (about `n` of them).
@@ -204,7 +169,7 @@ fn panel(cv: &mut Canvas, y0: i64, series: &[Series], x_range: (f64, f64), log_y
             cv.put(xx, y.round() as i64, [225, 225, 225]);
         }
         let s = if log_y { label(10f64.powf(t)) } else { label(t) };
-        cv.text(px0 - 8 - text_width(&s), y.round() as i64 - 5, &s, axis);
+        cv.text(px0 - 8 - text_width(&s), y.round() as i64 - line_height(FONT) as i64 / 2, &s, axis);
     }
     let window = if smooth { (series.iter().map(|s| s.points.len()).max().unwrap_or(0) / 30).max(1) } else { 1 };
     for s in series {
