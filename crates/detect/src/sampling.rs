@@ -27,7 +27,7 @@
 //!    there ([`EndpointDepth::Gt`], default) or the fitted line's ([`EndpointDepth::Fit`]).
 
 use serde::{Deserialize, Serialize};
-use structmdc_features::{DepthMap, LineFeature, PointFeature};
+use structmdc_features::{clip_segment, DepthMap, LineFeature, PointFeature, Rect};
 
 use crate::{Corner, DetectError, Result, Segment};
 
@@ -249,33 +249,11 @@ fn median(v: &mut [f64]) -> f64 {
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
-/// Clips a segment to `[0, w-1] x [0, h-1]` (Liang-Barsky); `None` when nothing is left.
+/// Clips a segment to the pixel centres' hull `[0, w-1] x [0, h-1]` (every sample along it then
+/// rounds to a pixel of the image); `None` when nothing is left.
 fn clip(s: &Segment, w: u32, h: u32) -> Option<Segment> {
-    if !s.is_finite() || w == 0 || h == 0 {
-        return None;
-    }
-    let (dx, dy) = (s.x_e - s.x_s, s.y_e - s.y_s);
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    let (xmax, ymax) = ((w - 1) as f64, (h - 1) as f64);
-    for (p, q) in [(-dx, s.x_s), (dx, xmax - s.x_s), (-dy, s.y_s), (dy, ymax - s.y_s)] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return None;
-            }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                t0 = t0.max(r);
-            } else {
-                t1 = t1.min(r);
-            }
-        }
-    }
-    if t0 > t1 {
-        return None;
-    }
-    let (x_s, y_s) = s.at(t0);
-    let (x_e, y_e) = s.at(t1);
+    let c = clip_segment((s.x_s, s.y_s), (s.x_e, s.y_e), &Rect::pixel_centres(w, h)?)?;
+    let ((x_s, y_s), (x_e, y_e)) = (c.start, c.end);
     Some(Segment { x_s, y_s, x_e, y_e, ..*s })
 }
 

@@ -32,6 +32,7 @@ mod budget;
 mod error;
 mod exr_io;
 mod features_io;
+pub mod geometry;
 mod guard;
 mod list;
 mod mask;
@@ -48,6 +49,7 @@ pub use features_io::{
     features_to_json_string, parse_features_csv, parse_features_json, read_features_csv, read_features_json,
     validate_frame, write_features_csv, write_features_json, FEATURES_JSON_VERSION,
 };
+pub use geometry::{clip_segment, ClippedSegment, Rect};
 pub use guard::{refuse_output_over_inputs, same_file, GuardError};
 pub use list::{
     check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry,

@@ -6,7 +6,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 use glam::DVec2;
 use spade::handles::FixedVertexHandle;
 use spade::{ConstrainedDelaunayTriangulation, HasPosition, HierarchyHintGenerator, Point2, Triangulation};
-use structmdc_features::{FrameFeatures, LineFeature, PointFeature};
+use structmdc_features::{clip_segment, FrameFeatures, LineFeature, PointFeature, Rect};
 
 use crate::{DropReason, EmptyReason, Mesh, MeshConfig, MeshError, MeshStats, MeshVertex};
 
@@ -95,39 +95,19 @@ pub fn prepare_line(
     if s_in && e_in {
         return Ok((*l, false));
     }
-    if !cfg.clip_lines || width == 0 || height == 0 {
+    if !cfg.clip_lines {
         return Err(DropReason::OutOfImage);
     }
-    // Liang-Barsky clip of the parameter range against the image rectangle.
-    let (x0, y0) = (l.x_s, l.y_s);
-    let (dx, dy) = (l.x_e - l.x_s, l.y_e - l.y_s);
-    let (xmin, xmax, ymin, ymax) = (-0.5, width as f64 - 0.5, -0.5, height as f64 - 0.5);
-    let mut t0: f64 = 0.0;
-    let mut t1: f64 = 1.0;
-    for (p, q) in [(-dx, x0 - xmin), (dx, xmax - x0), (-dy, y0 - ymin), (dy, ymax - y0)] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return Err(DropReason::OutOfImage);
-            }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                t0 = t0.max(r);
-            } else {
-                t1 = t1.min(r);
-            }
-        }
-    }
-    if t0.is_nan() || t1.is_nan() || t0 >= t1 {
+    // The one clipper (pixel centres at integers: the image covers [-0.5, w - 0.5] x [-0.5, h - 0.5]).
+    let Some(c) = Rect::image(width, height).and_then(|r| clip_segment((l.x_s, l.y_s), (l.x_e, l.y_e), &r)) else {
         return Err(DropReason::OutOfImage);
-    }
-    let at = |t: f64| {
-        // Clamp into the rectangle against rounding at the cut.
-        let x = (x0 + t * dx).clamp(xmin, xmax);
-        let y = (y0 + t * dy).clamp(ymin, ymax);
-        PointFeature::new(x, y, l.depth_at(t))
     };
-    let clipped = LineFeature::new(at(t0), at(t1));
+    // Touching the image in one point only (a corner, or ending on its border from outside).
+    if !(c.t0 < c.t1) {
+        return Err(DropReason::OutOfImage);
+    }
+    let at = |(x, y): (f64, f64), t: f64| PointFeature::new(x, y, l.depth_at(t));
+    let clipped = LineFeature::new(at(c.start, c.t0), at(c.end, c.t1));
     if clipped.length().is_nan() || clipped.length() <= min_len {
         return Err(DropReason::ZeroLength);
     }

@@ -1,7 +1,7 @@
 //! Sparse depth of the point and line features, and 8-connected line drawing with depth.
 
 use serde::{Deserialize, Serialize};
-use structmdc_features::{DepthMap, FrameFeatures, Mask};
+use structmdc_features::{clip_segment, DepthMap, FrameFeatures, Mask, Rect};
 use structmdc_mesh::{classify_point, prepare_line, MeshConfig};
 
 use crate::raster::pixel_of;
@@ -43,22 +43,10 @@ pub fn draw_line_pixels(
     }
     let (dx, dy) = (x1 - x0, y1 - y0);
     // Clip the parameter range to the image rectangle first, so huge segments cost nothing.
-    let (xmin, xmax, ymin, ymax) = (-0.5, width as f64 - 0.5, -0.5, height as f64 - 0.5);
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [(-dx, x0 - xmin), (dx, xmax - x0), (-dy, y0 - ymin), (dy, ymax - y0)] {
-        if p == 0.0 {
-            if q < 0.0 {
-                return;
-            }
-        } else if p < 0.0 {
-            t0 = t0.max(q / p);
-        } else {
-            t1 = t1.min(q / p);
-        }
-    }
-    if t0.is_nan() || t1.is_nan() || t0 > t1 {
+    let Some(c) = Rect::image(width, height).and_then(|r| clip_segment((x0, y0), (x1, y1), &r)) else {
         return;
-    }
+    };
+    let (t0, t1) = (c.t0, c.t1);
     let steps = ((t1 - t0) * dx.abs().max(dy.abs())).ceil();
     if !steps.is_finite() {
         return;
