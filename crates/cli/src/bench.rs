@@ -40,11 +40,6 @@ pub struct BenchModelsArgs {
     json: Option<std::path::PathBuf>,
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
-
 pub fn run(a: BenchModelsArgs) -> Result<()> {
     let args = BenchArgs {
         variants: vec![Variant::P, Variant::PLMR],
@@ -72,7 +67,7 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         std::hint::black_box(&md);
         sketch_ms.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    let sketch = median(sketch_ms);
+    let sketch = structmdc_features::median(&mut sketch_ms);
 
     println!("| model | forward median ms | min | max | parameters |");
     println!("|---|---|---|---|---|");

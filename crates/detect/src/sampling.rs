@@ -27,7 +27,7 @@
 //!    there ([`EndpointDepth::Gt`], default) or the fitted line's ([`EndpointDepth::Fit`]).
 
 use serde::{Deserialize, Serialize};
-use structmdc_features::{clip_segment, DepthMap, LineFeature, PointFeature, Rect};
+use structmdc_features::{clip_segment, median, DepthMap, LineFeature, PointFeature, Rect};
 
 use crate::{Corner, DetectError, Result, Segment};
 
@@ -240,13 +240,6 @@ pub fn sample_points(corners: &[Corner], depth: &DepthMap, p: &SamplingParams, s
         out.push(SampledPoint { feature: PointFeature::new(c.x, c.y, z), response: c.response });
     }
     out
-}
-
-/// Median (mean of the middle two for even counts); the slice must be non-empty and finite.
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
 /// Clips a segment to the pixel centres' hull `[0, w-1] x [0, h-1]` (every sample along it then

@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
+use structmdc_features::median;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -134,16 +135,6 @@ pub fn synthetic_inputs(variant: Variant, height: i64, width: i64, device: Devic
     let (fx, fy, cx, cy) = (514.638 * width as f64 / 640.0, 518.858 * height as f64 / 480.0, width as f64 / 2.0, height as f64 / 2.0);
     let k = Tensor::from_slice(&[fx as f32, 0.0, cx as f32, 0.0, fy as f32, cy as f32, 0.0, 0.0, 1.0]).view([1, 3, 3]).to_device(device);
     (image, depth, validity, k)
-}
-
-fn median(v: &mut [f64]) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
 }
 
 /// Times `iters` forward passes (after `warmup` untimed ones) of freshly initialised networks of
