@@ -37,6 +37,7 @@ mod guard;
 mod list;
 mod mask;
 mod png_io;
+pub mod rng;
 pub mod stats;
 mod text_io;
 mod types;
@@ -57,6 +58,7 @@ pub use list::{
     write_list,
 };
 pub use mask::Mask;
+pub use rng::rng_for;
 pub use stats::median;
 pub use png_io::{
     depth_to_png_value, max_image_pixels, png_value_to_depth, set_max_image_pixels, DEFAULT_MAX_IMAGE_PIXELS, read_depth_png, read_depth_png_sized, read_rgb, read_rgb_sized,

@@ -3,24 +3,13 @@
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use glam::{DMat3, DMat4, DVec2, DVec3};
-use rand::{Rng, SeedableRng};
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use structmdc_features::Pose;
+use structmdc_features::{rng_for, Pose};
 
 use crate::scene::{jitter, Decal, DecalKind, Light, Material, PosterShape, Primitive, Scene, Shape};
 use crate::texture::Texture;
-
-/// Seeds a ChaCha RNG from several integers (order-independent of rendering order).
-pub fn rng_for(parts: &[u64]) -> ChaCha8Rng {
-    let mut h: u64 = 0x9e37_79b9_7f4a_7c15;
-    for &p in parts {
-        h ^= p.wrapping_add(0x9e37_79b9_7f4a_7c15).wrapping_add(h << 6).wrapping_add(h >> 2);
-        h = h.wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        h ^= h >> 31;
-    }
-    ChaCha8Rng::seed_from_u64(h)
-}
 
 /// A smooth hand-held path: a slow walk plus sums of slow sinusoids on position, gaze target
 /// and roll. Parametrised by frame index.

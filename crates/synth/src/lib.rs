@@ -46,7 +46,9 @@ use structmdc_features::{
     Pose, Split, VoidSampleData, VoidWriter,
 };
 
-pub use generate_scene::{look_at, random_sequence, rng_for, SequenceSpec, Trajectory};
+pub use generate_scene::{look_at, random_sequence, SequenceSpec, Trajectory};
+/// The workspace's seeded generator, moved to `structmdc-features` (same stream).
+pub use structmdc_features::rng_for;
 pub use render::{render_frame, RenderedFrame};
 pub use scene::{yaw_rotation, Decal, DecalKind, FaceFrame, Hit, Light, Material, PosterShape, Primitive, Scene, Shape};
 pub use sparse::{sparse_depth_map, vio_points};
