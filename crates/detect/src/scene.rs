@@ -4,8 +4,8 @@
 //! dataset-scale synthetic generator lives in `structmdc-synth`.
 
 use image::{Rgb, RgbImage};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::Rng;
+use structmdc_features::rng_for;
 
 use crate::Segment;
 
@@ -98,7 +98,7 @@ pub fn add_noise(img: &mut RgbImage, sigma: f64, seed: u64) {
     if !(sigma > 0.0) {
         return;
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut rng = rng_for(&[seed]);
     for v in img.iter_mut() {
         let (u1, u2): (f64, f64) = (rng.gen_range(f64::EPSILON..1.0), rng.gen());
         let n = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
@@ -123,7 +123,7 @@ fn luma(c: [u8; 3]) -> f64 {
 /// every polygon edge is visible ground truth. Colours differ from the background by at least
 /// `min_contrast` gray levels of luma. Then Gaussian noise of `noise_sigma`.
 pub fn random_scene(w: u32, h: u32, cols: u32, rows: u32, min_contrast: f64, noise_sigma: f64, seed: u64) -> Scene {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut rng = rng_for(&[seed]);
     let bg_level: u8 = rng.gen_range(60..190);
     let background = [bg_level; 3];
     let (cw, ch) = (w as f64 / cols.max(1) as f64, h as f64 / rows.max(1) as f64);
