@@ -250,6 +250,20 @@ impl DropCounts {
     }
 }
 
+impl std::ops::AddAssign for DropCounts {
+    /// Adds every count.
+    fn add_assign(&mut self, o: Self) {
+        self.out_of_image += o.out_of_image;
+        self.non_finite += o.non_finite;
+        self.non_positive_depth += o.non_positive_depth;
+        self.depth_out_of_range += o.depth_out_of_range;
+        self.zero_length += o.zero_length;
+        self.duplicate += o.duplicate;
+        self.occluded_constraint += o.occluded_constraint;
+        self.over_cap += o.over_cap;
+    }
+}
+
 /// Why a mesh has no triangles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -258,6 +272,36 @@ pub enum EmptyReason {
     TooFewVertices,
     /// All valid vertices lie on one line.
     Collinear,
+}
+
+/// Meshes without triangles, counted by [`EmptyReason`] (totals over frames).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct EmptyCounts {
+    pub too_few_vertices: usize,
+    pub collinear: usize,
+}
+
+impl EmptyCounts {
+    /// Counts one mesh that is empty for `reason`.
+    pub fn add(&mut self, reason: EmptyReason) {
+        match reason {
+            EmptyReason::TooFewVertices => self.too_few_vertices += 1,
+            EmptyReason::Collinear => self.collinear += 1,
+        }
+    }
+    /// Empty meshes, all reasons.
+    pub fn total(&self) -> usize {
+        self.too_few_vertices + self.collinear
+    }
+}
+
+impl std::ops::AddAssign for EmptyCounts {
+    /// Adds every count.
+    fn add_assign(&mut self, o: Self) {
+        self.too_few_vertices += o.too_few_vertices;
+        self.collinear += o.collinear;
+    }
 }
 
 /// What happened to a frame's features on the way into the mesh (lands in manifests).
@@ -293,4 +337,72 @@ pub struct MeshStats {
     pub triangles: usize,
     pub constraint_edges: usize,
     pub empty_reason: Option<EmptyReason>,
+}
+
+impl std::ops::AddAssign<&MeshStats> for MeshStats {
+    /// Sums the statistics of several meshes (totals over frames): every count adds, field by
+    /// field (the drop counts reason by reason). `empty_reason` is no count: a sum describes no
+    /// single mesh, so it becomes `None`; count empty meshes by reason with [`EmptyCounts`].
+    fn add_assign(&mut self, o: &MeshStats) {
+        self.points_in += o.points_in;
+        self.lines_in += o.lines_in;
+        self.points_kept += o.points_kept;
+        self.lines_kept += o.lines_kept;
+        self.points_dropped += o.points_dropped;
+        self.lines_dropped += o.lines_dropped;
+        self.endpoints_merged += o.endpoints_merged;
+        self.lines_clipped += o.lines_clipped;
+        self.crossing_vertices += o.crossing_vertices;
+        self.junction_splits += o.junction_splits;
+        self.spade_split_vertices += o.spade_split_vertices;
+        self.constraints_skipped += o.constraints_skipped;
+        self.triangles_without_depth += o.triangles_without_depth;
+        self.vertices += o.vertices;
+        self.triangles += o.triangles;
+        self.constraint_edges += o.constraint_edges;
+        self.empty_reason = None;
+    }
+}
+
+impl std::ops::AddAssign for MeshStats {
+    /// As `+= &other`.
+    fn add_assign(&mut self, o: MeshStats) {
+        *self += &o;
+    }
+}
+
+#[cfg(test)]
+mod stats_sum_tests {
+    use super::*;
+
+    /// `v` with every number set to `n`.
+    fn numbers_set(v: &mut serde_json::Value, n: u64) {
+        match v {
+            serde_json::Value::Number(x) => *x = n.into(),
+            serde_json::Value::Object(m) => m.values_mut().for_each(|x| numbers_set(x, n)),
+            _ => {}
+        }
+    }
+
+    #[test]
+    fn mesh_stats_add_every_count_and_drop_the_empty_reason() {
+        // Every count 1 (through JSON, so a field added later is covered without naming it).
+        let mut v = serde_json::to_value(MeshStats::default()).unwrap();
+        numbers_set(&mut v, 1);
+        let one: MeshStats = serde_json::from_value(v.clone()).unwrap();
+        let mut sum = MeshStats { empty_reason: Some(EmptyReason::Collinear), ..one.clone() };
+        sum += &one;
+        sum += MeshStats::default();
+        let mut two = v;
+        numbers_set(&mut two, 2);
+        assert_eq!(serde_json::to_value(&sum).unwrap(), two, "every count adds");
+        assert_eq!(sum.empty_reason, None, "a sum has no single empty reason");
+        assert_eq!(sum.points_dropped.total(), 2 * one.points_dropped.total());
+
+        let mut e = EmptyCounts::default();
+        e.add(EmptyReason::Collinear);
+        e.add(EmptyReason::TooFewVertices);
+        e += EmptyCounts { too_few_vertices: 2, collinear: 0 };
+        assert_eq!((e.too_few_vertices, e.collinear, e.total()), (3, 1, 4));
+    }
 }

@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use structmdc_detect::SamplingStats;
 use structmdc_features::{atomic_write, atomic_write_bytes, FeatureBudget, Split};
+use structmdc_mesh::{EmptyCounts, MeshStats};
 
 use crate::error::{FailedFrame, FrameError, PrepareError, Result};
 use crate::RunOptions;
@@ -120,8 +121,8 @@ pub struct FrameStats {
     pub triangles: usize,
     /// Detection and depth-sampling counts (absent where features are not detected: PLAD).
     pub detect: Option<SamplingStats>,
-    /// The mesh's [`structmdc_mesh::MeshStats`] as JSON (summed field by field in the totals).
-    pub mesh: serde_json::Value,
+    /// The mesh's statistics.
+    pub mesh: MeshStats,
     pub seconds: StageSeconds,
 }
 
@@ -186,9 +187,13 @@ pub struct FeatureTotals {
     pub triangles: usize,
     /// Detected, kept and rejected-by-reason counts of detection and sampling.
     pub detect: SamplingStats,
-    /// Mesh counts: kept, dropped by reason (`points_dropped`, `lines_dropped`), merges,
-    /// crossings; `empty_reason` becomes a count per reason.
-    pub mesh: serde_json::Value,
+    /// Mesh counts summed over frames (`MeshStats += `): kept, dropped by reason
+    /// (`points_dropped`, `lines_dropped`), merges, crossings (`empty_reason` is `None`: see
+    /// `empty_meshes`).
+    pub mesh: MeshStats,
+    /// Frames whose mesh has no triangles, by reason.
+    #[serde(default)]
+    pub empty_meshes: EmptyCounts,
 }
 
 impl FeatureTotals {
@@ -202,48 +207,10 @@ impl FeatureTotals {
         if let Some(d) = &s.detect {
             self.detect += *d;
         }
-        add_json(&mut self.mesh, &s.mesh);
-    }
-}
-
-/// Adds `v` into `acc` field by field: numbers are summed, objects recursed into, a string value
-/// (an enum such as `empty_reason`) is counted under its name, `null` is ignored.
-pub(crate) fn add_json(acc: &mut serde_json::Value, v: &serde_json::Value) {
-    use serde_json::Value;
-    match v {
-        Value::Null => {}
-        Value::Number(n) => {
-            let a = if acc.is_null() { Some(0) } else { acc.as_u64() };
-            let sum = match (a, n.as_u64()) {
-                (Some(a), Some(b)) => Value::from(a + b),
-                _ => match serde_json::Number::from_f64(acc.as_f64().unwrap_or(0.0) + n.as_f64().unwrap_or(0.0)) {
-                    Some(x) => Value::Number(x),
-                    None => Value::Null,
-                },
-            };
-            *acc = sum;
+        self.mesh += &s.mesh;
+        if let Some(r) = s.mesh.empty_reason {
+            self.empty_meshes.add(r);
         }
-        Value::Object(m) => {
-            if !acc.is_object() {
-                *acc = Value::Object(Default::default());
-            }
-            if let Value::Object(a) = acc {
-                for (k, x) in m {
-                    add_json(a.entry(k.clone()).or_insert(Value::Null), x);
-                }
-            }
-        }
-        Value::String(s) => {
-            let mut counts = serde_json::Map::new();
-            counts.insert(s.clone(), Value::from(1u64));
-            add_json(acc, &Value::Object(counts));
-        }
-        Value::Bool(b) => {
-            if *b {
-                add_json(acc, &Value::from(1u64));
-            }
-        }
-        Value::Array(_) => {}
     }
 }
 
@@ -708,12 +675,18 @@ mod tests {
     }
 
     #[test]
-    fn json_sum_adds_numbers_recurses_and_counts_enums() {
-        let mut acc = serde_json::Value::Null;
-        add_json(&mut acc, &json!({"a": 1, "b": {"c": 2}, "r": null, "x": 0.5}));
-        add_json(&mut acc, &json!({"a": 3, "b": {"c": 4}, "r": "collinear", "x": 1.0}));
-        add_json(&mut acc, &json!({"a": 0, "b": {"c": 0}, "r": "collinear"}));
-        assert_eq!(acc, json!({"a": 4, "b": {"c": 6}, "r": {"collinear": 2}, "x": 1.5}));
+    fn totals_sum_mesh_stats_and_count_empty_meshes() {
+        let frame = |points_in: usize, empty_reason| FrameStats {
+            mesh: MeshStats { points_in, empty_reason, ..MeshStats::default() },
+            ..FrameStats::default()
+        };
+        let mut t = FeatureTotals::default();
+        t.add(&frame(3, None));
+        t.add(&frame(2, Some(structmdc_mesh::EmptyReason::Collinear)));
+        t.add(&frame(1, Some(structmdc_mesh::EmptyReason::Collinear)));
+        assert_eq!(t.mesh.points_in, 6);
+        assert_eq!(t.mesh.empty_reason, None);
+        assert_eq!(t.empty_meshes, EmptyCounts { too_few_vertices: 0, collinear: 2 });
     }
 
     #[test]

@@ -172,7 +172,7 @@ pub(crate) fn write_frame(
         mesh_pixels: s.mesh_mask.count(),
         triangles: s.mesh.triangles.len(),
         detect,
-        mesh: serde_json::to_value(&s.mesh.stats).unwrap_or_default(),
+        mesh: s.mesh.stats.clone(),
         seconds,
     };
     Ok(FrameDone { stats, outputs })

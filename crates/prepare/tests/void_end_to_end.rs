@@ -98,7 +98,7 @@ fn synthetic_void_prepares_reads_back_and_mesh_beats_scaffold() {
     manifest.timing = report.timing.clone();
     assert_eq!(manifest, report);
     assert_eq!(manifest.config["density"], 150);
-    assert!(manifest.features.mesh["points_in"].as_u64().unwrap() > 0);
+    assert!(manifest.features.mesh.points_in > 0);
 
     // The structural sketch against the points-only Delaunay scaffold, on the prepared frames.
     let cmp = compare_sketch_to_scaffold(&out, &cfg.mesh, FillMode::Plane).unwrap();
