@@ -26,6 +26,9 @@ pub enum EvalError {
     #[error(transparent)]
     Train(Box<structmdc_train::TrainError>),
 
+    #[error(transparent)]
+    Infer(Box<structmdc_infer::InferError>),
+
     #[error("{path}: metrics: {source}")]
     Metrics { path: PathBuf, source: structmdc_metrics::MetricsError },
 
@@ -51,6 +54,12 @@ impl EvalError {
 impl From<structmdc_train::TrainError> for EvalError {
     fn from(e: structmdc_train::TrainError) -> Self {
         EvalError::Train(Box::new(e))
+    }
+}
+
+impl From<structmdc_infer::InferError> for EvalError {
+    fn from(e: structmdc_infer::InferError) -> Self {
+        EvalError::Infer(Box::new(e))
     }
 }
 

@@ -8,9 +8,10 @@ use std::time::Instant;
 use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures};
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
-use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path, DepthCompletionModel, ModelError};
+use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
 use structmdc_raster::{rasterize, FillMode};
-use structmdc_train::data::{load_val_frame, FrameRef, InferenceInput, InputSpec, PreparedData};
+use structmdc_infer::InputSpec;
+use structmdc_train::data::{load_val_frame, FrameRef, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
 use tch::Device;
 
@@ -99,25 +100,6 @@ fn without_margin(mut gt: DepthMap, margin: u32) -> DepthMap {
         }
     }
     gt
-}
-
-/// The network's prediction for the centre crop, pasted into a full-size map (0 in the margin).
-fn predict_centre(input: &InferenceInput, margin: u32, model: &DepthCompletionModel, device: Device) -> std::result::Result<Vec<f32>, ModelError> {
-    if margin == 0 {
-        return input.predict(model, device);
-    }
-    if 2 * margin + structmdc_models::MIN_INPUT_SIZE as u32 > input.width.min(input.height) {
-        return Err(ModelError::InvalidConfig(format!("crop margin {margin} leaves too little of a {}x{} frame", input.width, input.height)));
-    }
-    let inner = input.cropped(margin);
-    let pred = inner.predict(model, device)?;
-    let mut full = vec![0.0f32; (input.width * input.height) as usize];
-    for y in 0..inner.height {
-        let src = (y * inner.width) as usize;
-        let dst = ((y + margin) * input.width + margin) as usize;
-        full[dst..dst + inner.width as usize].copy_from_slice(&pred[src..src + inner.width as usize]);
-    }
-    Ok(full)
 }
 
 fn score(pred: &[f32], gt: &DepthMap, mask: Option<&[bool]>, m: &MetricsConfig, gt_path: &Path) -> Result<ImageMetrics> {
@@ -232,7 +214,7 @@ fn model_row(
     for f in frames {
         let mut v = load_val_frame(data, f, &spec)?;
         v.ground_truth = without_margin(v.ground_truth, cfg.crop_margin);
-        let forward = || predict_centre(&v.input, cfg.crop_margin, &model, device).map_err(|e| EvalError::model(&path, e));
+        let forward = || v.input.predict_centre(cfg.crop_margin, &model, device).map_err(|e| EvalError::model(&path, e));
         if !warmed {
             // One untimed forward: the first call pays for allocation and kernel selection.
             forward()?;

@@ -212,7 +212,7 @@ fn two_variants_tables_figures_and_point_clouds() {
     let (_vs, mcfg, model) = structmdc_models::load_checkpoint(&p, tch::Device::Cpu).unwrap();
     let prepared = structmdc_train::data::PreparedData::open(&data).unwrap();
     let frame = prepared.test_frames[1].clone();
-    let spec = structmdc_train::data::InputSpec { fill_mode: FillMode::Plane, ..structmdc_train::data::InputSpec::for_variant(mcfg.variant) };
+    let spec = structmdc_infer::InputSpec { fill_mode: FillMode::Plane, ..structmdc_infer::InputSpec::for_variant(mcfg.variant) };
     let v = structmdc_train::data::load_val_frame(&prepared, &frame, &spec).unwrap();
     let (h, w) = (H as i64, W as i64);
     let pred = tch::no_grad(|| {

@@ -26,7 +26,7 @@ pub const CHECKPOINTS_DIR: &str = "checkpoints";
 pub const LATEST_FILE: &str = "latest";
 pub const POSE_NET_FILE: &str = "pose_net.safetensors";
 pub const ADAM_FILE: &str = "adam.safetensors";
-pub const STATE_FILE: &str = "state.json";
+pub const STATE_FILE: &str = structmdc_infer::TRAINING_STATE_FILE;
 
 /// `state.json` of a checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use structmdc_features::FeatureBudget;
+use structmdc_infer::InputSpec;
 use structmdc_losses::LossConfig;
 use structmdc_mesh::MeshConfig;
 use structmdc_metrics::MetricsConfig;
@@ -60,7 +61,7 @@ pub struct AugmentConfig {
     /// (paper: 30-60%).
     pub feature_removal_fraction: [f64; 2],
     /// Where random crops fall (the authors' `--augmentation_random_crop_type`; their VOID, NYUv2
-    /// and PLAD scripts: horizontal, vertical, anchored). See [`crate::data::Crop::choose_typed`].
+    /// and PLAD scripts: horizontal, vertical, anchored). See [`crate::data::authors_crop`].
     pub crop_types: Vec<CropType>,
 }
 
@@ -214,6 +215,13 @@ pub struct TrainOverrides {
 }
 
 impl TrainConfig {
+    /// How this run makes its network's inputs: its variant, sketch, feature budget and the loss's
+    /// outlier filter. A checkpoint's `state.json` keeps the configuration, so
+    /// [`InputSpec::for_checkpoint`] gives the same spec back.
+    pub fn input_spec(&self) -> InputSpec {
+        InputSpec::new(self.variant, self.mesh, self.fill_mode, self.budget, &self.loss)
+    }
+
     /// Reads and validates a JSON configuration file.
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();

@@ -16,16 +16,14 @@ use std::path::{Path, PathBuf};
 use rand::seq::index::sample as sample_indices;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use structmdc_features::{
-    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FeatureBudget, FrameFeatures, Intrinsics, Mask,
-    RgbImage,
+use structmdc_features::{read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FrameFeatures, Intrinsics, Mask, RgbImage};
+use structmdc_infer::{
+    crop_map, frame_inputs, image_chw, inference_input, inference_input_from_maps, k_row_major, Crop, InferenceInput, InputSpec,
+    PrecomputedDepth,
 };
-use structmdc_mesh::{build_mesh, MeshConfig};
-use structmdc_models::{DepthCompletionModel, ModelError, Variant};
-use tch::{Device, Tensor};
-use structmdc_raster::{rasterize, sparse_depth, FillMode, SparseOptions};
+use structmdc_models::Variant;
 
-use crate::config::{AugmentConfig, CropType, TrainConfig};
+use crate::config::{AugmentConfig, CropType};
 use crate::error::{Result, TrainError};
 
 /// A frame of the prepared layout: `<seq>/<ts>`.
@@ -142,101 +140,6 @@ impl PreparedData {
     }
 }
 
-/// How the network input and the sparse-loss target are made from a frame's features.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct InputSpec {
-    pub variant: Variant,
-    pub mesh: MeshConfig,
-    pub fill_mode: FillMode,
-    /// Which of the frame's ranked features the variant gets (P: points only; else points and lines).
-    pub budget: FeatureBudget,
-    /// The outlier filter whose validity the sparse-to-dense pool takes (KBNet's kernel and
-    /// threshold, 7 px and 1.5 m), as KBNet's training and inference do; `None`: the raw validity.
-    pub validity_filter: Option<(i64, f64)>,
-}
-
-impl InputSpec {
-    pub fn from_config(cfg: &TrainConfig) -> Self {
-        InputSpec {
-            variant: cfg.variant,
-            mesh: cfg.mesh,
-            fill_mode: cfg.fill_mode,
-            budget: cfg.budget,
-            validity_filter: Some((cfg.loss.outlier_kernel_size, cfg.loss.outlier_threshold_m)),
-        }
-    }
-
-    /// The defaults for a variant (the paper's budget, KBNet's outlier filter, default sketch).
-    pub fn for_variant(variant: Variant) -> Self {
-        InputSpec {
-            variant,
-            mesh: MeshConfig::default(),
-            fill_mode: FillMode::default(),
-            budget: FeatureBudget::paper(),
-            validity_filter: Some((7, 1.5)),
-        }
-    }
-
-    /// How a checkpoint's network takes its inputs: a training checkpoint's `state.json` records the
-    /// settings it was trained with (sketch, budget, outlier filter); any other checkpoint (an
-    /// import) gets the defaults of its variant. The one place evaluation and `complete` get this.
-    pub fn for_checkpoint(dir: &Path, variant: Variant) -> Result<(Self, Option<u64>)> {
-        if dir.join(crate::checkpoint::STATE_FILE).is_file() {
-            let state = crate::checkpoint::read_state(dir)?;
-            let mut spec = InputSpec::from_config(&state.config);
-            spec.variant = variant;
-            return Ok((spec, Some(state.step)));
-        }
-        Ok((InputSpec::for_variant(variant), None))
-    }
-
-    /// The frame's features this variant gets: its budget of the ranked points (and lines).
-    pub fn budgeted(&self, ff: &FrameFeatures) -> FrameFeatures {
-        apply_budget(ff, &self.budget, self.variant.uses_lines())
-    }
-}
-
-/// The validity the network takes: for the pool variants, the outlier-filtered validity of its
-/// depth input (KBNet's `filtered_validity_map`); MDR reads none, so it is passed unchanged.
-pub fn network_validity(spec: &InputSpec, depth: &Tensor, validity: &Tensor) -> std::result::Result<Tensor, structmdc_losses::LossError> {
-    match spec.validity_filter {
-        Some((kernel, threshold)) if !spec.variant.uses_mdr() => {
-            Ok(structmdc_losses::remove_outliers(depth, validity, kernel, threshold)?.1)
-        }
-        _ => Ok(validity.shallow_clone()),
-    }
-}
-
-/// Full-image network input `(depth, validity)` and sparse-loss target `(depth, validity)`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FrameInputs {
-    pub input_depth: DepthMap,
-    pub input_validity: Mask,
-    pub sparse_depth: DepthMap,
-    pub sparse_validity: Mask,
-}
-
-/// Computes the variant's network input from `input` (the budgeted features, minus those the
-/// augmentation removed): sparse depth of the points (P), of points and line pixels (P+L), or the
-/// structural sketch's mesh depth and mask (P+L+M, P+L+M+R), the mesh built from the remaining
-/// features. The sparse-loss target comes from `target`, the budgeted features before removal (the
-/// authors remove features from the input only): P supervises its points, the others points and
-/// line pixels.
-pub fn frame_inputs(target: &FrameFeatures, input: &FrameFeatures, spec: &InputSpec) -> Result<FrameInputs> {
-    let lines = spec.variant.uses_lines();
-    let (sparse, sparse_valid) = sparse_depth(target, SparseOptions { lines, validation: spec.mesh });
-    let (input_depth, input_validity) = match spec.variant {
-        Variant::P | Variant::PL if std::ptr::eq(target, input) => (sparse.clone(), sparse_valid.clone()),
-        Variant::P | Variant::PL => sparse_depth(input, SparseOptions { lines, validation: spec.mesh }),
-        Variant::PLM | Variant::PLMR => {
-            let mesh = build_mesh(input, &spec.mesh)?;
-            let md = rasterize(&mesh, input.width, input.height, spec.fill_mode);
-            (md.depth, md.mask)
-        }
-    };
-    Ok(FrameInputs { input_depth, input_validity, sparse_depth: sparse, sparse_validity: sparse_valid })
-}
-
 /// Removes `round(fraction * n)` of the `n` features (points and lines together), chosen
 /// uniformly without replacement. Returns how many were removed.
 pub fn remove_features(ff: &mut FrameFeatures, fraction: f64, rng: &mut impl Rng) -> usize {
@@ -306,89 +209,52 @@ pub fn augment_features(ff: &mut FrameFeatures, aug: &AugmentConfig, rng: &mut i
     }
 }
 
-/// A crop window: top-left corner and size, in pixels.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Crop {
-    pub left: u32,
-    pub top: u32,
-    pub width: u32,
-    pub height: u32,
+/// A random (or centred) `height x width` window of a `img_w x img_h` image.
+pub fn random_crop(img_w: u32, img_h: u32, height: u32, width: u32, random: bool, rng: &mut impl Rng) -> Option<Crop> {
+    if width > img_w || height > img_h {
+        return None;
+    }
+    let (left, top) = if random {
+        (rng.gen_range(0..=img_w - width), rng.gen_range(0..=img_h - height))
+    } else {
+        ((img_w - width) / 2, (img_h - height) / 2)
+    };
+    Some(Crop { left, top, width, height })
 }
 
-impl Crop {
-    /// A random (or centred) `height x width` window of a `img_w x img_h` image.
-    pub fn choose(img_w: u32, img_h: u32, height: u32, width: u32, random: bool, rng: &mut impl Rng) -> Option<Crop> {
-        if width > img_w || height > img_h {
-            return None;
-        }
-        let (left, top) = if random {
-            (rng.gen_range(0..=img_w - width), rng.gen_range(0..=img_h - height))
+/// The authors' random crop (`datasets.random_crop`): centred by default; with `horizontal`, a
+/// random column (with `anchored`: left, centre or right); with `vertical`, on 30% of the
+/// samples a random row (with `anchored`: centre or bottom); `bottom` always takes the bottom
+/// rows. `aug.random_crop` off: the centre crop.
+pub fn authors_crop(img_w: u32, img_h: u32, height: u32, width: u32, aug: &AugmentConfig, rng: &mut impl Rng) -> Option<Crop> {
+    if width > img_w || height > img_h {
+        return None;
+    }
+    let (dw, dh) = (img_w - width, img_h - height);
+    let (mut left, mut top) = (dw / 2, dh / 2);
+    if !aug.random_crop {
+        return Some(Crop { left, top, width, height });
+    }
+    let has = |t: CropType| aug.crop_types.contains(&t);
+    let anchored = has(CropType::Anchored);
+    // Every draw happens whatever the outcome, so the random stream does not depend on it.
+    let (u_x, u_y, p_vertical) = (rng.gen::<f64>(), rng.gen::<f64>(), rng.gen::<f64>());
+    let pick = |anchors: &[f64], u: f64, d: u32| -> u32 {
+        if anchored {
+            (anchors[((u * anchors.len() as f64) as usize).min(anchors.len() - 1)] * d as f64) as u32
         } else {
-            ((img_w - width) / 2, (img_h - height) / 2)
-        };
-        Some(Crop { left, top, width, height })
+            ((u * d as f64) as u32).min(d.saturating_sub(1))
+        }
+    };
+    if has(CropType::Horizontal) {
+        left = pick(&[0.0, 0.5, 1.0], u_x, dw);
     }
-}
-
-impl Crop {
-    /// The authors' random crop (`datasets.random_crop`): centred by default; with `horizontal`, a
-    /// random column (with `anchored`: left, centre or right); with `vertical`, on 30% of the
-    /// samples a random row (with `anchored`: centre or bottom); `bottom` always takes the bottom
-    /// rows. `aug.random_crop` off: the centre crop.
-    pub fn choose_typed(img_w: u32, img_h: u32, height: u32, width: u32, aug: &AugmentConfig, rng: &mut impl Rng) -> Option<Crop> {
-        if width > img_w || height > img_h {
-            return None;
-        }
-        let (dw, dh) = (img_w - width, img_h - height);
-        let (mut left, mut top) = (dw / 2, dh / 2);
-        if !aug.random_crop {
-            return Some(Crop { left, top, width, height });
-        }
-        let has = |t: CropType| aug.crop_types.contains(&t);
-        let anchored = has(CropType::Anchored);
-        // Every draw happens whatever the outcome, so the random stream does not depend on it.
-        let (u_x, u_y, p_vertical) = (rng.gen::<f64>(), rng.gen::<f64>(), rng.gen::<f64>());
-        let pick = |anchors: &[f64], u: f64, d: u32| -> u32 {
-            if anchored {
-                (anchors[((u * anchors.len() as f64) as usize).min(anchors.len() - 1)] * d as f64) as u32
-            } else {
-                ((u * d as f64) as u32).min(d.saturating_sub(1))
-            }
-        };
-        if has(CropType::Horizontal) {
-            left = pick(&[0.0, 0.5, 1.0], u_x, dw);
-        }
-        if has(CropType::Bottom) {
-            top = dh;
-        } else if has(CropType::Vertical) && p_vertical <= 0.3 {
-            top = pick(&[0.5, 1.0], u_y, dh);
-        }
-        Some(Crop { left, top, width, height })
+    if has(CropType::Bottom) {
+        top = dh;
+    } else if has(CropType::Vertical) && p_vertical <= 0.3 {
+        top = pick(&[0.5, 1.0], u_y, dh);
     }
-}
-
-/// `[3, H, W]` values in [0, 1] of the crop of an RGB image.
-pub fn image_chw(img: &RgbImage, crop: &Crop, out: &mut Vec<f32>) {
-    let (w, h) = (crop.width as usize, crop.height as usize);
-    let start = out.len();
-    out.resize(start + 3 * w * h, 0.0);
-    let dst = &mut out[start..];
-    for y in 0..h {
-        for x in 0..w {
-            let p = img.get_pixel(crop.left + x as u32, crop.top + y as u32).0;
-            for c in 0..3 {
-                dst[c * w * h + y * w + x] = p[c] as f32 / 255.0;
-            }
-        }
-    }
-}
-
-/// Appends the crop of a row-major `width`-wide map.
-fn crop_map<T: Copy>(data: &[T], width: u32, crop: &Crop, mut f: impl FnMut(T) -> f32, out: &mut Vec<f32>) {
-    for y in crop.top..crop.top + crop.height {
-        let row = y as usize * width as usize;
-        out.extend(data[row + crop.left as usize..row + (crop.left + crop.width) as usize].iter().map(|&v| f(v)));
-    }
+    Some(Crop { left, top, width, height })
 }
 
 /// One training sample as plain arrays (crop size `h x w`).
@@ -408,10 +274,6 @@ pub struct Sample {
     pub crop: Crop,
     pub features_kept: usize,
     pub features_removed: usize,
-}
-
-fn k_row_major(k: &Intrinsics) -> [f32; 9] {
-    [k.fx as f32, 0.0, k.cx as f32, 0.0, k.fy as f32, k.cy as f32, 0.0, 0.0, 1.0]
 }
 
 fn check_size(path: &Path, img: &RgbImage, w: u32, h: u32) -> Result<()> {
@@ -446,7 +308,7 @@ pub fn load_sample(
     if (all.width, all.height) != (w, h) {
         return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", all.width, all.height)));
     }
-    let crop = Crop::choose_typed(w, h, crop_hw[0], crop_hw[1], aug, rng).ok_or_else(|| {
+    let crop = authors_crop(w, h, crop_hw[0], crop_hw[1], aug, rng).ok_or_else(|| {
         TrainError::data(&target_path, format!("crop {}x{} (h x w) does not fit the {w}x{h} image", crop_hw[0], crop_hw[1]))
     })?;
     let target = spec.budgeted(&all);
@@ -491,127 +353,6 @@ pub fn load_sample(
 pub struct ValFrame {
     pub input: InferenceInput,
     pub ground_truth: DepthMap,
-}
-
-/// A whole frame as the network takes it (no crop, no augmentation): what validation, evaluation
-/// and `structmdc complete` feed. Arrays are `[3, h, w]` and `[1, h, w]` row-major.
-#[derive(Debug, Clone, PartialEq)]
-pub struct InferenceInput {
-    pub width: u32,
-    pub height: u32,
-    pub image: Vec<f32>,
-    pub input_depth: Vec<f32>,
-    pub input_validity: Vec<f32>,
-    /// Row-major 3x3 K.
-    pub k: [f32; 9],
-    /// The outlier filter applied to the validity before a pool variant's forward (see
-    /// [`InputSpec::validity_filter`]).
-    pub validity_filter: Option<(i64, f64)>,
-}
-
-/// The network input of a whole frame for `spec`'s variant, computed from its features.
-pub fn inference_input(img: &RgbImage, ff: &FrameFeatures, k: &Intrinsics, spec: &InputSpec) -> Result<InferenceInput> {
-    let (w, h) = img.dimensions();
-    let budgeted = spec.budgeted(ff);
-    let inputs = frame_inputs(&budgeted, &budgeted, spec)?;
-    let full = Crop { left: 0, top: 0, width: w, height: h };
-    let mut image = Vec::new();
-    image_chw(img, &full, &mut image);
-    Ok(InferenceInput {
-        width: w,
-        height: h,
-        image,
-        input_depth: inputs.input_depth.data,
-        input_validity: inputs.input_validity.data.iter().map(|&b| b as u8 as f32).collect(),
-        k: k_row_major(k),
-        validity_filter: spec.validity_filter,
-    })
-}
-
-/// Precomputed depth inputs of a frame, as the authors' processed data holds them.
-#[derive(Debug, Clone, Copy)]
-pub enum PrecomputedDepth<'a> {
-    /// Mesh depth (P+L+M, P+L+M+R); the validity map is optional (Struct-MDC reads none; P+L+M
-    /// takes the mesh mask `z > 0` when none is given).
-    Mesh { depth: &'a DepthMap, validity: Option<&'a Mask> },
-    /// Sparse depth and its validity map (P, P+L: KBNet's inputs).
-    Sparse { depth: &'a DepthMap, validity: &'a Mask },
-}
-
-/// The network input of a whole frame from precomputed depth maps (`structmdc complete
-/// --mesh-depth` / `--sparse-depth`): the authors' processed data runs unchanged. Errors if the
-/// maps do not fit the variant or the image size.
-pub fn inference_input_from_maps(img: &RgbImage, maps: PrecomputedDepth<'_>, k: &Intrinsics, variant: Variant) -> Result<InferenceInput> {
-    let (w, h) = img.dimensions();
-    let bad = |m: String| TrainError::Input(m);
-    let (depth, validity) = match maps {
-        PrecomputedDepth::Mesh { depth, validity } => {
-            if !variant.uses_mesh_depth() {
-                return Err(bad(format!("a {variant} network takes sparse depth and a validity map, not mesh depth")));
-            }
-            let v: Vec<f32> = match validity {
-                Some(m) => m.data.iter().map(|&b| b as u8 as f32).collect(),
-                None => depth.data.iter().map(|&z| (z > 0.0) as u8 as f32).collect(),
-            };
-            (depth, v)
-        }
-        PrecomputedDepth::Sparse { depth, validity } => {
-            if variant.uses_mesh_depth() {
-                return Err(bad(format!("a {variant} network takes mesh depth, not sparse depth")));
-            }
-            (depth, validity.data.iter().map(|&b| b as u8 as f32).collect())
-        }
-    };
-    if (depth.width, depth.height) != (w, h) || validity.len() != (w * h) as usize {
-        return Err(bad(format!("the depth input is {}x{}, the image {w}x{h}", depth.width, depth.height)));
-    }
-    let mut image = Vec::new();
-    image_chw(img, &Crop { left: 0, top: 0, width: w, height: h }, &mut image);
-    // KBNet's inference filters the validity of precomputed sparse depth too.
-    let validity_filter = InputSpec::for_variant(variant).validity_filter;
-    Ok(InferenceInput { width: w, height: h, image, input_depth: depth.data.clone(), input_validity: validity, k: k_row_major(k), validity_filter })
-}
-
-impl InferenceInput {
-    /// The centre of the frame without `margin` pixels on each side, K shifted to it (the authors'
-    /// `cropped_margin`).
-    pub fn cropped(&self, margin: u32) -> InferenceInput {
-        if margin == 0 {
-            return self.clone();
-        }
-        let crop = Crop { left: margin, top: margin, width: self.width - 2 * margin, height: self.height - 2 * margin };
-        let plane = (self.width * self.height) as usize;
-        let (mut image, mut depth, mut validity) = (Vec::new(), Vec::new(), Vec::new());
-        for c in 0..3 {
-            crop_map(&self.image[c * plane..(c + 1) * plane], self.width, &crop, |v| v, &mut image);
-        }
-        crop_map(&self.input_depth, self.width, &crop, |v| v, &mut depth);
-        crop_map(&self.input_validity, self.width, &crop, |v| v, &mut validity);
-        let mut k = self.k;
-        k[2] -= margin as f32;
-        k[5] -= margin as f32;
-        InferenceInput { width: crop.width, height: crop.height, image, input_depth: depth, input_validity: validity, k, validity_filter: self.validity_filter }
-    }
-
-    /// Dense depth `[h * w]` (metres) from `model`, batch 1, without gradients. The copy back to
-    /// the CPU waits for the device, so timing this call times the whole forward.
-    pub fn predict(&self, model: &DepthCompletionModel, device: Device) -> std::result::Result<Vec<f32>, ModelError> {
-        let (h, w) = (self.height as i64, self.width as i64);
-        let pred = tch::no_grad(|| {
-            let image = Tensor::from_slice(&self.image).view([1, 3, h, w]).to_device(device);
-            let depth = Tensor::from_slice(&self.input_depth).view([1, 1, h, w]).to_device(device);
-            let valid = Tensor::from_slice(&self.input_validity).view([1, 1, h, w]).to_device(device);
-            let valid = match self.validity_filter {
-                Some((kernel, threshold)) if !model.variant().uses_mdr() => structmdc_losses::remove_outliers(&depth, &valid, kernel, threshold)
-                    .map(|(_, v)| v)
-                    .map_err(|e| ModelError::InvalidConfig(format!("validity filter: {e}")))?,
-                _ => valid,
-            };
-            let k = Tensor::from_slice(&self.k).view([1, 3, 3]).to_device(device);
-            model.try_forward(&image, &depth, &valid, &k)
-        })?;
-        Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?)
-    }
 }
 
 /// Loads a test frame without augmentation or crop.
@@ -680,21 +421,6 @@ mod tests {
     }
 
     #[test]
-    fn p_gets_150_points_and_the_line_variants_150_features_in_total() {
-        let ff = ranked_frame();
-        let p = InputSpec::for_variant(Variant::P).budgeted(&ff);
-        assert_eq!((p.points.len(), p.lines.len()), (150, 0), "KBNet with VOID-150's 150 points");
-        for v in [Variant::PL, Variant::PLM, Variant::PLMR] {
-            let b = InputSpec::for_variant(v).budgeted(&ff);
-            assert_eq!(b.points.len() + b.lines.len(), 150, "{v}");
-            assert_eq!(b.lines.len(), 60, "{v}: all 60 lines fit in the line share of 75");
-            assert_eq!(b.points[..], ff.points[..90], "{v}: the strongest points fill the rest");
-        }
-        let all = InputSpec { budget: FeatureBudget::unconstrained(), ..InputSpec::for_variant(Variant::PL) }.budgeted(&ff);
-        assert_eq!((all.points.len(), all.lines.len()), (150, 60));
-    }
-
-    #[test]
     fn the_sparse_target_keeps_the_features_augmentation_removed() {
         let ff = ranked_frame();
         for v in [Variant::P, Variant::PL, Variant::PLMR] {
@@ -724,7 +450,7 @@ mod tests {
         let (mut lefts, mut tops) = (std::collections::BTreeSet::new(), std::collections::BTreeMap::new());
         let mut rng = rng_for(4, 5, 6);
         for _ in 0..2000 {
-            let c = Crop::choose_typed(640, 480, 448, 608, &aug, &mut rng).unwrap();
+            let c = authors_crop(640, 480, 448, 608, &aug, &mut rng).unwrap();
             lefts.insert(c.left);
             *tops.entry(c.top).or_insert(0usize) += 1;
         }
@@ -735,26 +461,10 @@ mod tests {
         assert!((bottom - 0.15).abs() < 0.04, "bottom anchor on {bottom} of the samples, expected 0.3 / 2");
         // Without anchors: any column; off: the centre.
         let free = AugmentConfig { crop_types: vec![CropType::Horizontal], ..AugmentConfig::default() };
-        let xs: std::collections::BTreeSet<u32> = (0..500).map(|_| Crop::choose_typed(640, 480, 448, 608, &free, &mut rng).unwrap().left).collect();
+        let xs: std::collections::BTreeSet<u32> = (0..500).map(|_| authors_crop(640, 480, 448, 608, &free, &mut rng).unwrap().left).collect();
         assert!(xs.len() > 20 && xs.iter().all(|&x| x < 32));
         let off = AugmentConfig { random_crop: false, ..AugmentConfig::default() };
-        assert_eq!(Crop::choose_typed(640, 480, 448, 608, &off, &mut rng).unwrap(), Crop { left: 16, top: 16, width: 608, height: 448 });
-    }
-
-    #[test]
-    fn pool_variants_take_the_outlier_filtered_validity() {
-        // A far point (5 m) beside a near one (1 m): KBNet's filter drops the far one from the validity.
-        let depth = Tensor::zeros([1, 1, 9, 9], (tch::Kind::Float, Device::Cpu));
-        let _ = depth.get(0).get(0).get(4).get(3).fill_(1.0);
-        let _ = depth.get(0).get(0).get(4).get(5).fill_(5.0);
-        let validity = depth.gt(0.0).to_kind(tch::Kind::Float);
-        let p = network_validity(&InputSpec::for_variant(Variant::P), &depth, &validity).unwrap();
-        assert_eq!(p.sum(tch::Kind::Float).double_value(&[]), 1.0);
-        assert_eq!(p.double_value(&[0, 0, 4, 3]), 1.0);
-        let mdr = network_validity(&InputSpec::for_variant(Variant::PLMR), &depth, &validity).unwrap();
-        assert_eq!(mdr.sum(tch::Kind::Float).double_value(&[]), 2.0);
-        let off = network_validity(&InputSpec { validity_filter: None, ..InputSpec::for_variant(Variant::P) }, &depth, &validity).unwrap();
-        assert_eq!(off.sum(tch::Kind::Float).double_value(&[]), 2.0);
+        assert_eq!(authors_crop(640, 480, 448, 608, &off, &mut rng).unwrap(), Crop { left: 16, top: 16, width: 608, height: 448 });
     }
 
     #[test]
@@ -796,48 +506,12 @@ mod tests {
     fn crop_fits_and_centre_is_centred() {
         let mut rng = rng_for(0, 0, 0);
         for _ in 0..100 {
-            let c = Crop::choose(104, 80, 64, 96, true, &mut rng).unwrap();
+            let c = random_crop(104, 80, 64, 96, true, &mut rng).unwrap();
             assert!(c.left + c.width <= 104 && c.top + c.height <= 80);
         }
-        assert_eq!(Crop::choose(104, 80, 64, 96, false, &mut rng).unwrap(), Crop { left: 4, top: 8, width: 96, height: 64 });
-        assert!(Crop::choose(104, 80, 81, 96, true, &mut rng).is_none());
-        assert_eq!(Crop::choose(10, 10, 10, 10, true, &mut rng).unwrap().left, 0);
+        assert_eq!(random_crop(104, 80, 64, 96, false, &mut rng).unwrap(), Crop { left: 4, top: 8, width: 96, height: 64 });
+        assert!(random_crop(104, 80, 81, 96, true, &mut rng).is_none());
+        assert_eq!(random_crop(10, 10, 10, 10, true, &mut rng).unwrap().left, 0);
     }
 
-    #[test]
-    fn inputs_per_variant() {
-        let ff = frame(6, 2);
-        let mk = |variant| InputSpec { fill_mode: FillMode::Plane, ..InputSpec::for_variant(variant) };
-        let p = frame_inputs(&ff, &ff, &mk(Variant::P)).unwrap();
-        let pl = frame_inputs(&ff, &ff, &mk(Variant::PL)).unwrap();
-        let m = frame_inputs(&ff, &ff, &mk(Variant::PLMR)).unwrap();
-        let count = |m: &Mask| m.data.iter().filter(|&&b| b).count();
-        // Points only: at most one pixel each (two points may share none here: x differs).
-        assert_eq!(count(&p.input_validity), 6);
-        // Lines add their pixels (38 px long each).
-        assert!(count(&pl.input_validity) > 6 + 2 * 30);
-        // P supervises its own points; the others points and line pixels.
-        assert_eq!(p.sparse_validity, p.input_validity);
-        assert_eq!(pl.sparse_validity, pl.input_validity);
-        assert_eq!(m.sparse_depth, pl.sparse_depth);
-        // The mesh covers the hull: many more pixels than the features.
-        assert!(count(&m.input_validity) > count(&pl.input_validity));
-        for (d, v) in m.input_depth.data.iter().zip(&m.input_validity.data) {
-            assert_eq!(*d > 0.0, *v);
-        }
-    }
-
-    #[test]
-    fn image_crop_layout_is_chw() {
-        let mut img = RgbImage::new(4, 3);
-        img.put_pixel(2, 1, image::Rgb([255, 51, 0]));
-        let mut out = Vec::new();
-        image_chw(&img, &Crop { left: 1, top: 1, width: 2, height: 2 }, &mut out);
-        assert_eq!(out.len(), 12);
-        // Pixel (2,1) is crop (1,0): index y*w + x = 1 in each plane.
-        assert_eq!(out[1], 1.0);
-        assert!((out[4 + 1] - 0.2).abs() < 1e-6);
-        assert_eq!(out[8 + 1], 0.0);
-        assert_eq!(out.iter().filter(|&&v| v != 0.0).count(), 2);
-    }
 }

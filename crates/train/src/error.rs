@@ -25,6 +25,9 @@ pub enum TrainError {
     #[error(transparent)]
     Loss(#[from] structmdc_losses::LossError),
 
+    #[error(transparent)]
+    Infer(#[from] structmdc_infer::InferError),
+
     #[error("{path}: checkpoint: {message}")]
     Checkpoint { path: PathBuf, message: String },
 

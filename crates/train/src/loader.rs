@@ -21,7 +21,8 @@ use rand::seq::SliceRandom;
 use tch::{Device, Tensor};
 
 use crate::config::AugmentConfig;
-use crate::data::{load_sample, rng_for, InputSpec, PreparedData, Sample};
+use crate::data::{load_sample, rng_for, PreparedData, Sample};
+use structmdc_infer::InputSpec;
 use crate::error::{Result, TrainError};
 
 const PERMUTATION_TAG: u64 = 0x7065_726d;

@@ -16,7 +16,8 @@ use tch::Device;
 use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
 use crate::config::{TrainConfig, TrainOverrides};
-use crate::data::{load_val_frame, FrameRef, InputSpec, PreparedData};
+use crate::data::{load_val_frame, FrameRef, PreparedData};
+use structmdc_infer::InputSpec;
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
 use structmdc_viz::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
@@ -166,14 +167,22 @@ pub fn read_log<T: for<'de> Deserialize<'de>>(path: &Path) -> Vec<T> {
 pub fn redraw_loss_curve(out: &Path) -> Result<()> {
     let train: Vec<TrainRecord> = read_log(&out.join(TRAIN_LOG));
     let val: Vec<ValRecord> = read_log(&out.join(VAL_LOG));
-    let series = |f: fn(&TrainRecord) -> f64, color| Series { points: train.iter().map(|r| (r.step as f64, f(r))).collect(), color };
+    let series = |name: &str, f: fn(&TrainRecord) -> f64, color| Series {
+        name: name.into(),
+        points: train.iter().map(|r| (r.step as f64, f(r))).collect(),
+        color,
+    };
     let t = vec![
-        series(|r| r.loss, TOTAL_COLOR),
-        series(|r| r.photometric, PHOTOMETRIC_COLOR),
-        series(|r| r.sparse, SPARSE_COLOR),
-        series(|r| r.smoothness, SMOOTHNESS_COLOR),
+        series("total", |r| r.loss, TOTAL_COLOR),
+        series("photometric", |r| r.photometric, PHOTOMETRIC_COLOR),
+        series("sparse", |r| r.sparse, SPARSE_COLOR),
+        series("smoothness", |r| r.smoothness, SMOOTHNESS_COLOR),
     ];
-    let v = vec![Series { points: val.iter().filter_map(|r| r.mae_mm().map(|m| (r.step as f64, m))).collect(), color: VAL_COLOR }];
+    let v = vec![Series {
+        name: "val MAE (mm)".into(),
+        points: val.iter().filter_map(|r| r.mae_mm().map(|m| (r.step as f64, m))).collect(),
+        color: VAL_COLOR,
+    }];
     Ok(write_loss_curve(&out.join(LOSS_CURVE), &t, &v)?)
 }
 
@@ -266,7 +275,7 @@ impl Trainer {
             crate::checkpoint::load_init_weights(dir, &mut model_vs, &mut pose_vs, &model_cfg)?;
         }
         let adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
-        Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: InputSpec::from_config(cfg), step: 0 })
+        Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: cfg.input_spec(), step: 0 })
     }
 
     pub fn state(&self) -> TrainState {
@@ -308,7 +317,7 @@ impl Trainer {
         let loading_s = load_start.elapsed().as_secs_f64();
         let lr = self.cfg.lr_at(self.step, self.data.triplets.len());
         let t0 = Instant::now();
-        let validity = crate::data::network_validity(&self.input, &t.input_depth, &t.input_validity)?;
+        let validity = structmdc_infer::network_validity(&self.input, &t.input_depth, &t.input_validity)?;
         let depth = self.model.try_forward(&t.image, &t.input_depth, &validity, &t.k)?;
         let pose_prev = self.pose.forward_t(&t.image, &t.image_prev, true);
         let pose_next = self.pose.forward_t(&t.image, &t.image_next, true);

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use structmdc_features::{read_depth_png, read_intrinsics, read_rgb};
 use structmdc_losses::{total_loss, LossConfig, LossInputs, LossWeights, Neighbour, SsimBorder};
-use structmdc_train::data::{image_chw, Crop};
+use structmdc_infer::{image_chw, Crop};
 use tch::Tensor;
 
 fn official(name: &str) -> PathBuf {

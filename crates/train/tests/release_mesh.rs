@@ -6,7 +6,8 @@ mod common;
 use structmdc_features::{write_depth_png, DepthMap};
 use structmdc_models::Variant;
 use rand::SeedableRng;
-use structmdc_train::data::{load_sample, load_val_frame, InputSpec, PreparedData};
+use structmdc_infer::InputSpec;
+use structmdc_train::data::{load_sample, load_val_frame, PreparedData};
 use structmdc_train::AugmentConfig;
 
 #[test]
