@@ -45,40 +45,36 @@ pub fn run(a: DemoArgs) -> Result<()> {
     setup::run()?;
     done(t, &mut times, "setup");
 
-    let t = stage(2, "rendering a synthetic indoor RGB-D data set in VOID's layout (cargo xtask synth-void)");
-    let synth = structmdc_synth::SynthConfig {
-        out: out.join("void"),
-        sequences: a.sequences,
-        frames: a.frames,
-        width: 160,
-        height: 120,
-        seed: 0,
-        density: 150,
-        noise: 0.01,
-    };
-    let stamp = out.join("void").join(".demo-synth.json");
+    let t = stage(2, "rendering a synthetic indoor RGB-D data set in VOID's layout (structmdc synth-void)");
+    let void = out.join("void");
+    let mut synth: Vec<String> = ["synth-void", "--out"].map(String::from).to_vec();
+    synth.push(void.display().to_string());
+    let (sequences, frames) = (a.sequences.to_string(), a.frames.to_string());
+    synth.extend(
+        ["--sequences", &sequences, "--frames", &frames, "--size", "160x120", "--seed", "0", "--density", "150", "--noise", "0.01"]
+            .map(String::from),
+    );
+    // The stamp records the command that made the data; it is removed before a new one runs, so an
+    // interrupted rendering is never taken for a finished one.
+    let stamp = void.join(".demo-synth.json");
     let wanted = serde_json::to_string(&synth)?;
     if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
-        eprintln!("    already there: {}", synth.out.display());
+        eprintln!("    already there: {}", void.display());
     } else {
+        let _ = std::fs::remove_file(&stamp);
         // The demo's own data (its stamp changed): regenerating over it is intended.
-        let r = structmdc_synth::generate_with(&synth, &structmdc_synth::GenerateOptions { force: true }).context("synth-void")?;
-        std::fs::write(&stamp, &wanted)?;
-        eprintln!("    wrote {} frames of {} sequences at 160x120 to {}", r.frames_written, r.sequences.len(), r.density_dir.display());
+        torch::structmdc(synth.iter().map(String::as_str).chain(["--force"]))?;
+        let tmp = void.join(".demo-synth.json.partial");
+        std::fs::write(&tmp, &wanted).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &stamp).with_context(|| format!("writing {}", stamp.display()))?;
     }
     done(t, &mut times, "synth-void");
 
-    let t = stage(3, "preparing it: detect corners and lines, sample depth, CDT mesh depth, triplets (cargo xtask prepare-void)");
+    let t = stage(3, "preparing it: detect corners and lines, sample depth, CDT mesh depth, triplets (structmdc prepare-void)");
     let prepared = out.join("prepared");
-    let cfg = structmdc_prepare::PrepareVoidConfig {
-        root: synth.out.clone(),
-        density: 150,
-        out: prepared.clone(),
-        offset: 3,
-        ..Default::default()
-    };
-    let report = structmdc_prepare::prepare_void(&cfg).context("prepare-void")?;
-    anyhow::ensure!(report.failed == 0, "prepare-void: {} frame(s) failed; see {}", report.failed, prepared.join("manifest.json").display());
+    let (void_arg, prepared_arg) = (void.display().to_string(), prepared.display().to_string());
+    // Resumable by itself: frames already prepared with this configuration are kept.
+    torch::structmdc(["prepare-void", "--root", &void_arg, "--density", "150", "--out", &prepared_arg, "--offset", "3"])?;
     done(t, &mut times, "prepare-void");
 
     let tiny = root.join("configs").join("synth-tiny.json");
@@ -86,7 +82,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     for (i, (variant, name)) in [("P+L+M+R", "struct-mdc"), ("P", "kbnet")].into_iter().enumerate() {
         let t = stage(
             4,
-            &format!("training {} ({}/2) with configs/synth-tiny.json on the CPU (cargo xtask train)", if i == 0 { "Struct-MDC, P+L+M+R" } else { "the KBNet baseline, P" }, i + 1),
+            &format!("training {} ({}/2) with configs/synth-tiny.json on the CPU (structmdc train)", if i == 0 { "Struct-MDC, P+L+M+R" } else { "the KBNet baseline, P" }, i + 1),
         );
         let run_dir = out.join("runs").join(name);
         let mut args: Vec<String> = vec![
@@ -116,7 +112,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         done(t, &mut times, &format!("train {variant}"));
     }
 
-    let t = stage(5, "evaluating both models and the classical mesh rows on the test sequence (cargo xtask eval --table)");
+    let t = stage(5, "evaluating both models and the classical mesh rows on the test sequence (structmdc eval --table)");
     let eval_dir = out.join("eval");
     let mut args: Vec<String> = vec!["eval".into(), "--data".into(), prepared.display().to_string(), "--checkpoints".into()];
     args.extend(runs.iter().map(|r| latest_checkpoint(r)));
@@ -128,7 +124,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
     for (name, s) in &times {
         eprintln!("    {name:<16} {s:>7.1} s");
     }
-    eprintln!("    data        {}", synth.out.display());
+    eprintln!("    data        {}", void.display());
     eprintln!("    prepared    {}", prepared.display());
     eprintln!("    runs        {} (loss_curve.png, train_log.jsonl, checkpoints/)", out.join("runs").display());
     eprintln!("    evaluation  {} (table.md, figures/*.png, figures/*/*.ply, per_frame/)", eval_dir.display());

@@ -1,10 +1,12 @@
 //! # xtask
 //!
 //! structmdc's project automation, in the style of rust-analyzer's xtask: `cargo xtask <command>`.
-//! It stays thin: it parses commands and calls library crates. It never depends on tch, so it builds
-//! before libtorch exists; commands that need libtorch run the `structmdc` binary after `setup`.
+//! It keeps only what is about the project, not the method: `setup` (libtorch), `test` (the tidy
+//! gate and the whole suite), `demo` (the quick start) and `bench sketch` (criterion). Every other
+//! command is the `structmdc` binary's (crates/cli): xtask provisions libtorch and forwards the
+//! command line to it unchanged, so the flags are declared once. It never depends on tch or on the
+//! project's library crates, so it builds in seconds before libtorch exists.
 
-mod data;
 mod demo;
 mod setup;
 mod test;
@@ -13,8 +15,16 @@ mod torch;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+/// The `structmdc` commands xtask forwards (their flags: `cargo xtask <command> --help`).
+const FORWARDED: &str = "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, bench models";
+
 #[derive(Parser)]
-#[command(name = "cargo xtask", about = "structmdc project automation", version)]
+#[command(
+    name = "cargo xtask",
+    about = "structmdc project automation",
+    version,
+    after_help = format!("Every other command is the structmdc binary's, forwarded unchanged after setup:\n  {FORWARDED}\n`cargo xtask <command> --help` shows its flags.")
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -24,88 +34,67 @@ struct Cli {
 enum Cmd {
     /// Fetch libtorch 2.11.0 (CPU) from PyPI wheels into target/libtorch (sha256-checked; idempotent).
     Setup,
-    /// Run setup, then every test of the workspace (tch crates and doctests included).
+    /// Setup, the tidy gate (fmt, clippy, docs), then every test of the workspace (tch crates and doctests included).
     Test {
         /// Extra arguments passed to `cargo test` (e.g. `-- --nocapture`).
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
-    /// Render procedural indoor RGB-D sequences in VOID's exact on-disk layout (with ground-truth lines).
-    SynthVoid(data::SynthVoidArgs),
-    /// The structural sketch of one frame: CDT mesh of its point and line features, rasterised to mesh depth.
-    Sketch(data::SketchArgs),
-    /// Prepare VOID (or synth-void output): detect features, sample depth, sketch, write triplet lists and a manifest.
-    PrepareVoid(data::PrepareVoidArgs),
-    /// Prepare NYUv2 (the sparse-to-dense HDF5 release; needs the `hdf5` feature and libhdf5).
-    PrepareNyu(data::PrepareDirArgs),
-    /// Prepare PLAD (the authors' release: its SLAM sparse depth and mesh_uv triangles).
-    PreparePlad(data::PrepareDirArgs),
-    /// Train one variant (`structmdc train`): --config FILE [--variant P|P+L|P+L+M|P+L+M+R] [--data DIR] [--out DIR]
-    /// [--steps N] [--device cpu|cuda] [--resume].
-    #[command(disable_help_flag = true)]
-    Train {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<String>,
-    },
-    /// Import the authors' released PyTorch checkpoints (`structmdc import`): --from struct-mdc|kbnet --depth FILE.pth
-    /// [--pose FILE.pth] --out DIR [--dataset void|nyu|plad].
-    #[command(disable_help_flag = true)]
-    Import {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<String>,
-    },
-    /// Evaluate checkpoints and the classical rows (`structmdc eval`): --data DIR [--split test] --checkpoints DIR...
-    /// [--table] [--format md|latex] [--out DIR].
-    #[command(disable_help_flag = true)]
-    Eval {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<String>,
-    },
-    /// Benchmarks: `bench models` (forward latency of KBNet vs Struct-MDC, parameter counts), `bench sketch`
-    /// (criterion: structural sketch vs a locate-every-pixel rasteriser).
-    Bench {
-        #[command(subcommand)]
-        what: Bench,
-    },
     /// The quick start: synthetic data -> preparation -> training of Struct-MDC and KBNet -> evaluation tables and figures.
     Demo(demo::DemoArgs),
-}
-
-#[derive(Subcommand)]
-enum Bench {
-    /// `structmdc bench-models` (flags: --height --width --iters --threads --device --json).
+    /// `bench sketch`: criterion, structural sketch vs a locate-every-pixel rasteriser; `bench models ...`: the
+    /// structmdc binary's network benchmark.
     #[command(disable_help_flag = true)]
-    Models {
+    Bench {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
-    /// `cargo bench -p structmdc-raster --bench sketch`.
-    Sketch,
+    /// A structmdc command (see below).
+    #[command(external_subcommand)]
+    Structmdc(Vec<String>),
 }
 
 fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::Setup => setup::run().map(|_| ()),
         Cmd::Test { args } => test::run(&args),
-        Cmd::SynthVoid(a) => data::synth_void(a),
-        Cmd::Sketch(a) => data::sketch(a),
-        Cmd::PrepareVoid(a) => data::prepare_void(a),
-        Cmd::PrepareNyu(a) => data::prepare_nyu(a),
-        Cmd::PreparePlad(a) => data::prepare_plad(a),
-        Cmd::Train { args } => torch::structmdc(std::iter::once("train".to_string()).chain(args)),
-        Cmd::Eval { args } => torch::structmdc(std::iter::once("eval".to_string()).chain(args)),
-        Cmd::Import { args } => torch::structmdc(std::iter::once("import".to_string()).chain(args)),
-        Cmd::Bench { what: Bench::Models { args } } => torch::structmdc(std::iter::once("bench-models".to_string()).chain(args)),
-        Cmd::Bench { what: Bench::Sketch } => bench_sketch(),
         Cmd::Demo(a) => demo::run(a),
+        Cmd::Bench { args } if args.first().map(String::as_str) == Some("sketch") => bench_sketch(&args[1..]),
+        Cmd::Bench { args } => torch::structmdc(std::iter::once("bench".to_string()).chain(args)),
+        Cmd::Structmdc(args) => torch::structmdc(args),
     }
 }
 
-fn bench_sketch() -> Result<()> {
+fn bench_sketch(extra: &[String]) -> Result<()> {
     let status = std::process::Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
         .args(["bench", "-p", "structmdc-raster", "--bench", "sketch"])
+        .args(extra)
         .current_dir(setup::project_root())
         .status()?;
     anyhow::ensure!(status.success(), "cargo bench failed ({status})");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn structmdc_commands_are_forwarded_with_their_flags_untouched() {
+        let argv = ["cargo xtask", "prepare-void", "--root", "r", "--out", "o", "--limit", "3", "--whatever", "x"];
+        match Cli::try_parse_from(argv).unwrap().command {
+            Cmd::Structmdc(args) => assert_eq!(args, ["prepare-void", "--root", "r", "--out", "o", "--limit", "3", "--whatever", "x"]),
+            _ => panic!("not forwarded"),
+        }
+        match Cli::try_parse_from(["cargo xtask", "bench", "models", "--warmup", "1"]).unwrap().command {
+            Cmd::Bench { args } => assert_eq!(args, ["models", "--warmup", "1"]),
+            _ => panic!("not bench"),
+        }
+    }
 }

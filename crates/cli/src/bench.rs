@@ -1,4 +1,4 @@
-//! `structmdc bench-models`: forward latency of KBNet (P) and Struct-MDC (P+L+M+R) side by side in
+//! `structmdc bench models`: forward latency of KBNet (P) and Struct-MDC (P+L+M+R) side by side in
 //! one run, the structural sketch's cost for Struct-MDC measured in the same run, and parameter
 //! counts per module.
 
@@ -16,8 +16,8 @@ pub struct BenchModelsArgs {
     iters: usize,
     #[arg(long, default_value_t = 2)]
     warmup: usize,
-    /// cpu or cuda.
-    #[arg(long, default_value = "cpu")]
+    /// Where the networks run.
+    #[arg(long, default_value = "cpu", value_parser = crate::args::DeviceParser)]
     device: String,
     /// libtorch intra-op threads.
     #[arg(long)]

@@ -3,7 +3,7 @@
 //! Input: an RGB image, its point and line features with depth (features JSON or CSV,
 //! docs/features-format.md), `K.txt`, and a checkpoint folder (`config.json` + `model.safetensors`).
 //! The checkpoint's variant decides the network input, computed from the features exactly as in
-//! training (`structmdc_train::data::inference_input`).
+//! training (`structmdc_infer::inference_input`).
 
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -12,7 +12,7 @@ use structmdc_features::{
     read_validity_png_sized, write_depth_exr, write_depth_png, write_rgb, DepthMap, FrameFeatures, Intrinsics, RgbImage,
 };
 use structmdc_models::{load_checkpoint, parse_device, ModelConfig, Variant};
-use structmdc_train::data::{inference_input, inference_input_from_maps, InferenceInput, InputSpec, PrecomputedDepth};
+use structmdc_infer::{inference_input, inference_input_from_maps, InferenceInput, InputSpec, PrecomputedDepth};
 
 #[derive(clap::Args)]
 pub struct CompleteArgs {
@@ -44,7 +44,7 @@ pub struct CompleteArgs {
     out: PathBuf,
     /// Fail unless the checkpoint is of this variant.
     #[arg(long, value_enum)]
-    variant: Option<crate::VariantArg>,
+    variant: Option<crate::args::VariantArg>,
     /// Also write depth as one-channel f32 EXR (<out>.exr).
     #[arg(long)]
     exr: bool,
@@ -54,8 +54,8 @@ pub struct CompleteArgs {
     /// Also write a preview: image | colour-mapped depth (<out>.preview.png).
     #[arg(long)]
     preview: bool,
-    /// cpu or cuda.
-    #[arg(long, default_value = "cpu")]
+    /// Where the network runs.
+    #[arg(long, default_value = "cpu", value_parser = crate::args::DeviceParser)]
     device: String,
 }
 

@@ -1,18 +1,10 @@
-//! Data commands: thin wrappers over the tch-free library crates.
+//! The data commands: `synth-void`, `sketch`, `prepare-void`, `prepare-nyu`, `prepare-plad`: thin
+//! wrappers over the tch-free library crates (synth, raster, prepare).
 
 use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
-/// Parses `WxH` (e.g. `640x480`).
-pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WxH, e.g. 640x480, got {s:?}"))?;
-    let w: u32 = w.trim().parse().map_err(|_| format!("bad width in {s:?}"))?;
-    let h: u32 = h.trim().parse().map_err(|_| format!("bad height in {s:?}"))?;
-    if w == 0 || h == 0 {
-        return Err(format!("size must be positive, got {s:?}"));
-    }
-    Ok((w, h))
-}
+use crate::args::{BudgetArg, FillModeArg, PointsArg};
 
 #[derive(clap::Args, Debug)]
 pub struct SynthVoidArgs {
@@ -25,7 +17,7 @@ pub struct SynthVoidArgs {
     #[arg(long, default_value_t = 40)]
     pub frames: usize,
     /// Image size WxH; VOID's intrinsics are scaled to it.
-    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    #[arg(long, default_value = "640x480", value_parser = crate::args::parse_size)]
     pub size: (u32, u32),
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -75,11 +67,6 @@ pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
     Ok(())
 }
 
-/// Parses a serde-kebab-case enum value (e.g. `plane`, `image-linear`) from a flag.
-pub fn parse_kebab<T: serde::de::DeserializeOwned>(s: &str) -> Result<T, String> {
-    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|e| format!("{s:?}: {e}"))
-}
-
 #[derive(clap::Args, Debug)]
 pub struct SketchArgs {
     /// RGB image (PNG).
@@ -94,9 +81,9 @@ pub struct SketchArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// Mesh depth fill: plane (inverse depth barycentric, exact for planar facets) or image-linear.
-    #[arg(long, default_value = "plane", value_parser = parse_kebab::<structmdc_raster::FillMode>)]
-    pub mode: structmdc_raster::FillMode,
+    /// Mesh depth fill.
+    #[arg(long, value_enum, default_value_t = FillModeArg::Plane)]
+    pub mode: FillModeArg,
     /// Plain Delaunay of the points alone (the VOICED-style scaffold), lines ignored.
     #[arg(long)]
     pub points_only: bool,
@@ -105,7 +92,7 @@ pub struct SketchArgs {
 pub fn sketch(a: SketchArgs) -> Result<()> {
     let mut job = structmdc_raster::SketchJob::new(&a.image, &a.features, &a.out);
     job.intrinsics = a.intrinsics;
-    job.mode = a.mode;
+    job.mode = a.mode.into();
     job.points_only = a.points_only;
     eprintln!("sketch: meshing {} and rasterising its mesh depth into {}", a.features.display(), a.out.display());
     let r = structmdc_raster::run_sketch(&job).context("sketch")?;
@@ -117,6 +104,13 @@ pub fn sketch(a: SketchArgs) -> Result<()> {
         r.mesh_ms,
         r.raster_ms
     );
+    let (pc, lc) = (r.stats.points_dropped.over_cap, r.stats.lines_dropped.over_cap);
+    if pc + lc > 0 {
+        eprintln!(
+            "sketch: the per-frame cap applied: {pc} point(s) beyond max_points {} and {lc} line(s) beyond max_lines {} were left out",
+            job.mesh.max_points, job.mesh.max_lines
+        );
+    }
     eprintln!("sketch: features {}", serde_json::to_string(&r.stats)?);
     for f in &r.outputs {
         eprintln!("  wrote {}", f.display());
@@ -126,7 +120,7 @@ pub fn sketch(a: SketchArgs) -> Result<()> {
 
 #[derive(clap::Args, Debug)]
 pub struct PrepareVoidArgs {
-    /// The VOID release folder: the one holding void_150/ (real VOID or `cargo xtask synth-void` output).
+    /// The VOID release folder: the one holding void_150/ (real VOID or `structmdc synth-void` output).
     #[arg(long)]
     pub root: PathBuf,
     /// 150, 500 or 1500: which void_<density>/ to read.
@@ -135,19 +129,18 @@ pub struct PrepareVoidArgs {
     /// The prepared layout's folder (docs/prepared-layout.md).
     #[arg(long)]
     pub out: PathBuf,
-    /// Point features: detected Shi-Tomasi corners (detect) or VOID's own VIO points (void); lines are always detected.
-    #[arg(long, default_value = "detect", value_parser = parse_kebab::<structmdc_prepare::PointSource>)]
-    pub points: structmdc_prepare::PointSource,
+    /// Point features (lines are always detected).
+    #[arg(long, value_enum, default_value_t = PointsArg::Detect)]
+    pub points: PointsArg,
     /// k of the training triplets (t-k, t, t+k); 5 is the authors' offset_idx.
     #[arg(long, default_value_t = 5)]
     pub offset: usize,
-    /// Mesh depth fill: plane or image-linear.
-    #[arg(long, default_value = "plane", value_parser = parse_kebab::<structmdc_raster::FillMode>)]
-    pub mode: structmdc_raster::FillMode,
-    /// Feature budget the features JSON serves: paper (150 a frame: P gets 150 points, P+L 150
-    /// points and lines in total) or unconstrained (every detected feature).
-    #[arg(long, default_value = "paper", value_parser = parse_kebab::<structmdc_prepare::BudgetPreset>)]
-    pub budget: structmdc_prepare::BudgetPreset,
+    /// Mesh depth fill.
+    #[arg(long, value_enum, default_value_t = FillModeArg::Plane)]
+    pub mode: FillModeArg,
+    /// Feature budget the features JSON serves.
+    #[arg(long, value_enum, default_value_t = BudgetArg::Paper)]
+    pub budget: BudgetArg,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -188,10 +181,10 @@ pub struct PrepareDirArgs {
     /// authors' offset_idx.
     #[arg(long, default_value_t = 5)]
     pub offset: usize,
-    /// Feature budget the features JSON serves: paper (150 a frame) or unconstrained (every
-    /// feature). Default: paper for prepare-nyu, unconstrained for prepare-plad (as the paper).
-    #[arg(long, value_parser = parse_kebab::<structmdc_prepare::BudgetPreset>)]
-    pub budget: Option<structmdc_prepare::BudgetPreset>,
+    /// Feature budget the features JSON serves. Default: paper for prepare-nyu, unconstrained for
+    /// prepare-plad (as the paper).
+    #[arg(long, value_enum)]
+    pub budget: Option<BudgetArg>,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -209,13 +202,13 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
         root: a.root,
         density: a.density,
         out: a.out,
-        points: a.points,
+        points: a.points.into(),
         offset: a.offset,
-        mode: a.mode,
+        mode: a.mode.into(),
         run: a.run.options(),
         ..Default::default()
     };
-    cfg.detect.budget = a.budget.budget();
+    cfg.detect.budget = structmdc_prepare::BudgetPreset::from(a.budget).budget();
     eprintln!(
         "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {} (budget {}, offset {})",
         cfg.root.display(),
@@ -235,7 +228,7 @@ pub fn prepare_nyu(a: PrepareDirArgs) -> Result<()> {
         run: a.run.options(),
         ..Default::default()
     };
-    cfg.detect.budget = a.budget.unwrap_or(structmdc_prepare::BudgetPreset::Paper).budget();
+    cfg.detect.budget = structmdc_prepare::BudgetPreset::from(a.budget.unwrap_or(BudgetArg::Paper)).budget();
     eprintln!("prepare-nyu: reading the HDF5 release at {} into {}", cfg.root.display(), cfg.out.display());
     finish("prepare-nyu", structmdc_prepare::prepare_nyu(&cfg).context("prepare-nyu")?)
 }
@@ -245,7 +238,7 @@ pub fn prepare_plad(a: PrepareDirArgs) -> Result<()> {
         root: a.root,
         out: a.out,
         offset: a.offset,
-        budget: a.budget.unwrap_or(structmdc_prepare::BudgetPreset::Unconstrained).budget(),
+        budget: structmdc_prepare::BudgetPreset::from(a.budget.unwrap_or(BudgetArg::Unconstrained)).budget(),
         run: a.run.options(),
         ..Default::default()
     };
