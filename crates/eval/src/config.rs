@@ -95,7 +95,7 @@ pub enum PlyFormat {
     BinaryLittleEndian,
 }
 
-/// An evaluation run (`cargo xtask eval`).
+/// An evaluation run (`structmdc eval`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
@@ -134,6 +134,8 @@ pub struct EvalConfig {
     pub crop_margin: u32,
     /// The features the classical mesh rows are built from (those P+L+M gets: the paper's 150).
     pub budget: FeatureBudget,
+    /// Draw the progress bar (hidden anyway when stderr is not a terminal).
+    pub progress: bool,
 }
 
 impl Default for EvalConfig {
@@ -155,6 +157,7 @@ impl Default for EvalConfig {
             threads: None,
             crop_margin: 0,
             budget: FeatureBudget::paper(),
+            progress: true,
         }
     }
 }

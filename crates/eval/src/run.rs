@@ -13,6 +13,7 @@ use structmdc_raster::{rasterize, FillMode};
 use structmdc_infer::InputSpec;
 use structmdc_train::data::{load_val_frame, FrameRef, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
+use indicatif::{ProgressBar, ProgressStyle};
 use tch::Device;
 
 use crate::config::{EvalConfig, EvalSplit, FigureSelect, TableFormat};
@@ -156,7 +157,8 @@ fn mesh_of(scaffold: Scaffold, ff: &FrameFeatures, cfg: &MeshConfig) -> Result<M
     })
 }
 
-fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m: &MetricsConfig) -> Result<Vec<Row>> {
+fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m: &MetricsConfig, bar: &ProgressBar) -> Result<Vec<Row>> {
+    bar.set_message("classical rows");
     let mut rows: Vec<Row> = Vec::new();
     for (scaffold, fill_mode, base) in CLASSICAL {
         for coverage in [Coverage::Covered, Coverage::All] {
@@ -181,6 +183,7 @@ fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m:
                 rows[r].per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: pct });
             }
         }
+        bar.inc(1);
     }
     Ok(rows)
 }
@@ -196,6 +199,7 @@ fn model_row(
     device: Device,
     keep: &[FrameRef],
     kept: &mut HashMap<FrameRef, Vec<(String, DepthMap)>>,
+    bar: &ProgressBar,
 ) -> Result<Row> {
     let path = resolve_checkpoint(checkpoint)?;
     let (_vs, model_cfg, model) = load_checkpoint(&path, device).map_err(|e| EvalError::model(&path, e))?;
@@ -209,6 +213,7 @@ fn model_row(
         spec.fill_mode = cfg.fill_mode;
     }
     let name = format!("{} [{}]", paper_name(variant), checkpoint_label(&path));
+    bar.set_message(name.clone());
     let mut per_frame = Vec::new();
     let mut warmed = false;
     for f in frames {
@@ -228,6 +233,7 @@ fn model_row(
         if keep.contains(f) {
             kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.input.width, v.input.height, pred)));
         }
+        bar.inc(1);
     }
     Ok(Row { name, kind: MethodKind::Model { variant, checkpoint: path, step, fill_mode: spec.fill_mode }, per_frame })
 }
@@ -265,8 +271,13 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
     let figure_refs = figure_frames(&frames, &cfg.figures)?;
     let mut kept: HashMap<FrameRef, Vec<(String, DepthMap)>> = HashMap::new();
     let mut rows = Vec::new();
+    let passes = cfg.checkpoints.len() + cfg.classical as usize;
+    let bar = if cfg.progress { ProgressBar::new((passes * frames.len()) as u64) } else { ProgressBar::hidden() };
+    bar.set_style(
+        ProgressStyle::with_template("{bar:30} {pos}/{len} frames {per_sec} eta {eta} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     for ckpt in &cfg.checkpoints {
-        let mut row = model_row(&data, &frames, ckpt, cfg, &metrics, device, &figure_refs, &mut kept)?;
+        let mut row = model_row(&data, &frames, ckpt, cfg, &metrics, device, &figure_refs, &mut kept, &bar)?;
         // Two checkpoints with one label keep distinct names (and files).
         let base = row.name.clone();
         let mut n = 2;
@@ -284,8 +295,9 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
         rows.push(row);
     }
     if cfg.classical {
-        rows.extend(classical_rows(&data, &frames, cfg, &metrics)?);
+        rows.extend(classical_rows(&data, &frames, cfg, &metrics, &bar)?);
     }
+    bar.finish_and_clear();
     let methods: Vec<MethodReport> = rows.into_iter().map(Row::finish).collect();
     let (fw, fh) = read_frame(&data, &frames[0]).map(|(ff, _)| (ff.width, ff.height))?;
     let mut report = EvalReport {
