@@ -104,7 +104,7 @@ pub fn clip_segment(start: (f64, f64), end: (f64, f64), rect: &Rect) -> Option<C
             }
         }
     }
-    if !(t0 <= t1) {
+    if t0.is_nan() || t1.is_nan() || t0 > t1 {
         return None;
     }
     let at = |t: f64| {

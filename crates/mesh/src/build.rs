@@ -103,7 +103,7 @@ pub fn prepare_line(
         return Err(DropReason::OutOfImage);
     };
     // Touching the image in one point only (a corner, or ending on its border from outside).
-    if !(c.t0 < c.t1) {
+    if c.t0 >= c.t1 {
         return Err(DropReason::OutOfImage);
     }
     let at = |(x, y): (f64, f64), t: f64| PointFeature::new(x, y, l.depth_at(t));

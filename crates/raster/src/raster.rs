@@ -218,8 +218,8 @@ mod kernels {
         if n < 4 {
             let mut z = [0f32; 4];
             _mm_storeu_ps(z.as_mut_ptr(), block4::<PLANE>(qa, ga, 0.0, zmin, zmax));
-            for k in 0..n {
-                *o.add(k) = z[k];
+            for (k, &zk) in z.iter().enumerate().take(n) {
+                *o.add(k) = zk;
                 *m.add(k) = 1;
             }
             return;
