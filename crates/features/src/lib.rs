@@ -18,6 +18,12 @@
 //! - the features file users write from their SLAM: [`read_features_json`],
 //!   [`read_features_csv`] (format in `docs/features-format.md`).
 //!
+//! ## Shared helpers
+//! - [`geometry`]: the image rectangle convention (pixel centres at integers) and the one segment
+//!   clipper, [`clip_segment`];
+//! - [`layout`]: the prepared layout's paths, [`PreparedFrame`] and [`FileKind`];
+//! - [`stats::median`] and the seeded generator [`rng_for`].
+//!
 //! Jobs call [`refuse_output_over_inputs`] before writing, so an output never overwrites an input.
 //!
 //! Every writer is atomic ([`atomic_write`]: temp file in the same folder, then rename), so an
@@ -34,6 +40,7 @@ mod exr_io;
 mod features_io;
 pub mod geometry;
 mod guard;
+pub mod layout;
 mod list;
 mod mask;
 mod png_io;
@@ -53,6 +60,7 @@ pub use features_io::{
 };
 pub use geometry::{clip_segment, ClippedSegment, Rect};
 pub use guard::{refuse_output_over_inputs, same_file, GuardError};
+pub use layout::{FileKind, PreparedFrame};
 pub use list::{
     check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry,
     write_list,

@@ -19,7 +19,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use structmdc_detect::SamplingStats;
-use structmdc_features::{atomic_write, atomic_write_bytes, FeatureBudget, Split};
+use structmdc_features::{atomic_write, atomic_write_bytes, layout, FeatureBudget, FileKind, PreparedFrame, Split};
 use structmdc_mesh::{EmptyCounts, MeshStats};
 
 use crate::error::{FailedFrame, FrameError, PrepareError, Result};
@@ -65,6 +65,10 @@ impl Job {
             Split::Train => self.train = true,
             Split::Test => self.test = true,
         }
+    }
+    /// The frame's place in the prepared layout.
+    pub fn frame(&self) -> PreparedFrame {
+        PreparedFrame::new(self.sequence.as_str(), self.timestamp.as_str())
     }
     pub fn in_split(&self, split: Split) -> bool {
         match split {
@@ -401,7 +405,7 @@ pub(crate) fn config_hash<T: Serialize>(v: &T) -> String {
 }
 
 fn stamp_path(out: &Path, job: &Job) -> PathBuf {
-    out.join(&job.sequence).join(".done").join(format!("{}.json", job.timestamp))
+    job.frame().path(out, FileKind::Stamp)
 }
 
 /// The stamp's statistics when the frame is done with this configuration, from inputs of the same
@@ -577,15 +581,12 @@ pub(crate) fn triplets(jobs: &[Job], statuses: &[Status], k: usize) -> Vec<Strin
     if k == 0 {
         return lines;
     }
-    for (seq, mut idx) in by_seq {
+    for (_, mut idx) in by_seq {
         sort_by_timestamp(&mut idx, jobs);
         for w in k..idx.len().saturating_sub(k) {
             let (p, t, n) = (idx[w - k], idx[w], idx[w + k]);
             if statuses[p].ok() && statuses[t].ok() && statuses[n].ok() {
-                lines.push(format!(
-                    "{seq}/{} {seq}/{} {seq}/{}",
-                    jobs[p].timestamp, jobs[t].timestamp, jobs[n].timestamp
-                ));
+                lines.push(format!("{} {} {}", jobs[p].frame(), jobs[t].frame(), jobs[n].frame()));
             }
         }
     }
@@ -601,9 +602,9 @@ pub(crate) fn test_frames(jobs: &[Job], statuses: &[Status]) -> Vec<String> {
         }
     }
     let mut lines = Vec::new();
-    for (seq, mut idx) in by_seq {
+    for (_, mut idx) in by_seq {
         sort_by_timestamp(&mut idx, jobs);
-        lines.extend(idx.iter().map(|&i| format!("{seq}/{}", jobs[i].timestamp)));
+        lines.extend(idx.iter().map(|&i| jobs[i].frame().to_string()));
     }
     lines
 }
@@ -628,8 +629,8 @@ pub(crate) fn finish(
 ) -> Result<PrepareReport> {
     let trip = triplets(jobs, &outcome.statuses, offset);
     let test = test_frames(jobs, &outcome.statuses);
-    write_lines(&out.join("train_triplets.txt"), &trip)?;
-    write_lines(&out.join("test_frames.txt"), &test)?;
+    write_lines(&out.join(layout::TRAIN_TRIPLETS_FILE), &trip)?;
+    write_lines(&out.join(layout::TEST_FRAMES_FILE), &test)?;
     let count = |s: Split| jobs.iter().filter(|j| j.in_split(s)).count();
     let mut report = PrepareReport {
         dataset: dataset.to_string(),
@@ -656,7 +657,7 @@ pub(crate) fn finish(
         },
     };
     report.timing.total_s = started.elapsed().as_secs_f64();
-    let path = out.join("manifest.json");
+    let path = out.join(layout::MANIFEST_FILE);
     let bytes = serde_json::to_vec_pretty(&report).map_err(|e| PrepareError::Config(format!("manifest: {e}")))?;
     atomic_write_bytes(&path, &bytes)?;
     if progress {
