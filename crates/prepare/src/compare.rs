@@ -4,18 +4,19 @@
 //! depth PNG was made from: the budgeted P+L+M input of the stored pool, under the budget that
 //! `manifest.json` records.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use structmdc_features::{
-    apply_budget, depth_to_png_value, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap,
-    FeatureBudget,
+    apply_budget, depth_to_png_value, layout, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap,
+    FeatureBudget, FileKind, PreparedFrame,
 };
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_mesh::{build_point_delaunay, MeshConfig};
 use structmdc_raster::{rasterize, FillMode};
 
+use crate::common::list_dir;
 use crate::error::{PrepareError, Result};
 
 /// MAE of mesh depth and of the points-only scaffold against ground truth, averaged over frames
@@ -37,16 +38,17 @@ pub struct SketchComparison {
     pub scaffold_coverage: f64,
 }
 
-fn features_files(out: &Path) -> Result<Vec<(PathBuf, String)>> {
+/// Every prepared frame under `out`: each `<seq>/features/<ts>.json`.
+fn features_files(out: &Path) -> Result<Vec<PreparedFrame>> {
+    let kind = FileKind::Features;
     let mut v = Vec::new();
-    let rd = std::fs::read_dir(out).map_err(|e| PrepareError::io(out, e))?;
-    for seq in rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()) {
-        let dir = seq.join("features");
-        let Ok(files) = std::fs::read_dir(&dir) else { continue };
-        for f in files.filter_map(|e| e.ok().map(|e| e.path())) {
-            if f.extension().and_then(|e| e.to_str()) == Some("json") {
+    for seq in list_dir(out)?.into_iter().filter(|p| p.is_dir()) {
+        let Some(sequence) = seq.file_name().and_then(|s| s.to_str()) else { continue };
+        let Ok(files) = list_dir(&seq.join(kind.dir_name())) else { continue };
+        for f in files {
+            if f.extension().and_then(|e| e.to_str()) == Some(kind.extension()) {
                 if let Some(ts) = f.file_stem().and_then(|s| s.to_str()) {
-                    v.push((seq.clone(), ts.to_string()));
+                    v.push(PreparedFrame::new(sequence, ts));
                 }
             }
         }
@@ -65,7 +67,7 @@ struct FrameScore {
 
 /// The budget the prepared folder's manifest records (the paper's when it has none).
 pub(crate) fn manifest_budget(out: &Path) -> FeatureBudget {
-    std::fs::read(out.join("manifest.json"))
+    std::fs::read(out.join(layout::MANIFEST_FILE))
         .ok()
         .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
         .and_then(|m| serde_json::from_value(m.get("budget")?.clone()).ok())
@@ -73,20 +75,20 @@ pub(crate) fn manifest_budget(out: &Path) -> FeatureBudget {
 }
 
 fn score(
-    seq: &Path,
-    ts: &str,
+    out: &Path,
+    frame: &PreparedFrame,
     budget: &FeatureBudget,
     mesh_cfg: &MeshConfig,
     mode: FillMode,
     protocol: &MetricsConfig,
 ) -> Result<FrameScore> {
-    let pool = read_features_json(seq.join("features").join(format!("{ts}.json")))?;
+    let pool = read_features_json(frame.path(out, FileKind::Features))?;
     let ff = apply_budget(&pool, budget, true);
     let (w, h) = (ff.width, ff.height);
-    let gt = read_depth_png_sized(seq.join("ground_truth").join(format!("{ts}.png")), w, h)?;
-    let mesh = read_depth_png_sized(seq.join("mesh_depth").join(format!("{ts}.png")), w, h)?;
-    let scaffold_mesh =
-        build_point_delaunay(&ff, mesh_cfg).map_err(|e| PrepareError::Config(format!("{}: {e}", seq.display())))?;
+    let gt = read_depth_png_sized(frame.path(out, FileKind::GroundTruth), w, h)?;
+    let mesh = read_depth_png_sized(frame.path(out, FileKind::MeshDepth), w, h)?;
+    let scaffold_mesh = build_point_delaunay(&ff, mesh_cfg)
+        .map_err(|e| PrepareError::Config(format!("{}: {e}", out.join(&frame.sequence).display())))?;
     let mut scaffold = rasterize(&scaffold_mesh, w, h, mode).depth;
     // Same 1/256 m quantisation as the prepared mesh depth PNG, so neither side gains from it.
     for z in &mut scaffold.data {
@@ -118,7 +120,7 @@ pub fn compare_sketch_to_scaffold(out: &Path, mesh_cfg: &MeshConfig, mode: FillM
     let frames = features_files(out)?;
     let scores: Vec<FrameScore> = frames
         .par_iter()
-        .map(|(seq, ts)| score(seq, ts, &budget, mesh_cfg, mode, &protocol))
+        .map(|frame| score(out, frame, &budget, mesh_cfg, mode, &protocol))
         .collect::<Result<Vec<_>>>()?;
     let mean = |f: &dyn Fn(&FrameScore) -> &ImageMetrics| {
         let mut acc = MetricsAccumulator::new();

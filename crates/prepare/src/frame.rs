@@ -6,10 +6,10 @@ use std::time::Instant;
 
 use structmdc_features::{
     apply_budget, write_depth_png, write_features_json, write_intrinsics, write_mask_png8, write_rgb,
-    write_validity_png, DepthMap, FeatureBudget, FrameFeatures, Intrinsics, Mask, PointFeature, RgbImage,
+    write_validity_png, DepthMap, FeatureBudget, FileKind, FrameFeatures, Intrinsics, Mask, PointFeature, PreparedFrame,
+    RgbImage,
 };
-use structmdc_mesh::{write_mesh_uv_csv, Mesh};
-use structmdc_mesh::MeshConfig;
+use structmdc_mesh::{build_mesh, write_mesh_uv_csv, Mesh, MeshConfig};
 use structmdc_raster::{rasterize, sparse_depth, FillMode, SparseOptions};
 
 use crate::engine::{FrameDone, FrameStats, StageSeconds};
@@ -96,6 +96,25 @@ pub(crate) fn rasterize_sketch(
     Sketch { mesh, mesh_depth: md.depth, mesh_mask: md.mask, sparse, validity }
 }
 
+/// The budgeted P+L+M input of `features` and its structural sketch: the CDT of the input
+/// (`mesh_cfg`, also the features' validation for the sparse depth), rasterised with `mode`.
+/// Meshing errors blame `blame` (the frame's main input).
+pub(crate) fn cdt_sketch(
+    features: &FrameFeatures,
+    budget: &FeatureBudget,
+    mesh_cfg: &MeshConfig,
+    mode: FillMode,
+    blame: &Path,
+    seconds: &mut StageSeconds,
+) -> Result<(FrameFeatures, Sketch), FrameError> {
+    let t = Instant::now();
+    let input = budget_input(features, budget);
+    let mesh = build_mesh(&input, mesh_cfg).map_err(|e| FrameError::about(blame, e))?;
+    seconds.mesh = t.elapsed().as_secs_f64();
+    let sketch = rasterize_sketch(&input, mesh, mode, mesh_cfg, seconds);
+    Ok((input, sketch))
+}
+
 /// Everything one frame writes.
 pub(crate) struct FrameOut<'a> {
     pub sequence: &'a str,
@@ -120,46 +139,46 @@ pub(crate) fn write_frame(
     mut seconds: StageSeconds,
 ) -> Result<FrameDone, FrameError> {
     let t = Instant::now();
-    let (seq, ts) = (f.sequence, f.timestamp);
-    let rel = |kind: &str, ext: &str| format!("{seq}/{kind}/{ts}.{ext}");
+    let frame = PreparedFrame::new(f.sequence, f.timestamp);
     let mut outputs = Vec::with_capacity(10);
     let mut put = |r: String| -> std::path::PathBuf {
         let p = out.join(&r);
         outputs.push(r);
         p
     };
+    let rel = |kind: FileKind| frame.relative(kind);
 
-    let p = put(rel("image", "png"));
+    let p = put(rel(FileKind::Image));
     match f.image {
         Source::File(src) => link_or_copy(src, &p, hard_link)?,
         Source::Data(img) => write_rgb(&p, img)?,
     }
-    let p = put(rel("ground_truth", "png"));
+    let p = put(rel(FileKind::GroundTruth));
     match f.ground_truth {
         Source::File(src) => link_or_copy(src, &p, hard_link)?,
         Source::Data(d) => write_depth_png(&p, d)?,
     }
-    let p = put(format!("{seq}/K.txt"));
+    let p = put(frame.intrinsics_relative());
     match f.intrinsics {
         Source::File(src) => link_or_copy(src, &p, hard_link)?,
         Source::Data(k) => write_intrinsics(&p, k)?,
     }
     if let Some(src) = f.pose {
-        let p = put(rel("absolute_pose", "txt"));
+        let p = put(rel(FileKind::AbsolutePose));
         link_or_copy(src, &p, hard_link)?;
     }
-    let p = put(rel("features", "json"));
+    let p = put(rel(FileKind::Features));
     write_features_json(&p, f.features)?;
     let s = f.sketch;
-    let p = put(rel("sparse_depth", "png"));
+    let p = put(rel(FileKind::SparseDepth));
     write_depth_png(&p, &s.sparse)?;
-    let p = put(rel("validity_map", "png"));
+    let p = put(rel(FileKind::ValidityMap));
     write_validity_png(&p, &s.validity)?;
-    let p = put(rel("mesh_depth", "png"));
+    let p = put(rel(FileKind::MeshDepth));
     write_depth_png(&p, &s.mesh_depth)?;
-    let p = put(rel("mesh_mask", "png"));
+    let p = put(rel(FileKind::MeshMask));
     write_mask_png8(&p, &s.mesh_mask)?;
-    let p = put(rel("mesh_uv", "csv"));
+    let p = put(rel(FileKind::MeshUv));
     write_mesh_uv_csv(&p, &s.mesh).map_err(|e| FrameError::about(&p, e))?;
     seconds.write += t.elapsed().as_secs_f64();
 

@@ -39,6 +39,7 @@
 //! the small text outputs. Detection, meshing, rasterisation and the file formats come from the
 //! workspace's crates; PNG and HDF5 from `image` and `hdf5-metno`.
 
+mod common;
 mod compare;
 mod config;
 mod engine;

@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 #[cfg(feature = "hdf5")]
 use structmdc_features::Split;
 
+use crate::common::list_dir;
 use crate::engine::PrepareReport;
 use crate::error::{PrepareError, Result};
 use crate::PrepareNyuConfig;
@@ -49,18 +50,10 @@ fn scenes(dir: &Path) -> Result<Vec<Scene>> {
     if !dir.is_dir() {
         return Ok(Vec::new());
     }
-    let read = |d: &Path| -> Result<Vec<PathBuf>> {
-        let mut v: Vec<PathBuf> = std::fs::read_dir(d)
-            .map_err(|e| PrepareError::io(d, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
-        v.sort();
-        Ok(v)
-    };
     let mut out = Vec::new();
-    for scene in read(dir)?.into_iter().filter(|p| p.is_dir()) {
+    for scene in list_dir(dir)?.into_iter().filter(|p| p.is_dir()) {
         let Some(name) = scene.file_name().and_then(|s| s.to_str()).map(str::to_string) else { continue };
-        let mut files: Vec<(String, PathBuf)> = read(&scene)?
+        let mut files: Vec<(String, PathBuf)> = list_dir(&scene)?
             .into_iter()
             .filter(|p| p.extension().and_then(|e| e.to_str()) == Some("h5"))
             .filter_map(|p| Some((p.file_stem()?.to_str()?.to_string(), p.clone())))
@@ -113,12 +106,12 @@ mod imp {
     use serde::Serialize;
     use structmdc_detect::extract_features;
     use structmdc_features::{DepthMap, Intrinsics, RgbImage};
-    use structmdc_mesh::build_mesh;
 
     use super::*;
-    use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, StageSeconds};
+    use crate::common::{run_and_finish, RunSpec};
+    use crate::engine::{validate_common, FrameDone, Job, StageSeconds};
     use crate::error::FrameError;
-    use crate::frame::{budget_input, rasterize_sketch, write_frame, FrameOut, Source};
+    use crate::frame::{cdt_sketch, write_frame, FrameOut, Source};
 
     #[derive(Serialize)]
     struct Hashed<'a> {
@@ -217,12 +210,8 @@ mod imp {
             mode: cfg.mode,
             layout: crate::engine::LAYOUT,
         };
-        let hash = config_hash(&hashed);
-        let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-nyu", |job| {
-            prepare_frame(cfg, job, &files[job.index])
-        })?;
-        let config = serde_json::to_value(cfg).unwrap_or_default();
-        finish("nyu", config, cfg.detect.budget, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+        let spec = RunSpec { dataset: "nyu", out: &cfg.out, run: &cfg.run, offset: cfg.offset, budget: cfg.detect.budget, started };
+        run_and_finish(spec, cfg, &hashed, &jobs, |job| prepare_frame(cfg, job, &files[job.index]))
     }
 
     fn prepare_frame(cfg: &PrepareNyuConfig, job: &Job, f: &NyuFile) -> std::result::Result<FrameDone, FrameError> {
@@ -235,11 +224,7 @@ mod imp {
         let t = Instant::now();
         let (features, stats) = extract_features(&rgb, &gt, &k, &cfg.detect).map_err(|e| FrameError::about(&f.path, e))?;
         sec.detect = t.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let input = budget_input(&features, &cfg.detect.budget);
-        let mesh = build_mesh(&input, &cfg.mesh).map_err(|e| FrameError::about(&f.path, e))?;
-        sec.mesh = t.elapsed().as_secs_f64();
-        let sketch = rasterize_sketch(&input, mesh, cfg.mode, &cfg.mesh, &mut sec);
+        let (input, sketch) = cdt_sketch(&features, &cfg.detect.budget, &cfg.mesh, cfg.mode, &f.path, &mut sec)?;
         let out = FrameOut {
             sequence: &job.sequence,
             timestamp: &job.timestamp,

@@ -36,12 +36,13 @@ use std::time::Instant;
 
 use serde::Serialize;
 use structmdc_features::{
-    read_depth_png_sized, read_intrinsics, read_rgb, read_rgb_sized, read_validity_png_sized, select_features,
+    read_depth_png_sized, read_intrinsics, read_validity_png_sized, select_features,
     DepthMap, FeatureBudget, FrameFeatures, Intrinsics, LineFeature, PointFeature, Split,
 };
 use structmdc_mesh::{depth_lookup, mesh_from_uv_triangles, read_mesh_uv_csv};
 
-use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::common::{depth_points, list_dir, masked_depth, probe_image_size, read_rgb_at, run_and_finish, RunSpec};
+use crate::engine::{validate_common, FrameDone, Job, PrepareReport, StageSeconds};
 use crate::error::{FrameError, PrepareError, Result};
 use crate::frame::{budget_input, rasterize_sketch, spread_order, write_frame, FrameOut, Source};
 use crate::PreparePladConfig;
@@ -64,13 +65,6 @@ struct Hashed<'a> {
 struct PladFrame {
     dir: PathBuf,
     timestamp: String,
-}
-
-fn list_dir(dir: &Path) -> Result<Vec<PathBuf>> {
-    let rd = std::fs::read_dir(dir).map_err(|e| PrepareError::io(dir, e))?;
-    let mut v: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
-    v.sort();
-    Ok(v)
 }
 
 /// Sequence folders: children of `root` (or of its children, for a release unpacked into
@@ -139,11 +133,7 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
             frames.push(PladFrame { dir: dir.clone(), timestamp: ts.to_string() });
         }
     }
-    let size = cfg.image_size.or_else(|| {
-        frames.iter().find_map(|f| {
-            image::image_dimensions(f.dir.join("image").join(format!("{}.png", f.timestamp))).ok().map(|(w, h)| [w, h])
-        })
-    });
+    let size = probe_image_size(cfg.image_size, frames.iter().map(|f| f.dir.join("image").join(format!("{}.png", f.timestamp))));
     let hashed = Hashed {
         dataset: "plad",
         version: env!("CARGO_PKG_VERSION"),
@@ -154,12 +144,8 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
         budget: &cfg.budget,
         layout: crate::engine::LAYOUT,
     };
-    let hash = config_hash(&hashed);
-    let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-plad", |job| {
-        prepare_frame(cfg, &job.sequence, &frames[job.index], size)
-    })?;
-    let config = serde_json::to_value(cfg).unwrap_or_default();
-    finish("plad", config, cfg.budget, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+    let spec = RunSpec { dataset: "plad", out: &cfg.out, run: &cfg.run, offset: cfg.offset, budget: cfg.budget, started };
+    run_and_finish(spec, cfg, &hashed, &jobs, |job| prepare_frame(cfg, &job.sequence, &frames[job.index], size))
 }
 
 fn prepare_frame(
@@ -172,20 +158,13 @@ fn prepare_frame(
     let t = Instant::now();
     let file = |kind: &str, ext: &str| f.dir.join(kind).join(format!("{}.{ext}", f.timestamp));
     let image = file("image", "png");
-    let rgb = match size {
-        Some([w, h]) => read_rgb_sized(&image, w, h)?,
-        None => read_rgb(&image)?,
-    };
+    let rgb = read_rgb_at(&image, size)?;
     let (w, h) = rgb.dimensions();
     let gt_path = file("ground_truth", "png");
     read_depth_png_sized(&gt_path, w, h)?;
-    let mut sparse = read_depth_png_sized(file("sparse_depth", "png"), w, h)?;
+    let sparse = read_depth_png_sized(file("sparse_depth", "png"), w, h)?;
     let validity = read_validity_png_sized(file("validity_map", "png"), w, h)?;
-    for (z, &v) in sparse.data.iter_mut().zip(&validity.data) {
-        if !v {
-            *z = 0.0;
-        }
-    }
+    let sparse = masked_depth(sparse, &validity);
     let k_path = f.dir.join("K.txt");
     let k = if k_path.is_file() {
         read_intrinsics(&k_path)?
@@ -380,16 +359,7 @@ fn classify(pixels: Vec<Px>, level: u32, points: &mut Vec<Px>, lines: &mut Vec<L
 /// Splits the valid pixels of a sparse depth into SLAM points and line features (module docs):
 /// points in raster order, lines longest first.
 pub(crate) fn points_and_lines(sparse: &DepthMap) -> (Vec<PointFeature>, Vec<LineFeature>) {
-    let (w, h) = (sparse.width, sparse.height);
-    let mut pixels = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            let z = sparse.get(x, y);
-            if z > 0.0 && z.is_finite() {
-                pixels.push(Px { x: i64::from(x), y: i64::from(y), z: f64::from(z) });
-            }
-        }
-    }
+    let pixels: Vec<Px> = depth_points(sparse).into_iter().map(|p| Px { x: p.x as i64, y: p.y as i64, z: p.z }).collect();
     let valid: std::collections::HashSet<(i64, i64)> = pixels.iter().map(|p| (p.x, p.y)).collect();
     let mut pts = Vec::new();
     let mut lines = Vec::new();

@@ -6,14 +6,14 @@ use std::time::Instant;
 use serde::Serialize;
 use structmdc_detect::{detect_features, extract_features, sample_depth};
 use structmdc_features::{
-    read_depth_png_sized, read_intrinsics, read_pose, read_rgb, read_rgb_sized, read_validity_png_sized, BadVoidEntry,
-    DepthMap, Mask, PointFeature, Split, VoidDataset, VoidSample,
+    read_depth_png_sized, read_intrinsics, read_pose, read_validity_png_sized, BadVoidEntry, DepthMap, Mask,
+    PointFeature, Split, VoidDataset, VoidSample,
 };
-use structmdc_mesh::build_mesh;
 
-use crate::engine::{config_hash, finish, run_frames, validate_common, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::common::{depth_points, masked_depth, probe_image_size, read_rgb_at, run_and_finish, RunSpec};
+use crate::engine::{validate_common, FrameDone, Job, PrepareReport, StageSeconds};
 use crate::error::{FrameError, PrepareError, Result};
-use crate::frame::{budget_input, rasterize_sketch, spread_order, write_frame, FrameOut, Source};
+use crate::frame::{cdt_sketch, spread_order, write_frame, FrameOut, Source};
 use crate::{PointSource, PrepareVoidConfig};
 
 /// The part of the configuration the outputs depend on (not `out`, `offset`, threads, limit or
@@ -84,9 +84,7 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
             message: "the train and test lists name no frames".into(),
         });
     }
-    let size = cfg
-        .image_size
-        .or_else(|| samples.iter().flatten().find_map(|s| image::image_dimensions(&s.image).ok().map(|(w, h)| [w, h])));
+    let size = probe_image_size(cfg.image_size, samples.iter().flatten().map(|s| &s.image));
     let hashed = Hashed {
         dataset: "void",
         version: env!("CARGO_PKG_VERSION"),
@@ -99,38 +97,25 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         mode: cfg.mode,
         layout: crate::engine::LAYOUT,
     };
-    let hash = config_hash(&hashed);
-    let outcome = run_frames(&jobs, &cfg.out, &hash, &cfg.run, "prepare-void", |job| match &samples[job.index] {
+    let spec = RunSpec { dataset: "void", out: &cfg.out, run: &cfg.run, offset: cfg.offset, budget: cfg.detect.budget, started };
+    run_and_finish(spec, cfg, &hashed, &jobs, |job| match &samples[job.index] {
         Ok(s) => prepare_frame(cfg, s, size),
         Err(b) => Err(FrameError { file: b.list.clone(), message: format!("{}: {}", b.list.display(), b.message) }),
-    })?;
-    let config = serde_json::to_value(cfg).unwrap_or_default();
-    finish("void", config, cfg.detect.budget, hash, &cfg.out, &jobs, outcome, cfg.offset, started, cfg.run.progress)
+    })
 }
 
 /// VOID's VIO points: valid pixels of its sparse depth, depth as given, in farthest-point order
 /// (VIO points have no response to rank them by; a budget's prefix of them is then spread out).
-fn void_points(sparse: &DepthMap, validity: &Mask) -> Vec<PointFeature> {
-    let mut pts = Vec::new();
-    for y in 0..sparse.height {
-        for x in 0..sparse.width {
-            let z = sparse.get(x, y);
-            if z > 0.0 && validity.get(x, y) {
-                pts.push(PointFeature::new(f64::from(x), f64::from(y), f64::from(z)));
-            }
-        }
-    }
-    spread_order(pts, sparse.width, sparse.height, None)
+fn void_points(sparse: DepthMap, validity: &Mask) -> Vec<PointFeature> {
+    let (w, h) = (sparse.width, sparse.height);
+    spread_order(depth_points(&masked_depth(sparse, validity)), w, h, None)
 }
 
 fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>) -> Result<FrameDone, FrameError> {
     let mut sec = StageSeconds::default();
     let t = Instant::now();
     let k = read_intrinsics(&s.intrinsics)?;
-    let rgb = match size {
-        Some([w, h]) => read_rgb_sized(&s.image, w, h)?,
-        None => read_rgb(&s.image)?,
-    };
+    let rgb = read_rgb_at(&s.image, size)?;
     let (w, h) = rgb.dimensions();
     let gt = read_depth_png_sized(&s.ground_truth, w, h)?;
     let vio = match cfg.points {
@@ -138,7 +123,7 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
         PointSource::Void => {
             let sparse = read_depth_png_sized(&s.sparse_depth, w, h)?;
             let validity = read_validity_png_sized(&s.validity_map, w, h)?;
-            Some(void_points(&sparse, &validity))
+            Some(void_points(sparse, &validity))
         }
     };
     if let Some(p) = &s.absolute_pose {
@@ -161,11 +146,7 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
     };
     sec.detect = t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    let input = budget_input(&features, &cfg.detect.budget);
-    let mesh = build_mesh(&input, &cfg.mesh).map_err(|e| FrameError::about(&s.image, e))?;
-    sec.mesh = t.elapsed().as_secs_f64();
-    let sketch = rasterize_sketch(&input, mesh, cfg.mode, &cfg.mesh, &mut sec);
+    let (input, sketch) = cdt_sketch(&features, &cfg.detect.budget, &cfg.mesh, cfg.mode, &s.image, &mut sec)?;
     let out = FrameOut {
         sequence: &s.sequence,
         timestamp: &s.timestamp,
