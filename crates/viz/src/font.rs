@@ -1,4 +1,5 @@
-//! A 5x7 bitmap font for tile titles and colour-bar labels. Written by hand: a text-rendering
+//! A 5x7 bitmap font for tile titles, colour-bar labels and the loss curve's labels, at any integer
+//! scale, flat or turned up for y-axis titles. Written by hand: a text-rendering
 //! crate would bring a TrueType font and a rasteriser for a few dozen upper-case labels.
 
 use image::{Rgb, RgbImage};
@@ -98,6 +99,27 @@ pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, col
     }
 }
 
+/// Draws `text` turned a quarter turn anticlockwise (read bottom to top, as a y-axis title),
+/// inside the box with top-left `(x, y)`, [`line_height`] wide and [`text_width`] tall; pixels
+/// outside the image are skipped.
+pub fn draw_text_up(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, color: [u8; 3]) {
+    let s = scale.max(1);
+    let (w, h) = (text_width(text, s), line_height(s));
+    if w == 0 {
+        return;
+    }
+    let mut flat = RgbImage::new(w, h);
+    draw_text(&mut flat, 0, 0, text, s, [255, 255, 255]);
+    for (u, v, p) in flat.enumerate_pixels() {
+        if p.0[0] != 0 {
+            let (px, py) = (x + v as i64, y + (w - 1 - u) as i64);
+            if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
+                img.put_pixel(px as u32, py as u32, Rgb(color));
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,5 +144,23 @@ mod tests {
         // Drawing off the image does not panic.
         draw_text(&mut img, -50, -50, "XYZ", 3, [1, 2, 3]);
         draw_text(&mut img, 15, 5, "WWW", 3, [1, 2, 3]);
+    }
+
+    #[test]
+    fn text_turned_up_is_the_flat_text_rotated_anticlockwise() {
+        let (text, s) = ("Loss 1", 2);
+        let (w, h) = (text_width(text, s), line_height(s));
+        let mut flat = RgbImage::new(w, h);
+        draw_text(&mut flat, 0, 0, text, s, [255, 255, 255]);
+        let mut up = RgbImage::new(h + 3, w + 5);
+        draw_text_up(&mut up, 3, 5, text, s, [255, 255, 255]);
+        let on = |img: &RgbImage| img.pixels().filter(|p| p.0[0] != 0).count();
+        assert!(on(&flat) > 50);
+        assert_eq!(on(&up), on(&flat));
+        // The flat text's left end (its first letter) lands at the bottom, its top edge at the left.
+        for (u, v, p) in flat.enumerate_pixels() {
+            assert_eq!(up.get_pixel(3 + v, 5 + w - 1 - u), p, "flat ({u}, {v})");
+        }
+        draw_text_up(&mut up, -40, -40, "WWW", 3, [1, 2, 3]);
     }
 }

@@ -19,6 +19,6 @@ pub mod sheet;
 
 pub use colormap::{abs_error, colormap_depth, colormap_error, depth_scale, hot, quantile, turbo};
 pub use draw::{draw_features, draw_lines, draw_segment, put_pixel_clipped, segment_pixels};
-pub use font::{advance, draw_text, line_height, text_width};
+pub use font::{advance, draw_text, draw_text_up, line_height, text_width};
 pub use plot::{render_loss_curve, write_loss_curve, Series};
 pub use sheet::{colour_bar, contact_sheet, text_scale, titled};

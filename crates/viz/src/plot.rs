@@ -3,8 +3,10 @@
 //!
 //! Top panel: training loss terms against step on a log10 axis (black total, blue photometric,
 //! red sparse, green smoothness; thin raw curve under a moving average). Bottom panel:
-//! validation MAE (mm, orange, linear axis) against step. Both have axes, tick marks, and tick
-//! labels in the crate's bitmap font.
+//! validation MAE (mm, orange, linear axis) against step. Both have axes, tick marks and tick
+//! labels, an x title ("step"), a y title saying what the panel shows and in which unit
+//! ([`TRAIN_Y_TITLE`], [`VAL_Y_TITLE`]), and a legend above the plot area (a swatch of each
+//! series' colour with its name), all in the crate's bitmap font.
 
 use std::path::Path;
 
@@ -12,11 +14,13 @@ use image::{Rgb, RgbImage};
 use structmdc_features::FeaturesError;
 
 use crate::draw::{draw_segment, put_pixel_clipped};
-use crate::font::{self, draw_text, line_height};
+use crate::font::{self, draw_text, draw_text_up, line_height};
 
-/// One curve: `(step, value)` points and its colour.
+/// One curve: its name (in the legend), `(step, value)` points and its colour.
 #[derive(Debug, Clone)]
 pub struct Series {
+    /// The curve's name in the legend.
+    pub name: String,
     /// `(step, value)`, in step order.
     pub points: Vec<(f64, f64)>,
     /// The curve's colour.
@@ -34,12 +38,31 @@ pub const SMOOTHNESS_COLOR: [u8; 3] = [20, 150, 40];
 /// Colour of the validation MAE.
 pub const VAL_COLOR: [u8; 3] = [240, 140, 0];
 
+/// Title of the x axes.
+pub const X_TITLE: &str = "step";
+/// Title of the top panel's y axis: the training loss terms, unitless, on a log axis.
+pub const TRAIN_Y_TITLE: &str = "train loss (log)";
+/// Title of the bottom panel's y axis: the validation MAE, in millimetres.
+pub const VAL_Y_TITLE: &str = "val MAE (mm)";
+
 const W: u32 = 900;
-const PANEL_H: u32 = 300;
-const MARGIN_L: i64 = 76;
+const PANEL_H: u32 = 320;
+/// y title, gap, tick labels of up to 5 characters, gap, tick.
+const MARGIN_L: i64 = 96;
 const MARGIN_R: i64 = 20;
-const MARGIN_T: i64 = 15;
-const MARGIN_B: i64 = 34;
+/// The legend's row.
+const MARGIN_T: i64 = 30;
+/// Tick, tick labels, x title.
+const MARGIN_B: i64 = 48;
+/// Where the legend's row starts below the panel's top, and its swatches' size.
+const LEGEND_Y: i64 = 8;
+const SWATCH_W: u32 = 18;
+const SWATCH_H: u32 = 8;
+/// The y title's left edge.
+const Y_TITLE_X: i64 = 6;
+/// The x title's top below the plot area's bottom.
+const X_TITLE_DY: i64 = 28;
+const AXIS: [u8; 3] = [60, 60, 60];
 
 /// Font scale of the labels (the 5x7 font at 2x: 10x14-pixel glyphs).
 const FONT: u32 = 2;
@@ -51,6 +74,14 @@ struct Canvas {
 impl Canvas {
     fn put(&mut self, x: i64, y: i64, c: [u8; 3]) {
         put_pixel_clipped(&mut self.img, x, y, c);
+    }
+
+    fn rect(&mut self, x: i64, y: i64, w: u32, h: u32, c: [u8; 3]) {
+        for dy in 0..h as i64 {
+            for dx in 0..w as i64 {
+                self.put(x + dx, y + dy, c);
+            }
+        }
     }
 
     fn line(&mut self, from: (f64, f64), to: (f64, f64), c: [u8; 3]) {
@@ -69,7 +100,7 @@ fn text_width(s: &str) -> i64 {
 
 /// "Nice" tick positions covering `[lo, hi]` (about `n` of them).
 fn nice_ticks(lo: f64, hi: f64, n: usize) -> Vec<f64> {
-    if !(hi > lo) {
+    if hi.is_nan() || lo.is_nan() || hi <= lo {
         return vec![lo];
     }
     let raw = (hi - lo) / n.max(1) as f64;
@@ -90,7 +121,13 @@ fn label(v: f64) -> String {
     }
     let a = v.abs();
     if (1e-2..1e5).contains(&a) {
-        let s = if a >= 100.0 { format!("{v:.0}") } else if a >= 1.0 { format!("{v:.1}") } else { format!("{v:.2}") };
+        let s = if a >= 100.0 {
+            format!("{v:.0}")
+        } else if a >= 1.0 {
+            format!("{v:.1}")
+        } else {
+            format!("{v:.2}")
+        };
         if s.contains('.') {
             s.trim_end_matches('0').trim_end_matches('.').to_string()
         } else {
@@ -128,14 +165,33 @@ fn lighten(c: [u8; 3]) -> [u8; 3] {
     c.map(|v| (v as u16 + (255 - v as u16) * 2 / 3) as u8)
 }
 
+/// The legend in the row above the plot area, right-aligned: a swatch of each series' colour,
+/// then its name.
+fn legend(cv: &mut Canvas, y0: i64, series: &[Series]) {
+    let gap = 6;
+    let item_w = |s: &Series| SWATCH_W as i64 + gap + text_width(&s.name);
+    let total: i64 = series.iter().map(|s| item_w(s) + 3 * gap).sum::<i64>() - 3 * gap;
+    let mut x = (W as i64 - MARGIN_R - total).max(MARGIN_L);
+    let y = y0 + LEGEND_Y;
+    for s in series {
+        cv.rect(x, y + (line_height(FONT) - SWATCH_H) as i64 / 2, SWATCH_W, SWATCH_H, s.color);
+        cv.text(x + SWATCH_W as i64 + gap, y, &s.name, AXIS);
+        x += item_w(s) + 3 * gap;
+    }
+}
+
 /// Draws one panel into rows `[y0, y0 + PANEL_H)`.
-fn panel(cv: &mut Canvas, y0: i64, series: &[Series], x_range: (f64, f64), log_y: bool, smooth: bool) {
+fn panel(cv: &mut Canvas, y0: i64, series: &[Series], x_range: (f64, f64), log_y: bool, smooth: bool, y_title: &str) {
     let (x_lo, x_hi) = x_range;
     let tf = |v: f64| if log_y { v.max(1e-12).log10() } else { v };
     let vals: Vec<f64> = series.iter().flat_map(|s| s.points.iter().map(|p| tf(p.1))).filter(|v| v.is_finite()).collect();
-    let axis = [60, 60, 60];
+    let axis = AXIS;
     let (px0, px1) = (MARGIN_L, W as i64 - MARGIN_R);
     let (py0, py1) = (y0 + MARGIN_T, y0 + PANEL_H as i64 - MARGIN_B);
+    legend(cv, y0, series);
+    let title_h = text_width(y_title);
+    draw_text_up(&mut cv.img, Y_TITLE_X, (py0 + py1 - title_h) / 2, y_title, FONT, axis);
+    cv.text((px0 + px1 - text_width(X_TITLE)) / 2, py1 + X_TITLE_DY, X_TITLE, axis);
     cv.line((px0 as f64, py0 as f64), (px0 as f64, py1 as f64), axis);
     cv.line((px0 as f64, py1 as f64), (px1 as f64, py1 as f64), axis);
     let (mut y_lo, mut y_hi) = vals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
@@ -193,14 +249,15 @@ fn panel(cv: &mut Canvas, y0: i64, series: &[Series], x_range: (f64, f64), log_y
     }
 }
 
-/// Renders the two panels (training terms, validation MAE) into an image.
+/// Renders the two panels (training terms, validation MAE in mm) into an image, each with its
+/// legend and axis titles.
 pub fn render_loss_curve(train: &[Series], val: &[Series]) -> RgbImage {
     let mut cv = Canvas { img: RgbImage::from_pixel(W, 2 * PANEL_H, Rgb([255, 255, 255])) };
     let xs = train.iter().chain(val).flat_map(|s| s.points.iter().map(|p| p.0));
     let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
     let range = if lo.is_finite() { (lo.min(0.0), hi.max(lo + 1.0)) } else { (0.0, 1.0) };
-    panel(&mut cv, 0, train, range, true, true);
-    panel(&mut cv, PANEL_H as i64, val, range, false, false);
+    panel(&mut cv, 0, train, range, true, true, TRAIN_Y_TITLE);
+    panel(&mut cv, PANEL_H as i64, val, range, false, false, VAL_Y_TITLE);
     cv.img
 }
 
@@ -227,8 +284,12 @@ mod tests {
 
     #[test]
     fn curves_land_in_their_panels() {
-        let train = vec![Series { points: (0..50).map(|i| (i as f64, 1.0 / (1.0 + i as f64))).collect(), color: PHOTOMETRIC_COLOR }];
-        let val = vec![Series { points: vec![(0.0, 300.0), (49.0, 200.0)], color: VAL_COLOR }];
+        let train = vec![Series {
+            name: "photometric".into(),
+            points: (0..50).map(|i| (i as f64, 1.0 / (1.0 + i as f64))).collect(),
+            color: PHOTOMETRIC_COLOR,
+        }];
+        let val = vec![Series { name: "val MAE (mm)".into(), points: vec![(0.0, 300.0), (49.0, 200.0)], color: VAL_COLOR }];
         let img = render_loss_curve(&train, &val);
         assert_eq!(img.dimensions(), (W, 2 * PANEL_H));
         let count = |c: [u8; 3], y0: u32, y1: u32| {
@@ -249,7 +310,77 @@ mod tests {
     #[test]
     fn empty_and_degenerate_input_do_not_panic() {
         let _ = render_loss_curve(&[], &[]);
-        let one = vec![Series { points: vec![(5.0, f64::NAN), (5.0, 0.0), (5.0, -1.0)], color: TOTAL_COLOR }];
+        let one = vec![Series { name: "total".into(), points: vec![(5.0, f64::NAN), (5.0, 0.0), (5.0, -1.0)], color: TOTAL_COLOR }];
         let _ = render_loss_curve(&one, &one);
+    }
+
+    /// Whether the `AXIS`-coloured pixels of `img` in the box at `(x, y)` are exactly the set
+    /// pixels of `text` drawn flat (or turned up) there on its own.
+    fn shows_text(img: &RgbImage, x: i64, y: i64, text: &str, up: bool) -> bool {
+        let (tw, lh) = (text_width(text) as u32, line_height(FONT));
+        let (bw, bh) = if up { (lh, tw) } else { (tw, lh) };
+        let mut alone = RgbImage::from_pixel(bw, bh, Rgb([255, 255, 255]));
+        if up {
+            draw_text_up(&mut alone, 0, 0, text, FONT, AXIS);
+        } else {
+            draw_text(&mut alone, 0, 0, text, FONT, AXIS);
+        }
+        let set = alone.pixels().filter(|p| p.0 == AXIS).count();
+        set > 0
+            && alone.enumerate_pixels().all(|(u, v, p)| {
+                let q = img.get_pixel((x + u as i64) as u32, (y + v as i64) as u32);
+                (p.0 == AXIS) == (q.0 == AXIS)
+            })
+    }
+
+    #[test]
+    fn legend_shows_each_series_colour_with_its_name_and_the_axes_have_titles() {
+        let falling = |k: f64| (0..60).map(|i| (i as f64 * 10.0, k / (1.0 + i as f64))).collect::<Vec<_>>();
+        let train = vec![
+            Series { name: "total".into(), points: falling(3.0), color: TOTAL_COLOR },
+            Series { name: "photometric".into(), points: falling(1.0), color: PHOTOMETRIC_COLOR },
+            Series { name: "sparse".into(), points: falling(0.5), color: SPARSE_COLOR },
+            Series { name: "smoothness".into(), points: falling(0.01), color: SMOOTHNESS_COLOR },
+        ];
+        let val =
+            vec![Series { name: "val MAE (mm)".into(), points: vec![(0.0, 300.0), (300.0, 250.0), (590.0, 200.0)], color: VAL_COLOR }];
+        let img = render_loss_curve(&train, &val);
+        assert_eq!(img.dimensions(), (W, 2 * PANEL_H));
+        let lh = line_height(FONT) as i64;
+        for (y0, shown, other, y_title) in [(0, &train, &val, TRAIN_Y_TITLE), (PANEL_H as i64, &val, &train, VAL_Y_TITLE)] {
+            // The legend's row, above the plot area (where no curve is drawn).
+            let rows = y0 + LEGEND_Y..y0 + LEGEND_Y + lh;
+            assert!(rows.end <= y0 + MARGIN_T);
+            let in_legend = |c: [u8; 3]| {
+                rows.clone()
+                    .flat_map(|y| (0..W as i64).map(move |x| (x, y)))
+                    .filter(|&(x, y)| img.get_pixel(x as u32, y as u32).0 == c)
+                    .count()
+            };
+            let swatch_y = y0 + LEGEND_Y + (lh - SWATCH_H as i64) / 2;
+            for s in shown.iter() {
+                // A solid swatch of the series' colour, its name right of it.
+                let x = (0..W as i64).find(|&x| img.get_pixel(x as u32, swatch_y as u32).0 == s.color);
+                let x = x.unwrap_or_else(|| panic!("{}: no swatch in the legend of panel {y0}", s.name));
+                for (dx, dy) in (0..SWATCH_W as i64).flat_map(|dx| (0..SWATCH_H as i64).map(move |dy| (dx, dy))) {
+                    assert_eq!(img.get_pixel((x + dx) as u32, (swatch_y + dy) as u32).0, s.color, "{} swatch", s.name);
+                }
+                assert!(in_legend(s.color) >= (SWATCH_W * SWATCH_H) as usize);
+                assert!(shows_text(&img, x + SWATCH_W as i64 + 6, y0 + LEGEND_Y, &s.name, false), "{}: name", s.name);
+            }
+            // Train and validation are told apart: neither panel's legend has the other's colours.
+            for s in other.iter() {
+                assert_eq!(in_legend(s.color), 0, "{} in the legend of panel {y0}", s.name);
+            }
+            // Axis titles: the y title turned up left of the tick labels, "step" under the x ticks.
+            let (py0, py1) = (y0 + MARGIN_T, y0 + PANEL_H as i64 - MARGIN_B);
+            assert!(shows_text(&img, Y_TITLE_X, (py0 + py1 - text_width(y_title)) / 2, y_title, true), "y title of panel {y0}");
+            let other_title = if y0 == 0 { VAL_Y_TITLE } else { TRAIN_Y_TITLE };
+            assert!(!shows_text(&img, Y_TITLE_X, (py0 + py1 - text_width(other_title)) / 2, other_title, true));
+            let (px0, px1) = (MARGIN_L, W as i64 - MARGIN_R);
+            assert!(shows_text(&img, (px0 + px1 - text_width(X_TITLE)) / 2, py1 + X_TITLE_DY, X_TITLE, false), "x title of panel {y0}");
+        }
+        // The titles say what each panel is in and the legend names the unit of the validation MAE.
+        assert!(TRAIN_Y_TITLE.contains("loss") && VAL_Y_TITLE.contains("(mm)") && X_TITLE == "step");
     }
 }
