@@ -46,7 +46,7 @@ pub const TRAIN_Y_TITLE: &str = "train loss (log)";
 pub const VAL_Y_TITLE: &str = "val MAE (mm)";
 
 const W: u32 = 900;
-const PANEL_H: u32 = 320;
+const PANEL_H: u32 = 300;
 /// y title, gap, tick labels of up to 5 characters, gap, tick.
 const MARGIN_L: i64 = 96;
 const MARGIN_R: i64 = 20;
