@@ -11,7 +11,8 @@ use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, Metric
 use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
 use structmdc_raster::{rasterize, FillMode};
 use structmdc_infer::InputSpec;
-use structmdc_train::data::{load_val_frame, FrameRef, PreparedData};
+use structmdc_features::layout::{FileKind, PreparedFrame};
+use structmdc_train::data::{load_val_frame, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
 use indicatif::{ProgressBar, ProgressStyle};
 use tch::Device;
@@ -23,7 +24,7 @@ use crate::report::{Coverage, EvalReport, FrameResult, MethodKind, MethodReport,
 use crate::table::{paper_name, render_ablation_table, render_table};
 
 /// The frames of a split: `test_frames.txt`, or the distinct middle frames of the training triplets.
-pub fn split_frames(data: &PreparedData, split: EvalSplit) -> Vec<FrameRef> {
+pub fn split_frames(data: &PreparedData, split: EvalSplit) -> Vec<PreparedFrame> {
     match split {
         EvalSplit::Test => data.test_frames.clone(),
         EvalSplit::Train => {
@@ -34,10 +35,10 @@ pub fn split_frames(data: &PreparedData, split: EvalSplit) -> Vec<FrameRef> {
 }
 
 /// The frames to draw: named frames (which must be evaluated) and counts of evenly spaced ones.
-pub fn figure_frames(frames: &[FrameRef], select: &[FigureSelect]) -> Result<Vec<FrameRef>> {
-    let mut out: Vec<FrameRef> = Vec::new();
+pub fn figure_frames(frames: &[PreparedFrame], select: &[FigureSelect]) -> Result<Vec<PreparedFrame>> {
+    let mut out: Vec<PreparedFrame> = Vec::new();
     for s in select {
-        let add: Vec<FrameRef> = match s {
+        let add: Vec<PreparedFrame> = match s {
             FigureSelect::Count(n) => validation_subset(frames, Some(*n)).into_iter().take(*n).collect(),
             FigureSelect::Frame(name) => match frames.iter().find(|f| &f.to_string() == name) {
                 Some(f) => vec![f.clone()],
@@ -76,10 +77,10 @@ pub fn checkpoint_label(path: &Path) -> String {
 }
 
 /// A frame's features and ground truth, checked against each other's size.
-fn read_frame(data: &PreparedData, f: &FrameRef) -> Result<(FrameFeatures, DepthMap)> {
-    let fp = f.features_path(&data.root);
+fn read_frame(data: &PreparedData, f: &PreparedFrame) -> Result<(FrameFeatures, DepthMap)> {
+    let fp = f.path(&data.root, FileKind::Features);
     let ff = read_features_json(&fp)?;
-    let gp = f.ground_truth_path(&data.root);
+    let gp = f.path(&data.root, FileKind::GroundTruth);
     let gt = read_depth_png(&gp)?;
     if (ff.width, ff.height) != (gt.width, gt.height) {
         return Err(EvalError::data(&fp, format!("features are for {}x{}, the ground truth is {}x{}", ff.width, ff.height, gt.width, gt.height)));
@@ -157,7 +158,7 @@ fn mesh_of(scaffold: Scaffold, ff: &FrameFeatures, cfg: &MeshConfig) -> Result<M
     })
 }
 
-fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m: &MetricsConfig, bar: &ProgressBar) -> Result<Vec<Row>> {
+fn classical_rows(data: &PreparedData, frames: &[PreparedFrame], cfg: &EvalConfig, m: &MetricsConfig, bar: &ProgressBar) -> Result<Vec<Row>> {
     bar.set_message("classical rows");
     let mut rows: Vec<Row> = Vec::new();
     for (scaffold, fill_mode, base) in CLASSICAL {
@@ -170,7 +171,7 @@ fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m:
         // The mesh P+L+M and Struct-MDC are given: the budgeted points and lines.
         let ff = structmdc_features::apply_budget(&ff, &cfg.budget, true);
         let gt = without_margin(gt, cfg.crop_margin);
-        let gp = f.ground_truth_path(&data.root);
+        let gp = f.path(&data.root, FileKind::GroundTruth);
         for (k, (scaffold, mode, _)) in CLASSICAL.iter().enumerate() {
             let start = Instant::now();
             let mesh = mesh_of(*scaffold, &ff, &cfg.mesh)?;
@@ -192,13 +193,13 @@ fn classical_rows(data: &PreparedData, frames: &[FrameRef], cfg: &EvalConfig, m:
 #[allow(clippy::too_many_arguments)]
 fn model_row(
     data: &PreparedData,
-    frames: &[FrameRef],
+    frames: &[PreparedFrame],
     checkpoint: &Path,
     cfg: &EvalConfig,
     m: &MetricsConfig,
     device: Device,
-    keep: &[FrameRef],
-    kept: &mut HashMap<FrameRef, Vec<(String, DepthMap)>>,
+    keep: &[PreparedFrame],
+    kept: &mut HashMap<PreparedFrame, Vec<(String, DepthMap)>>,
     bar: &ProgressBar,
 ) -> Result<Row> {
     let path = resolve_checkpoint(checkpoint)?;
@@ -228,7 +229,7 @@ fn model_row(
         let start = Instant::now();
         let pred = forward()?;
         let ms = start.elapsed().as_secs_f64() * 1e3;
-        let im = score(&pred, &v.ground_truth, None, m, &f.ground_truth_path(&data.root))?;
+        let im = score(&pred, &v.ground_truth, None, m, &f.path(&data.root, FileKind::GroundTruth))?;
         per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: None });
         if keep.contains(f) {
             kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.input.width, v.input.height, pred)));
@@ -269,7 +270,7 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
         return Err(EvalError::data(&cfg.data, format!("the {} split has no frames", cfg.split)));
     }
     let figure_refs = figure_frames(&frames, &cfg.figures)?;
-    let mut kept: HashMap<FrameRef, Vec<(String, DepthMap)>> = HashMap::new();
+    let mut kept: HashMap<PreparedFrame, Vec<(String, DepthMap)>> = HashMap::new();
     let mut rows = Vec::new();
     let passes = cfg.checkpoints.len() + cfg.classical as usize;
     let bar = if cfg.progress { ProgressBar::new((passes * frames.len()) as u64) } else { ProgressBar::hidden() };
@@ -340,8 +341,8 @@ fn write_outputs(
     data: &PreparedData,
     cfg: &EvalConfig,
     out: &Path,
-    figure_refs: &[FrameRef],
-    kept: &HashMap<FrameRef, Vec<(String, DepthMap)>>,
+    figure_refs: &[PreparedFrame],
+    kept: &HashMap<PreparedFrame, Vec<(String, DepthMap)>>,
     report: &mut EvalReport,
 ) -> Result<()> {
     let mut files = Vec::new();
@@ -372,7 +373,7 @@ fn write_outputs(
     let fig_dir = out.join("figures");
     for f in figure_refs {
         let (ff, gt) = read_frame(data, f)?;
-        let image = read_rgb(f.image_path(&data.root))?;
+        let image = read_rgb(f.path(&data.root, FileKind::Image))?;
         let k = data.intrinsics(&f.sequence).ok_or_else(|| EvalError::data(&data.root, format!("no K.txt for {}", f.sequence)))?;
         let mesh = build_mesh(&ff, &cfg.mesh)?;
         let md = rasterize(&mesh, ff.width, ff.height, cfg.fill_mode);

@@ -14,8 +14,8 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use rand::seq::index::sample as sample_indices;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use rand::Rng;
+use structmdc_features::layout::{intrinsics_path, FileKind, PreparedFrame, MANIFEST_FILE, TEST_FRAMES_FILE, TRAIN_TRIPLETS_FILE};
 use structmdc_features::{read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FrameFeatures, Intrinsics, Mask, RgbImage};
 use structmdc_infer::{
     crop_map, frame_inputs, image_chw, inference_input, inference_input_from_maps, k_row_major, Crop, InferenceInput, InputSpec,
@@ -26,51 +26,17 @@ use structmdc_models::Variant;
 use crate::config::{AugmentConfig, CropType};
 use crate::error::{Result, TrainError};
 
-/// A frame of the prepared layout: `<seq>/<ts>`.
-#[derive(Debug, Clone, PartialEq, Eq, Hash)]
-pub struct FrameRef {
-    pub sequence: String,
-    pub timestamp: String,
-}
-
-impl FrameRef {
-    fn parse(entry: &str, list: &Path, line: usize) -> Result<Self> {
-        match entry.split_once('/') {
-            Some((s, t)) if !s.is_empty() && !t.is_empty() && !t.contains('/') => {
-                Ok(FrameRef { sequence: s.to_string(), timestamp: t.to_string() })
-            }
-            _ => Err(TrainError::data(list, format!("line {line}: {entry:?} is not <sequence>/<timestamp>"))),
-        }
-    }
-    fn file(&self, root: &Path, kind: &str, ext: &str) -> PathBuf {
-        root.join(&self.sequence).join(kind).join(format!("{}.{ext}", self.timestamp))
-    }
-    pub fn image_path(&self, root: &Path) -> PathBuf {
-        self.file(root, "image", "png")
-    }
-    pub fn ground_truth_path(&self, root: &Path) -> PathBuf {
-        self.file(root, "ground_truth", "png")
-    }
-    pub fn features_path(&self, root: &Path) -> PathBuf {
-        self.file(root, "features", "json")
-    }
-    pub fn mesh_depth_path(&self, root: &Path) -> PathBuf {
-        self.file(root, "mesh_depth", "png")
-    }
-}
-
-impl std::fmt::Display for FrameRef {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "{}/{}", self.sequence, self.timestamp)
-    }
+/// Reads a `<sequence>/<timestamp>` entry of a frame list.
+fn parse_entry(entry: &str, list: &Path, line: usize) -> Result<PreparedFrame> {
+    PreparedFrame::parse(entry).ok_or_else(|| TrainError::data(list, format!("line {line}: {entry:?} is not <sequence>/<timestamp>")))
 }
 
 /// A training sample: `(t-k, t, t+k)`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Triplet {
-    pub prev: FrameRef,
-    pub target: FrameRef,
-    pub next: FrameRef,
+    pub prev: PreparedFrame,
+    pub target: PreparedFrame,
+    pub next: PreparedFrame,
 }
 
 /// The prepared layout's lists and per-sequence intrinsics.
@@ -78,7 +44,7 @@ pub struct Triplet {
 pub struct PreparedData {
     pub root: PathBuf,
     pub triplets: Vec<Triplet>,
-    pub test_frames: Vec<FrameRef>,
+    pub test_frames: Vec<PreparedFrame>,
     intrinsics: HashMap<String, Intrinsics>,
     /// The mesh variants take the prepared `mesh_depth/` (the release's own mesh) instead of a CDT of
     /// the features: PLAD, whose `mesh_uv` triangles are the authors' (the manifest says `plad`).
@@ -100,35 +66,35 @@ impl PreparedData {
     /// `K.txt` of every sequence they mention.
     pub fn open(root: impl AsRef<Path>) -> Result<Self> {
         let root = root.as_ref().to_path_buf();
-        let list = root.join("train_triplets.txt");
+        let list = root.join(TRAIN_TRIPLETS_FILE);
         let mut triplets = Vec::new();
         for (line, text) in read_lines(&list)? {
             let parts: Vec<&str> = text.split_whitespace().collect();
             if parts.len() != 3 {
                 return Err(TrainError::data(&list, format!("line {line}: expected three frames, got {}", parts.len())));
             }
-            let f = |i: usize| FrameRef::parse(parts[i], &list, line);
+            let f = |i: usize| parse_entry(parts[i], &list, line);
             let t = Triplet { prev: f(0)?, target: f(1)?, next: f(2)? };
             if t.prev.sequence != t.target.sequence || t.next.sequence != t.target.sequence {
                 return Err(TrainError::data(&list, format!("line {line}: the three frames must be of one sequence")));
             }
             triplets.push(t);
         }
-        let test_list = root.join("test_frames.txt");
+        let test_list = root.join(TEST_FRAMES_FILE);
         let mut test_frames = Vec::new();
         if test_list.exists() {
             for (line, text) in read_lines(&test_list)? {
-                test_frames.push(FrameRef::parse(&text, &test_list, line)?);
+                test_frames.push(parse_entry(&text, &test_list, line)?);
             }
         }
         let mut intrinsics = HashMap::new();
         for seq in triplets.iter().map(|t| &t.target.sequence).chain(test_frames.iter().map(|f| &f.sequence)) {
             if !intrinsics.contains_key(seq) {
-                intrinsics.insert(seq.clone(), read_intrinsics(root.join(seq).join("K.txt"))?);
+                intrinsics.insert(seq.clone(), read_intrinsics(intrinsics_path(&root, seq))?);
             }
         }
         // The manifest names the data set; a layout without one is meshed from its features.
-        let release_mesh = std::fs::read_to_string(root.join("manifest.json"))
+        let release_mesh = std::fs::read_to_string(root.join(MANIFEST_FILE))
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
             .is_some_and(|m| m["dataset"] == "plad");
@@ -187,8 +153,8 @@ pub fn remove_mesh_pixels(depth: &mut DepthMap, aug: &AugmentConfig, rng: &mut i
 }
 
 /// A prepared mesh depth as the mesh variants' input `(depth, mask = depth > 0)`.
-fn release_mesh_input(data: &PreparedData, f: &FrameRef, w: u32, h: u32) -> Result<DepthMap> {
-    Ok(structmdc_features::read_depth_png_sized(f.mesh_depth_path(&data.root), w, h)?)
+fn release_mesh_input(data: &PreparedData, f: &PreparedFrame, w: u32, h: u32) -> Result<DepthMap> {
+    Ok(structmdc_features::read_depth_png_sized(f.path(&data.root, FileKind::MeshDepth), w, h)?)
 }
 
 fn mask_of(depth: &DepthMap) -> Mask {
@@ -293,17 +259,17 @@ pub fn load_sample(
     rng: &mut impl Rng,
 ) -> Result<Sample> {
     let root = &data.root;
-    let target_path = t.target.image_path(root);
+    let target_path = t.target.path(root, FileKind::Image);
     let img = read_rgb(&target_path)?;
     let (w, h) = img.dimensions();
-    let prev = read_rgb(t.prev.image_path(root))?;
-    check_size(&t.prev.image_path(root), &prev, w, h)?;
-    let next = read_rgb(t.next.image_path(root))?;
-    check_size(&t.next.image_path(root), &next, w, h)?;
+    let prev = read_rgb(t.prev.path(root, FileKind::Image))?;
+    check_size(&t.prev.path(root, FileKind::Image), &prev, w, h)?;
+    let next = read_rgb(t.next.path(root, FileKind::Image))?;
+    check_size(&t.next.path(root, FileKind::Image), &next, w, h)?;
     let k = data
         .intrinsics(&t.target.sequence)
         .ok_or_else(|| TrainError::data(root, format!("no K.txt for sequence {}", t.target.sequence)))?;
-    let features_path = t.target.features_path(root);
+    let features_path = t.target.path(root, FileKind::Features);
     let all = read_features_json(&features_path)?;
     if (all.width, all.height) != (w, h) {
         return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", all.width, all.height)));
@@ -356,16 +322,16 @@ pub struct ValFrame {
 }
 
 /// Loads a test frame without augmentation or crop.
-pub fn load_val_frame(data: &PreparedData, f: &FrameRef, spec: &InputSpec) -> Result<ValFrame> {
+pub fn load_val_frame(data: &PreparedData, f: &PreparedFrame, spec: &InputSpec) -> Result<ValFrame> {
     let root = &data.root;
-    let img = read_rgb(f.image_path(root))?;
+    let img = read_rgb(f.path(root, FileKind::Image))?;
     let (w, h) = img.dimensions();
-    let gt_path = f.ground_truth_path(root);
+    let gt_path = f.path(root, FileKind::GroundTruth);
     let ground_truth = read_depth_png(&gt_path)?;
     if (ground_truth.width, ground_truth.height) != (w, h) {
         return Err(TrainError::data(&gt_path, format!("ground truth is {}x{}, the image {w}x{h}", ground_truth.width, ground_truth.height)));
     }
-    let features_path = f.features_path(root);
+    let features_path = f.path(root, FileKind::Features);
     let ff = read_features_json(&features_path)?;
     if (ff.width, ff.height) != (w, h) {
         return Err(TrainError::data(&features_path, format!("features are for {}x{}, the image is {w}x{h}", ff.width, ff.height)));
@@ -380,22 +346,10 @@ pub fn load_val_frame(data: &PreparedData, f: &FrameRef, spec: &InputSpec) -> Re
     Ok(ValFrame { input: inference_input(&img, &ff, &k, spec)?, ground_truth })
 }
 
-/// SplitMix64 finaliser: decorrelates seeds built from small integers.
-pub(crate) fn mix(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    z ^ (z >> 31)
-}
-
-/// A generator seeded by `(seed, a, b)`.
-pub(crate) fn rng_for(seed: u64, a: u64, b: u64) -> ChaCha8Rng {
-    ChaCha8Rng::seed_from_u64(mix(mix(mix(seed) ^ a) ^ b))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use structmdc_features::rng_for;
     use structmdc_features::{LineFeature, PointFeature};
 
     fn frame(n_points: usize, n_lines: usize) -> FrameFeatures {
@@ -427,7 +381,7 @@ mod tests {
             let spec = InputSpec::for_variant(v);
             let target = spec.budgeted(&ff);
             let mut input = target.clone();
-            let removed = remove_features(&mut input, 0.5, &mut rng_for(1, 2, 3));
+            let removed = remove_features(&mut input, 0.5, &mut rng_for(&[1, 2, 3]));
             assert!(removed > 0);
             let with_removal = frame_inputs(&target, &input, &spec).unwrap();
             let without = frame_inputs(&target, &target, &spec).unwrap();
@@ -448,7 +402,7 @@ mod tests {
     fn crops_fall_where_the_authors_crops_fall() {
         let aug = AugmentConfig::default();
         let (mut lefts, mut tops) = (std::collections::BTreeSet::new(), std::collections::BTreeMap::new());
-        let mut rng = rng_for(4, 5, 6);
+        let mut rng = rng_for(&[4, 5, 6]);
         for _ in 0..2000 {
             let c = authors_crop(640, 480, 448, 608, &aug, &mut rng).unwrap();
             lefts.insert(c.left);
@@ -469,7 +423,7 @@ mod tests {
 
     #[test]
     fn removal_removes_the_requested_share() {
-        let mut rng = rng_for(1, 2, 3);
+        let mut rng = rng_for(&[1, 2, 3]);
         for (np, nl, frac, expect) in [(10, 10, 0.3, 6), (10, 0, 0.6, 6), (0, 0, 0.5, 0), (3, 1, 1.0, 4), (7, 3, 0.0, 0)] {
             let mut ff = frame(np, nl);
             let removed = remove_features(&mut ff, frac, &mut rng);
@@ -489,7 +443,7 @@ mod tests {
     #[test]
     fn augmentation_applies_to_about_half_and_within_range() {
         let aug = AugmentConfig::default();
-        let mut rng = rng_for(9, 0, 0);
+        let mut rng = rng_for(&[9, 0, 0]);
         let mut applied = 0;
         for _ in 0..400 {
             let mut ff = frame(50, 50);
@@ -504,7 +458,7 @@ mod tests {
 
     #[test]
     fn crop_fits_and_centre_is_centred() {
-        let mut rng = rng_for(0, 0, 0);
+        let mut rng = rng_for(&[0, 0, 0]);
         for _ in 0..100 {
             let c = random_crop(104, 80, 64, 96, true, &mut rng).unwrap();
             assert!(c.left + c.width <= 104 && c.top + c.height <= 80);

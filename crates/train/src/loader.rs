@@ -21,7 +21,8 @@ use rand::seq::SliceRandom;
 use tch::{Device, Tensor};
 
 use crate::config::AugmentConfig;
-use crate::data::{load_sample, rng_for, PreparedData, Sample};
+use crate::data::{load_sample, PreparedData, Sample};
+use structmdc_features::rng_for;
 use structmdc_infer::InputSpec;
 use crate::error::{Result, TrainError};
 
@@ -108,7 +109,7 @@ impl Sampler {
         let e = j / self.n as u64;
         if self.epoch != Some(e) {
             self.perm = (0..self.n).collect();
-            self.perm.shuffle(&mut rng_for(self.seed, PERMUTATION_TAG, e));
+            self.perm.shuffle(&mut rng_for(&[self.seed, PERMUTATION_TAG, e]));
             self.epoch = Some(e);
         }
         self.perm[(j % self.n as u64) as usize]
@@ -147,7 +148,7 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
     for b in 0..spec.batch_size as u64 {
         let j = index * spec.batch_size as u64 + b;
         let t = &spec.data.triplets[sampler.triplet_of(j)];
-        let mut rng = rng_for(spec.seed, SAMPLE_TAG, j);
+        let mut rng = rng_for(&[spec.seed, SAMPLE_TAG, j]);
         let s: Sample = load_sample(&spec.data, t, spec.crop, &spec.input, &spec.augment, &mut rng)?;
         batch.image.extend_from_slice(&s.image);
         batch.image_prev.extend_from_slice(&s.image_prev);

@@ -16,7 +16,8 @@ use tch::Device;
 use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
 use crate::config::{TrainConfig, TrainOverrides};
-use crate::data::{load_val_frame, FrameRef, PreparedData};
+use crate::data::{load_val_frame, PreparedData};
+use structmdc_features::layout::{FileKind, PreparedFrame, TRAIN_TRIPLETS_FILE};
 use structmdc_infer::InputSpec;
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
@@ -187,7 +188,7 @@ pub fn redraw_loss_curve(out: &Path) -> Result<()> {
 }
 
 /// Test frames used for validation: all, or `max` evenly spaced ones.
-pub fn validation_subset(frames: &[FrameRef], max: Option<usize>) -> Vec<FrameRef> {
+pub fn validation_subset(frames: &[PreparedFrame], max: Option<usize>) -> Vec<PreparedFrame> {
     match max {
         Some(m) if m < frames.len() => (0..m).map(|i| frames[i * frames.len() / m].clone()).collect(),
         _ => frames.to_vec(),
@@ -199,7 +200,7 @@ pub fn validation_subset(frames: &[FrameRef], max: Option<usize>) -> Vec<FrameRe
 pub fn validate(
     model: &DepthCompletionModel,
     data: &PreparedData,
-    frames: &[FrameRef],
+    frames: &[PreparedFrame],
     spec: &InputSpec,
     metrics: &structmdc_metrics::MetricsConfig,
     device: Device,
@@ -221,7 +222,7 @@ pub fn validate(
             let v = rx.recv().map_err(|_| TrainError::Loader("validation loader stopped".into()))??;
             let pred = v.input.predict(model, device)?;
             let m = evaluate_image(&pred, &v.ground_truth.data, None, metrics)
-                .map_err(|e| TrainError::data(f.ground_truth_path(&data.root), e.to_string()))?;
+                .map_err(|e| TrainError::data(f.path(&data.root, FileKind::GroundTruth), e.to_string()))?;
             acc.add(&m);
         }
         Ok(())
@@ -262,7 +263,7 @@ impl Trainer {
         }
         let data = Arc::new(PreparedData::open(&cfg.data)?);
         if data.triplets.is_empty() {
-            return Err(TrainError::data(cfg.data.join("train_triplets.txt"), "no training triplets"));
+            return Err(TrainError::data(cfg.data.join(TRAIN_TRIPLETS_FILE), "no training triplets"));
         }
         tch::manual_seed(cfg.seed as i64);
         let model_cfg = cfg.model_config();
@@ -389,7 +390,7 @@ fn check_run_folder(cfg: &TrainConfig, o: &TrainOverrides) -> Result<()> {
 /// Fails when the crop is larger than the training images (checked on the first triplet's target).
 fn check_crop_fits(data: &PreparedData, crop: [u32; 2]) -> Result<()> {
     let Some(t) = data.triplets.first() else { return Ok(()) };
-    let path = t.target.image_path(&data.root);
+    let path = t.target.path(&data.root, FileKind::Image);
     let (w, h) = image::image_dimensions(&path).map_err(|e| TrainError::data(&path, e.to_string()))?;
     if crop[0] > h || crop[1] > w {
         return Err(TrainError::Config(format!(
