@@ -36,6 +36,9 @@ enum Cmd {
     Setup,
     /// Setup, the tidy gate (fmt, clippy, docs), then every test of the workspace (tch crates and doctests included).
     Test {
+        /// Skip the tidy gate (fmt, clippy, docs): the tests alone.
+        #[arg(long)]
+        no_tidy: bool,
         /// Extra arguments passed to `cargo test` (e.g. `-- --nocapture`).
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
@@ -57,7 +60,7 @@ enum Cmd {
 fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::Setup => setup::run().map(|_| ()),
-        Cmd::Test { args } => test::run(&args),
+        Cmd::Test { no_tidy, args } => test::run(&args, !no_tidy),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Bench { args } if args.first().map(String::as_str) == Some("sketch") => bench_sketch(&args[1..]),
         Cmd::Bench { args } => torch::structmdc(std::iter::once("bench".to_string()).chain(args)),
