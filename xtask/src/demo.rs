@@ -82,7 +82,11 @@ pub fn run(a: DemoArgs) -> Result<()> {
     for (i, (variant, name)) in [("P+L+M+R", "struct-mdc"), ("P", "kbnet")].into_iter().enumerate() {
         let t = stage(
             4,
-            &format!("training {} ({}/2) with configs/synth-tiny.json on the CPU (structmdc train)", if i == 0 { "Struct-MDC, P+L+M+R" } else { "the KBNet baseline, P" }, i + 1),
+            &format!(
+                "training {} ({}/2) with configs/synth-tiny.json on the CPU (structmdc train)",
+                if i == 0 { "Struct-MDC, P+L+M+R" } else { "the KBNet baseline, P" },
+                i + 1
+            ),
         );
         let run_dir = out.join("runs").join(name);
         let mut args: Vec<String> = vec![

@@ -138,14 +138,15 @@ pub fn run() -> Result<Libtorch> {
 }
 
 fn python() -> &'static str {
-    if Command::new("python3").arg("--version").output().is_ok() { "python3" } else { "python" }
+    if Command::new("python3").arg("--version").output().is_ok() {
+        "python3"
+    } else {
+        "python"
+    }
 }
 
 fn download(dest: &Path) -> Result<()> {
-    let missing: Vec<&Wheel> = WHEELS
-        .iter()
-        .filter(|w| sha256_file(&dest.join(w.file)).map(|s| s != w.sha256).unwrap_or(true))
-        .collect();
+    let missing: Vec<&Wheel> = WHEELS.iter().filter(|w| sha256_file(&dest.join(w.file)).map(|s| s != w.sha256).unwrap_or(true)).collect();
     if missing.is_empty() {
         eprintln!("setup: wheels already downloaded in {}", dest.display());
         return Ok(());

@@ -136,8 +136,7 @@ fn unquote(value: &str) -> String {
 
 fn is_dependency_table(table: &str) -> bool {
     let last = table.rsplit('.').next().unwrap_or(table);
-    matches!(last, "dependencies" | "dev-dependencies" | "build-dependencies")
-        && (table == last || table.starts_with("target."))
+    matches!(last, "dependencies" | "dev-dependencies" | "build-dependencies") && (table == last || table.starts_with("target."))
 }
 
 fn split_dependency_table(table: &str) -> Option<(String, String)> {
@@ -212,8 +211,7 @@ fn every_crate_has_a_crate_doc() {
     }
     crates.extend(workspace_members().iter().map(|m| root().join(m)));
     for dir in crates {
-        let roots: Vec<PathBuf> =
-            ["src/lib.rs", "src/main.rs"].iter().map(|f| dir.join(f)).filter(|p| p.is_file()).collect();
+        let roots: Vec<PathBuf> = ["src/lib.rs", "src/main.rs"].iter().map(|f| dir.join(f)).filter(|p| p.is_file()).collect();
         if roots.is_empty() {
             failures.push(format!("{}: no src/lib.rs or src/main.rs", rel(&dir)));
         }
@@ -248,11 +246,8 @@ fn architecture_code_map_matches_the_workspace() {
     let code_map = &lines[start + 1..end];
 
     // One `### `crates/x`` section per member, and no section for anything else.
-    let headings: Vec<String> = code_map
-        .iter()
-        .filter_map(|l| l.strip_prefix("### "))
-        .map(|h| h.trim().trim_matches('`').to_string())
-        .collect();
+    let headings: Vec<String> =
+        code_map.iter().filter_map(|l| l.strip_prefix("### ")).map(|h| h.trim().trim_matches('`').to_string()).collect();
     for member in &members {
         if !headings.contains(member) {
             failures.push(format!("{ARCHITECTURE}: the code map has no `### `{member}`` section for workspace member {member}"));
@@ -260,16 +255,13 @@ fn architecture_code_map_matches_the_workspace() {
     }
     for heading in &headings {
         if !members.contains(heading) {
-            failures.push(format!(
-                "{ARCHITECTURE}: code map section `{heading}` names no workspace member of Cargo.toml"
-            ));
+            failures.push(format!("{ARCHITECTURE}: code map section `{heading}` names no workspace member of Cargo.toml"));
         }
     }
 
     // Anywhere in the document: every `crates/NAME` is a member, every `structmdc-NAME` a package of one.
     let manifests = member_manifests();
-    let packages: BTreeSet<String> =
-        manifests.values().filter_map(|m| m.as_ref().ok()).filter_map(|m| m.name.clone()).collect();
+    let packages: BTreeSet<String> = manifests.values().filter_map(|m| m.as_ref().ok()).filter_map(|m| m.name.clone()).collect();
     for (n, line) in text.lines().enumerate() {
         for dir in tokens_after(line, "crates/") {
             let member = format!("crates/{dir}");
@@ -299,8 +291,7 @@ fn tokens_after(line: &str, prefix: &str) -> Vec<String> {
         if before.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-' || c == '/' || c == '.') {
             continue; // `src/crates/`, `../crates/`, `foo-structmdc-`: not ours to judge
         }
-        let name: String =
-            line[from..].chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-').collect();
+        let name: String = line[from..].chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '-').collect();
         let name = name.trim_end_matches('-').to_string();
         if !name.is_empty() {
             out.push(name);
@@ -350,11 +341,7 @@ fn relative_markdown_links_resolve() {
                 if Path::new(path).is_absolute() {
                     failures.push(format!("{}:{n}: link `{target}` is an absolute path; link relative to the file", rel(&file)));
                 } else if !dir.join(path).exists() {
-                    failures.push(format!(
-                        "{}:{n}: link `{target}` points to {}, which does not exist",
-                        rel(&file),
-                        rel(&dir.join(path))
-                    ));
+                    failures.push(format!("{}:{n}: link `{target}` points to {}, which does not exist", rel(&file), rel(&dir.join(path))));
                 }
             }
         }
@@ -392,10 +379,8 @@ fn tch_free_crates_do_not_link_tch() {
     let manifests = member_manifests();
     let mut failures = Vec::new();
     // Package name -> member path, to follow path dependencies inside the workspace.
-    let by_package: BTreeMap<String, String> = manifests
-        .iter()
-        .filter_map(|(member, m)| Some((m.as_ref().ok()?.name.clone()?, member.clone())))
-        .collect();
+    let by_package: BTreeMap<String, String> =
+        manifests.iter().filter_map(|(member, m)| Some((m.as_ref().ok()?.name.clone()?, member.clone()))).collect();
 
     for &krate in TCH_FREE {
         match manifests.get(krate) {

@@ -147,7 +147,8 @@ impl TypedValueParser for DeviceParser {
 
     fn possible_values(&self) -> Option<Box<dyn Iterator<Item = PossibleValue> + '_>> {
         Some(Box::new(
-            [PossibleValue::new("cpu"), PossibleValue::new("cuda").help("the first GPU"), PossibleValue::new("cuda:N").help("GPU N")].into_iter(),
+            [PossibleValue::new("cpu"), PossibleValue::new("cuda").help("the first GPU"), PossibleValue::new("cuda:N").help("GPU N")]
+                .into_iter(),
         ))
     }
 }

@@ -8,11 +8,11 @@
 use anyhow::{bail, Context, Result};
 use std::path::{Path, PathBuf};
 use structmdc_features::{
-    atomic_write_bytes, read_depth_png_sized, read_features_csv, read_features_json, read_intrinsics, read_rgb,
-    read_validity_png_sized, write_depth_exr, write_depth_png, write_rgb, DepthMap, FrameFeatures, Intrinsics, RgbImage,
+    atomic_write_bytes, read_depth_png_sized, read_features_csv, read_features_json, read_intrinsics, read_rgb, read_validity_png_sized,
+    write_depth_exr, write_depth_png, write_rgb, DepthMap, FrameFeatures, Intrinsics, RgbImage,
 };
-use structmdc_models::{load_checkpoint, parse_device, ModelConfig, Variant};
 use structmdc_infer::{inference_input, inference_input_from_maps, InferenceInput, InputSpec, PrecomputedDepth};
+use structmdc_models::{load_checkpoint, parse_device, ModelConfig, Variant};
 
 #[derive(clap::Args)]
 pub struct CompleteArgs {
@@ -78,7 +78,11 @@ fn source_for(a: &CompleteArgs, stem: Option<&str>) -> FrameSource {
     let pick = |p: &Path, exts: &[&str]| -> PathBuf {
         match stem {
             None => p.to_path_buf(),
-            Some(stem) => exts.iter().map(|e| p.join(format!("{stem}.{e}"))).find(|c| c.exists()).unwrap_or_else(|| p.join(format!("{stem}.{}", exts[0]))),
+            Some(stem) => exts
+                .iter()
+                .map(|e| p.join(format!("{stem}.{e}")))
+                .find(|c| c.exists())
+                .unwrap_or_else(|| p.join(format!("{stem}.{}", exts[0]))),
         }
     };
     if let Some(m) = &a.mesh_depth {
@@ -93,7 +97,9 @@ fn source_for(a: &CompleteArgs, stem: Option<&str>) -> FrameSource {
 /// Every input path of the command, with its role (for refusing outputs that would overwrite one).
 fn inputs(a: &CompleteArgs) -> Vec<(&'static str, &Path)> {
     let mut v: Vec<(&'static str, &Path)> = vec![("image", &a.image), ("intrinsics", &a.intrinsics), ("checkpoint", &a.checkpoint)];
-    for (role, p) in [("features", &a.features), ("mesh depth", &a.mesh_depth), ("sparse depth", &a.sparse_depth), ("validity map", &a.validity)] {
+    for (role, p) in
+        [("features", &a.features), ("mesh depth", &a.mesh_depth), ("sparse depth", &a.sparse_depth), ("validity map", &a.validity)]
+    {
         if let Some(p) = p {
             v.push((role, p.as_path()));
         }
@@ -226,10 +232,15 @@ pub fn run(a: CompleteArgs) -> Result<()> {
     let device = parse_device(&a.device)?;
     let k = read_intrinsics(&a.intrinsics)?;
     structmdc_features::refuse_output_over_inputs(&a.out, &inputs(&a))?;
-    let (_vs, cfg, model) = load_checkpoint(&a.checkpoint, device).with_context(|| format!("loading checkpoint {}", a.checkpoint.display()))?;
+    let (_vs, cfg, model) =
+        load_checkpoint(&a.checkpoint, device).with_context(|| format!("loading checkpoint {}", a.checkpoint.display()))?;
     match (&a.mesh_depth, &a.sparse_depth) {
         (Some(_), _) if !cfg.variant.uses_mesh_depth() => {
-            bail!("{}: a {} checkpoint takes sparse depth: give --sparse-depth and --validity (or --features)", a.checkpoint.display(), cfg.variant)
+            bail!(
+                "{}: a {} checkpoint takes sparse depth: give --sparse-depth and --validity (or --features)",
+                a.checkpoint.display(),
+                cfg.variant
+            )
         }
         (_, Some(_)) if cfg.variant.uses_mesh_depth() => {
             bail!("{}: a {} checkpoint takes mesh depth: give --mesh-depth (or --features)", a.checkpoint.display(), cfg.variant)

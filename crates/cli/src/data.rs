@@ -160,12 +160,7 @@ pub struct RunArgs {
 
 impl RunArgs {
     fn options(&self) -> structmdc_prepare::RunOptions {
-        structmdc_prepare::RunOptions {
-            limit: self.limit,
-            threads: self.threads,
-            force: self.force,
-            ..Default::default()
-        }
+        structmdc_prepare::RunOptions { limit: self.limit, threads: self.threads, force: self.force, ..Default::default() }
     }
 }
 
@@ -221,13 +216,8 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
 }
 
 pub fn prepare_nyu(a: PrepareDirArgs) -> Result<()> {
-    let mut cfg = structmdc_prepare::PrepareNyuConfig {
-        root: a.root,
-        out: a.out,
-        offset: a.offset,
-        run: a.run.options(),
-        ..Default::default()
-    };
+    let mut cfg =
+        structmdc_prepare::PrepareNyuConfig { root: a.root, out: a.out, offset: a.offset, run: a.run.options(), ..Default::default() };
     cfg.detect.budget = structmdc_prepare::BudgetPreset::from(a.budget.unwrap_or(BudgetArg::Paper)).budget();
     eprintln!("prepare-nyu: reading the HDF5 release at {} into {}", cfg.root.display(), cfg.out.display());
     finish("prepare-nyu", structmdc_prepare::prepare_nyu(&cfg).context("prepare-nyu")?)

@@ -91,6 +91,10 @@ pub fn run(a: ImportArgs) -> Result<()> {
     report.pose = pose.as_ref().map(|p| p.report.clone());
     print!("{report}");
     save_import(&a.out, &depth, pose.as_ref()).context("import")?;
-    println!("wrote {} (config.json, model.safetensors{}, import.json)", a.out.display(), if pose.is_some() { ", pose_net.safetensors" } else { "" });
+    println!(
+        "wrote {} (config.json, model.safetensors{}, import.json)",
+        a.out.display(),
+        if pose.is_some() { ", pose_net.safetensors" } else { "" }
+    );
     Ok(())
 }

@@ -38,33 +38,33 @@ pub struct TrainArgs {
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {
-        let cfg = structmdc_train::TrainConfig::from_file(&a.config)?;
-        let overrides = structmdc_train::TrainOverrides {
-            variant: a.variant.map(Into::into),
-            init: a.init,
-            force: a.force,
-            data: a.data,
-            out: a.out,
-            steps: a.steps,
-            device: a.device,
-            resume: a.resume,
-        };
-        let report = structmdc_train::run_training(&cfg, &overrides).context("train")?;
-        eprintln!(
-            "train: {} steps {}..{} in {:.1} s ({:.2} steps/s); last checkpoint {}",
-            report.variant,
-            report.start_step,
-            report.final_step,
-            report.seconds,
-            report.steps_per_second,
-            report.final_checkpoint.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into())
-        );
-        if report.final_step > report.start_step {
-            eprintln!("train: {}", report.mean_times.breakdown());
-        }
-        if let Some(v) = report.validations.last() {
-            eprintln!("train: last validation {}", serde_json::to_string(v)?);
-        }
-        eprintln!("train: logs and loss curve in {}", report.out.display());
-        Ok(())
+    let cfg = structmdc_train::TrainConfig::from_file(&a.config)?;
+    let overrides = structmdc_train::TrainOverrides {
+        variant: a.variant.map(Into::into),
+        init: a.init,
+        force: a.force,
+        data: a.data,
+        out: a.out,
+        steps: a.steps,
+        device: a.device,
+        resume: a.resume,
+    };
+    let report = structmdc_train::run_training(&cfg, &overrides).context("train")?;
+    eprintln!(
+        "train: {} steps {}..{} in {:.1} s ({:.2} steps/s); last checkpoint {}",
+        report.variant,
+        report.start_step,
+        report.final_step,
+        report.seconds,
+        report.steps_per_second,
+        report.final_checkpoint.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into())
+    );
+    if report.final_step > report.start_step {
+        eprintln!("train: {}", report.mean_times.breakdown());
+    }
+    if let Some(v) = report.validations.last() {
+        eprintln!("train: last validation {}", serde_json::to_string(v)?);
+    }
+    eprintln!("train: logs and loss curve in {}", report.out.display());
+    Ok(())
 }

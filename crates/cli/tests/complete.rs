@@ -6,8 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use structmdc_features::{
-    read_depth_png, write_features_json, write_intrinsics, write_rgb, FrameFeatures, Intrinsics, LineFeature,
-    PointFeature, RgbImage,
+    read_depth_png, write_features_json, write_intrinsics, write_rgb, FrameFeatures, Intrinsics, LineFeature, PointFeature, RgbImage,
 };
 use structmdc_models::{save_checkpoint, DepthCompletionModel, ModelConfig, Variant};
 use tch::{nn::VarStore, Device};

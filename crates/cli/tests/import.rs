@@ -40,7 +40,14 @@ fn imported_struct_mdc_completes_the_mesh_depth_to_the_authors_output() {
         let t = text(&o);
         assert!(o.status.success(), "{t}");
         eprintln!("{t}");
-        for expect in ["variant P+L+M+R", "train_step 1", "read past: optimizer_state_dict", "ours 205536", "the authors' 207840", "calibrated_backprojection4.conv_image"] {
+        for expect in [
+            "variant P+L+M+R",
+            "train_step 1",
+            "read past: optimizer_state_dict",
+            "ours 205536",
+            "the authors' 207840",
+            "calibrated_backprojection4.conv_image",
+        ] {
             assert!(t.contains(expect), "{expect:?} not in\n{t}");
         }
         for f in ["config.json", "model.safetensors", "import.json"] {
@@ -48,9 +55,20 @@ fn imported_struct_mdc_completes_the_mesh_depth_to_the_authors_output() {
         }
         let depth = dir.path().join(format!("{file}.depth.png"));
         let o = structmdc(&[
-            "complete", "--image", s(&official("image.png")), "--mesh-depth", s(&official("mesh_depth.png")),
-            "--validity", s(&official("validity_map.png")), "--intrinsics", s(&official("K.txt")),
-            "--checkpoint", s(&out), "--out", s(&depth), "--npy",
+            "complete",
+            "--image",
+            s(&official("image.png")),
+            "--mesh-depth",
+            s(&official("mesh_depth.png")),
+            "--validity",
+            s(&official("validity_map.png")),
+            "--intrinsics",
+            s(&official("K.txt")),
+            "--checkpoint",
+            s(&out),
+            "--out",
+            s(&depth),
+            "--npy",
         ]);
         assert!(o.status.success(), "{}", text(&o));
         let got = structmdc_pth::npy::read_npy_f32(depth.with_extension("npy")).unwrap();
@@ -70,8 +88,17 @@ fn imported_kbnet_completes_the_sparse_depth_to_the_authors_output() {
     let want = structmdc_pth::npy::read_npy_f32(official("kbnet_output_depth.npy")).unwrap();
     let out = dir.path().join("kbnet");
     let o = structmdc(&[
-        "import", "--from", "kbnet", "--depth", s(&official("kbnet_depth_model-legacy.pth")), "--out", s(&out),
-        "--min-pool-sizes", "3,5", "--max-pool-sizes", "3,7,9",
+        "import",
+        "--from",
+        "kbnet",
+        "--depth",
+        s(&official("kbnet_depth_model-legacy.pth")),
+        "--out",
+        s(&out),
+        "--min-pool-sizes",
+        "3,5",
+        "--max-pool-sizes",
+        "3,7,9",
     ]);
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("variant P"), "{}", text(&o));
@@ -79,8 +106,12 @@ fn imported_kbnet_completes_the_sparse_depth_to_the_authors_output() {
     let (image, k) = (official("image.png"), official("K.txt"));
     let common = ["--image", s(&image), "--intrinsics", s(&k), "--checkpoint", s(&out)];
     let o = structmdc(
-        &[&["complete", "--sparse-depth", s(&official("sparse_depth.png")), "--validity", s(&official("validity_map.png"))][..], &common, &["--out", s(&depth), "--npy"]]
-            .concat(),
+        &[
+            &["complete", "--sparse-depth", s(&official("sparse_depth.png")), "--validity", s(&official("validity_map.png"))][..],
+            &common,
+            &["--out", s(&depth), "--npy"],
+        ]
+        .concat(),
     );
     assert!(o.status.success(), "{}", text(&o));
     let got = structmdc_pth::npy::read_npy_f32(depth.with_extension("npy")).unwrap();
@@ -88,7 +119,9 @@ fn imported_kbnet_completes_the_sparse_depth_to_the_authors_output() {
     eprintln!("kbnet legacy: complete --sparse-depth vs the authors' forward: max |diff| {d:.3e} m");
     assert!(d <= 1e-4, "{d}");
     // A KBNet checkpoint takes sparse depth, not mesh depth: refused with the reason.
-    let o = structmdc(&[&["complete", "--mesh-depth", s(&official("mesh_depth.png"))][..], &common, &["--out", s(&dir.path().join("x.png"))]].concat());
+    let o = structmdc(
+        &[&["complete", "--mesh-depth", s(&official("mesh_depth.png"))][..], &common, &["--out", s(&dir.path().join("x.png"))]].concat(),
+    );
     assert!(!o.status.success());
     assert!(text(&o).contains("takes sparse depth"), "{}", text(&o));
     assert!(!dir.path().join("x.png").exists());
@@ -110,7 +143,12 @@ fn bad_checkpoints_are_refused_with_the_reason_and_nothing_written() {
         ("a disallowed global", fixture("bad-checkpoints", "os_system.pth"), &["--from", "kbnet"], "system"),
         ("a storage shorter than its tensor", fixture("bad-checkpoints", "short_storage.pth"), &["--from", "kbnet"], "short_storage.pth"),
         ("Struct-MDC given as KBNet", official("structmdc_depth_model.pth"), &["--from", "kbnet"], "use --from struct-mdc"),
-        ("a wrong width", fixture("bad-checkpoints", "kbnet_wrong_width.pth"), &["--from", "kbnet", "--min-pool-sizes", "3,5", "--max-pool-sizes", "3,7,9"], "deconv4"),
+        (
+            "a wrong width",
+            fixture("bad-checkpoints", "kbnet_wrong_width.pth"),
+            &["--from", "kbnet", "--min-pool-sizes", "3,5", "--max-pool-sizes", "3,7,9"],
+            "deconv4",
+        ),
     ];
     for (what, file, flags, expect) in cases {
         let out = dir.path().join(format!("out-{}", what.replace(' ', "-")));

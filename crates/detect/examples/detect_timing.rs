@@ -20,7 +20,11 @@ fn time(name: &str, reps: usize, mut f: impl FnMut()) {
     for _ in 0..reps {
         f();
     }
-    println!("{name:<24} {:7.1} ms wall {:7.1} ms CPU per frame", t.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ms() - c) / reps as f64);
+    println!(
+        "{name:<24} {:7.1} ms wall {:7.1} ms CPU per frame",
+        t.elapsed().as_secs_f64() * 1e3 / reps as f64,
+        (cpu_ms() - c) / reps as f64
+    );
 }
 
 fn main() {

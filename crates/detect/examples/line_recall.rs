@@ -17,7 +17,10 @@ fn main() {
         ("lsd 1.0 + merge", LineParams { scales: vec![1.0], ..Default::default() }),
         ("lsd 1.0 & 0.8 + merge", LineParams { scales: vec![1.0, 0.8], ..Default::default() }),
         ("lsd 0.8 & 0.5 + merge", LineParams { scales: vec![0.8, 0.5], ..Default::default() }),
-        ("lsd 0.8 + merge gap 12", LineParams { merge: Some(MergeParams { max_gap_px: 12.0, ..Default::default() }), ..Default::default() }),
+        (
+            "lsd 0.8 + merge gap 12",
+            LineParams { merge: Some(MergeParams { max_gap_px: 12.0, ..Default::default() }), ..Default::default() },
+        ),
         ("lsd 0.8 & 0.5 + merge, min length 10", LineParams { scales: vec![0.8, 0.5], min_length_px: 10.0, ..Default::default() }),
     ];
     println!("{frames} frames {w}x{h} per setting, tolerance 2 px");

@@ -184,12 +184,7 @@ pub fn sample_depth(
     cfg.validate()?;
     let expected = gt_depth.width as usize * gt_depth.height as usize;
     if gt_depth.data.len() != expected {
-        return Err(DetectError::DepthLength {
-            width: gt_depth.width,
-            height: gt_depth.height,
-            expected,
-            found: gt_depth.data.len(),
-        });
+        return Err(DetectError::DepthLength { width: gt_depth.width, height: gt_depth.height, expected, found: gt_depth.data.len() });
     }
     if (gt_depth.width, gt_depth.height) != (detections.width, detections.height) {
         return Err(DetectError::SizeMismatch {
@@ -199,7 +194,8 @@ pub fn sample_depth(
             depth_h: gt_depth.height,
         });
     }
-    let mut stats = SamplingStats { points_detected: detections.corners.len(), lines_detected: detections.segments.len(), ..Default::default() };
+    let mut stats =
+        SamplingStats { points_detected: detections.corners.len(), lines_detected: detections.segments.len(), ..Default::default() };
     let lines = sampling::sample_lines(&detections.segments, gt_depth, &cfg.sampling, &mut stats);
     let points = sampling::sample_points(&detections.corners, gt_depth, &cfg.sampling, &mut stats);
     let (points, lines) = budget::select(points, lines, &cfg.budget, &mut stats);

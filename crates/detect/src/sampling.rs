@@ -305,7 +305,8 @@ fn sample_line(s: &Segment, depth: &DepthMap, p: &SamplingParams) -> std::result
     };
     // The fitted line must stay in front of the camera over the whole segment.
     let (Some(_), Some(_)) = (z_fit(0.0), z_fit(1.0)) else { return Err(LineReject::Discontinuity) };
-    let mut rel: Vec<f64> = fit_set.iter().map(|&(t, z)| (z - z_fit(t).unwrap_or(f64::INFINITY)).abs() / z_fit(t).unwrap_or(f64::INFINITY)).collect();
+    let mut rel: Vec<f64> =
+        fit_set.iter().map(|&(t, z)| (z - z_fit(t).unwrap_or(f64::INFINITY)).abs() / z_fit(t).unwrap_or(f64::INFINITY)).collect();
     let max_rel = rel.iter().copied().fold(0.0, f64::max);
     if !(max_rel <= p.max_rel_residual) || !(median(&mut rel) <= p.median_rel_residual) {
         return Err(LineReject::Discontinuity);

@@ -143,7 +143,8 @@ pub fn random_scene(w: u32, h: u32, cols: u32, rows: u32, min_contrast: f64, noi
                 // Rotated rectangle with half-diagonal `radius * s`.
                 let s = rng.gen_range(0.6..1.0);
                 let aspect: f64 = rng.gen_range(0.35..1.0);
-                let (hw, hh) = (radius * s * (1.0 / (1.0 + aspect * aspect)).sqrt(), radius * s * aspect * (1.0 / (1.0 + aspect * aspect)).sqrt());
+                let (hw, hh) =
+                    (radius * s * (1.0 / (1.0 + aspect * aspect)).sqrt(), radius * s * aspect * (1.0 / (1.0 + aspect * aspect)).sqrt());
                 [(-hw, -hh), (hw, -hh), (hw, hh), (-hw, hh)]
                     .iter()
                     .map(|&(x, y)| (cx + x * rot.cos() - y * rot.sin(), cy + x * rot.sin() + y * rot.cos()))
@@ -153,7 +154,10 @@ pub fn random_scene(w: u32, h: u32, cols: u32, rows: u32, min_contrast: f64, noi
                 let a0 = rot;
                 let a1 = a0 + rng.gen_range(1.6..2.6);
                 let a2 = a1 + rng.gen_range(1.6f64..2.6).min(std::f64::consts::TAU - (a1 - a0) - 1.0);
-                [a0, a1, a2].iter().map(|&a| (cx + radius * rng.gen_range(0.7..1.0) * a.cos(), cy + radius * rng.gen_range(0.7..1.0) * a.sin())).collect()
+                [a0, a1, a2]
+                    .iter()
+                    .map(|&a| (cx + radius * rng.gen_range(0.7..1.0) * a.cos(), cy + radius * rng.gen_range(0.7..1.0) * a.sin()))
+                    .collect()
             };
             polygons.push(Polygon { vertices, color });
         }

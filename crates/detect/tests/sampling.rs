@@ -74,7 +74,8 @@ fn line_on_an_occluding_boundary_takes_the_nearer_surface() {
     // background column 80.
     let depth = depth_from(|x, _| if x < 80 { 1.5 } else { 4.0 });
     let (frame, stats) =
-        sample_depth(&dets(vec![], vec![Segment::new(79.6, 10.0, 79.6, 110.0)]), &depth, &Intrinsics::VOID, &DetectConfig::default()).unwrap();
+        sample_depth(&dets(vec![], vec![Segment::new(79.6, 10.0, 79.6, 110.0)]), &depth, &Intrinsics::VOID, &DetectConfig::default())
+            .unwrap();
     assert_eq!(stats.lines_kept, 1, "{stats:?}");
     assert_eq!((frame.lines[0].z_s, frame.lines[0].z_e), (1.5, 1.5));
     // Without reading across, the same line takes the background.
@@ -111,7 +112,8 @@ fn endpoints_shrink_past_invalid_gt_within_the_allowance_only() {
 
     // An endpoint on the far side of the step (GT valid but of another surface) also shrinks.
     let (frame, stats) =
-        sample_depth(&dets(vec![], vec![Segment::new(20.0, 30.0, 80.0, 30.0)]), &base, &Intrinsics::VOID, &DetectConfig::default()).unwrap();
+        sample_depth(&dets(vec![], vec![Segment::new(20.0, 30.0, 80.0, 30.0)]), &base, &Intrinsics::VOID, &DetectConfig::default())
+            .unwrap();
     assert_eq!(stats.lines_kept, 1, "{stats:?}");
     assert_eq!(frame.lines[0].x_e, 79.0);
     assert_eq!(frame.lines[0].z_e, base.get(79, 30) as f64);
@@ -126,10 +128,10 @@ fn mostly_invalid_lines_are_rejected_and_out_of_image_parts_clipped() {
         }
     }
     let segs = vec![
-        Segment::new(10.0, 40.0, 70.0, 40.0),          // half on the hole
-        Segment::new(-30.0, 80.0, 15.0, 80.0),         // clipped to x in [0, 15]
-        Segment::new(-30.0, -5.0, 300.0, -5.0),        // entirely above the image
-        Segment::new(f64::NAN, 1.0, 2.0, 3.0),         // garbage
+        Segment::new(10.0, 40.0, 70.0, 40.0),   // half on the hole
+        Segment::new(-30.0, 80.0, 15.0, 80.0),  // clipped to x in [0, 15]
+        Segment::new(-30.0, -5.0, 300.0, -5.0), // entirely above the image
+        Segment::new(f64::NAN, 1.0, 2.0, 3.0),  // garbage
     ];
     let (frame, stats) = sample_depth(&dets(vec![], segs), &depth, &Intrinsics::VOID, &DetectConfig::default()).unwrap();
     assert_eq!(stats.lines_rejected_invalid_along, 1, "{stats:?}");

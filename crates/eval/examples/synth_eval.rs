@@ -23,7 +23,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = args.get(5).map(PathBuf::from).unwrap_or_else(|| tmp.path().to_path_buf());
 
     let t = std::time::Instant::now();
-    generate(&SynthConfig { out: root.join("release"), sequences: 1, frames: frames + 2, width: w, height: h, seed: 5, density: 150, noise: 0.01 })?;
+    generate(&SynthConfig {
+        out: root.join("release"),
+        sequences: 1,
+        frames: frames + 2,
+        width: w,
+        height: h,
+        seed: 5,
+        density: 150,
+        noise: 0.01,
+    })?;
     let data = root.join("prepared");
     prepare_void(&PrepareVoidConfig {
         root: root.join("release"),

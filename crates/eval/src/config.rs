@@ -4,8 +4,8 @@ use std::fmt;
 use std::path::PathBuf;
 use std::str::FromStr;
 
-use structmdc_features::FeatureBudget;
 use serde::{Deserialize, Serialize};
+use structmdc_features::FeatureBudget;
 use structmdc_mesh::MeshConfig;
 use structmdc_raster::FillMode;
 

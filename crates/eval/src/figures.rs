@@ -33,10 +33,7 @@ fn features_tile(image: &RgbImage, features: &FrameFeatures) -> RgbImage {
 /// Returns the vertex count.
 pub fn write_ply(path: &Path, depth: &DepthMap, image: &RgbImage, k: &Intrinsics, format: PlyFormat) -> Result<usize> {
     if image.dimensions() != (depth.width, depth.height) {
-        return Err(EvalError::data(
-            path,
-            format!("image is {:?}, the depth {}x{}", image.dimensions(), depth.width, depth.height),
-        ));
+        return Err(EvalError::data(path, format!("image is {:?}, the depth {}x{}", image.dimensions(), depth.width, depth.height)));
     }
     let mut vertices = Vec::new();
     for y in 0..depth.height {
@@ -234,15 +231,7 @@ pub fn write_figure(dir: &Path, f: &FigureInputs, ply: PlyFormat) -> Result<Figu
         let vertices = write_ply(&path, d, f.image, &f.intrinsics, ply)?;
         point_clouds.push(PointCloudFile { method: name.clone(), path, vertices });
     }
-    Ok(FigureReport {
-        frame: f.frame.to_string(),
-        grid,
-        tiles,
-        depth_range: [lo, hi],
-        error_range,
-        best_method,
-        point_clouds,
-    })
+    Ok(FigureReport { frame: f.frame.to_string(), grid, tiles, depth_range: [lo, hi], error_range, best_method, point_clouds })
 }
 
 #[cfg(test)]

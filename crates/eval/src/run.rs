@@ -5,16 +5,16 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use indicatif::{ProgressBar, ProgressStyle};
+use structmdc_features::layout::{FileKind, PreparedFrame};
 use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures};
+use structmdc_infer::InputSpec;
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
 use structmdc_raster::{rasterize, FillMode};
-use structmdc_infer::InputSpec;
-use structmdc_features::layout::{FileKind, PreparedFrame};
 use structmdc_train::data::{load_val_frame, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
-use indicatif::{ProgressBar, ProgressStyle};
 use tch::Device;
 
 use crate::config::{EvalConfig, EvalSplit, FigureSelect, TableFormat};
@@ -57,8 +57,7 @@ pub fn figure_frames(frames: &[PreparedFrame], select: &[FigureSelect]) -> Resul
 /// A training run folder resolves to its latest checkpoint; anything else is taken as given.
 pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
     if path.join(structmdc_train::checkpoint::CHECKPOINTS_DIR).is_dir() {
-        return latest_checkpoint(path)?
-            .ok_or_else(|| EvalError::data(path, "a training run folder without checkpoints/latest"));
+        return latest_checkpoint(path)?.ok_or_else(|| EvalError::data(path, "a training run folder without checkpoints/latest"));
     }
     Ok(path.to_path_buf())
 }
@@ -83,7 +82,10 @@ fn read_frame(data: &PreparedData, f: &PreparedFrame) -> Result<(FrameFeatures, 
     let gp = f.path(&data.root, FileKind::GroundTruth);
     let gt = read_depth_png(&gp)?;
     if (ff.width, ff.height) != (gt.width, gt.height) {
-        return Err(EvalError::data(&fp, format!("features are for {}x{}, the ground truth is {}x{}", ff.width, ff.height, gt.width, gt.height)));
+        return Err(EvalError::data(
+            &fp,
+            format!("features are for {}x{}, the ground truth is {}x{}", ff.width, ff.height, gt.width, gt.height),
+        ));
     }
     Ok((ff, gt))
 }
@@ -158,12 +160,22 @@ fn mesh_of(scaffold: Scaffold, ff: &FrameFeatures, cfg: &MeshConfig) -> Result<M
     })
 }
 
-fn classical_rows(data: &PreparedData, frames: &[PreparedFrame], cfg: &EvalConfig, m: &MetricsConfig, bar: &ProgressBar) -> Result<Vec<Row>> {
+fn classical_rows(
+    data: &PreparedData,
+    frames: &[PreparedFrame],
+    cfg: &EvalConfig,
+    m: &MetricsConfig,
+    bar: &ProgressBar,
+) -> Result<Vec<Row>> {
     bar.set_message("classical rows");
     let mut rows: Vec<Row> = Vec::new();
     for (scaffold, fill_mode, base) in CLASSICAL {
         for coverage in [Coverage::Covered, Coverage::All] {
-            rows.push(Row { name: classical_name(base, coverage), kind: MethodKind::Classical { scaffold, fill_mode, coverage }, per_frame: Vec::new() });
+            rows.push(Row {
+                name: classical_name(base, coverage),
+                kind: MethodKind::Classical { scaffold, fill_mode, coverage },
+                per_frame: Vec::new(),
+            });
         }
     }
     for f in frames {
@@ -181,7 +193,13 @@ fn classical_rows(data: &PreparedData, frames: &[PreparedFrame], cfg: &EvalConfi
             let all = score(&md.depth.data, &gt, None, m, &gp)?;
             let pct = (all.valid_pixels > 0).then(|| 100.0 * covered.valid_pixels as f64 / all.valid_pixels as f64);
             for (r, im) in [(2 * k, covered), (2 * k + 1, all)] {
-                rows[r].per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: pct });
+                rows[r].per_frame.push(FrameResult {
+                    frame: f.to_string(),
+                    valid_pixels: im.valid_pixels,
+                    errors: im.errors,
+                    ms,
+                    covered_percent: pct,
+                });
             }
         }
         bar.inc(1);
@@ -275,7 +293,8 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
     let passes = cfg.checkpoints.len() + cfg.classical as usize;
     let bar = if cfg.progress { ProgressBar::new((passes * frames.len()) as u64) } else { ProgressBar::hidden() };
     bar.set_style(
-        ProgressStyle::with_template("{bar:30} {pos}/{len} frames {per_sec} eta {eta} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()),
+        ProgressStyle::with_template("{bar:30} {pos}/{len} frames {per_sec} eta {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     for ckpt in &cfg.checkpoints {
         let mut row = model_row(&data, &frames, ckpt, cfg, &metrics, device, &figure_refs, &mut kept, &bar)?;

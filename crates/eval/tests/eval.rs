@@ -205,7 +205,9 @@ fn two_variants_tables_figures_and_point_clouds() {
         assert_eq!(m.metrics.total_valid_pixels, 3 * ((W * H) as u64 - 3));
         assert_eq!(per_frame(&out, &m.slug).len(), 3);
     }
-    assert!(matches!(&report.methods[0].kind, MethodKind::Model { variant: Variant::PLMR, checkpoint, step: None, .. } if checkpoint.ends_with("step-0")));
+    assert!(
+        matches!(&report.methods[0].kind, MethodKind::Model { variant: Variant::PLMR, checkpoint, step: None, .. } if checkpoint.ends_with("step-0"))
+    );
 
     // The model row's frame s0/001 is what a direct forward of that checkpoint on the training
     // crate's validation input scores.
@@ -326,7 +328,9 @@ fn the_centre_crop_protocol_scores_only_the_inner_pixels() {
     let data = prepared(dir.path());
     let p = dir.path().join("p");
     tiny_checkpoint(&p, Variant::P, 1);
-    let run = |margin: u32| run_eval(&EvalConfig { data: data.clone(), checkpoints: vec![p.clone()], crop_margin: margin, ..EvalConfig::default() }).unwrap();
+    let run = |margin: u32| {
+        run_eval(&EvalConfig { data: data.clone(), checkpoints: vec![p.clone()], crop_margin: margin, ..EvalConfig::default() }).unwrap()
+    };
     let (full, centre) = (run(0), run(4));
     for (a, b) in full.methods.iter().zip(&centre.methods) {
         assert_eq!(a.name, b.name);

@@ -25,9 +25,7 @@ where
         _ => Path::new("."),
     };
     std::fs::create_dir_all(dir).map_err(|e| FeaturesError::io(dir, e))?;
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| FeaturesError::invalid(path, "not a file path (no file name)"))?;
+    let file_name = path.file_name().ok_or_else(|| FeaturesError::invalid(path, "not a file path (no file name)"))?;
     let mut prefix = std::ffi::OsString::from(".");
     prefix.push(file_name);
     prefix.push(".");
@@ -40,9 +38,7 @@ where
         use std::os::unix::fs::PermissionsExt;
         builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
-    let tmp = builder
-        .tempfile_in(dir)
-        .map_err(|e| FeaturesError::io(dir, e))?;
+    let tmp = builder.tempfile_in(dir).map_err(|e| FeaturesError::io(dir, e))?;
     let (file, tmp_path) = tmp.into_parts();
     let mut w = BufWriter::new(file);
     let result = write(&mut w).and_then(|()| w.flush());

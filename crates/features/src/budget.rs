@@ -140,7 +140,9 @@ mod tests {
         let mut ff = FrameFeatures::new(640, 480, Intrinsics::VOID);
         ff.points = (0..n_points).map(|i| PointFeature::new(5.0 + (i % 60) as f64 * 10.0, 400.0 + (i / 60) as f64 * 10.0, 2.0)).collect();
         ff.lines = (0..n_lines)
-            .map(|i| LineFeature::new(PointFeature::new(10.0, 10.0 + i as f64 * 3.0, 2.0), PointFeature::new(300.0, 10.0 + i as f64 * 3.0, 2.0)))
+            .map(|i| {
+                LineFeature::new(PointFeature::new(10.0, 10.0 + i as f64 * 3.0, 2.0), PointFeature::new(300.0, 10.0 + i as f64 * 3.0, 2.0))
+            })
             .collect();
         ff
     }

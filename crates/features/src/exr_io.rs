@@ -16,25 +16,15 @@ pub fn write_depth_exr(path: impl AsRef<std::path::Path>, depth: &DepthMap) -> F
     let path = path.as_ref();
     let (w, h) = (depth.width as usize, depth.height as usize);
     if w == 0 || h == 0 || depth.data.len() != w * h {
-        return Err(FeaturesError::invalid(
-            path,
-            format!("{w}x{h} depth map has {} pixels in its buffer", depth.data.len()),
-        ));
+        return Err(FeaturesError::invalid(path, format!("{w}x{h} depth map has {} pixels in its buffer", depth.data.len())));
     }
     let channel = AnyChannel::new(DEPTH_EXR_CHANNEL, FlatSamples::F32(depth.data.clone()));
-    let layer = Layer::new(
-        (w, h),
-        LayerAttributes::default(),
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(SmallVec::from_vec(vec![channel])),
-    );
+    let layer =
+        Layer::new((w, h), LayerAttributes::default(), Encoding::SMALL_LOSSLESS, AnyChannels::sort(SmallVec::from_vec(vec![channel])));
     let image = Image::from_layer(layer);
     // Encode into memory first: exr wants `Write + Seek`, and errors then never touch the target.
     let mut bytes = Vec::new();
-    image
-        .write()
-        .to_buffered(Cursor::new(&mut bytes))
-        .map_err(|e| FeaturesError::invalid(path, format!("cannot encode EXR: {e}")))?;
+    image.write().to_buffered(Cursor::new(&mut bytes)).map_err(|e| FeaturesError::invalid(path, format!("cannot encode EXR: {e}")))?;
     atomic_write(path, |f| std::io::Write::write_all(f, &bytes))
 }
 

@@ -84,10 +84,7 @@ fn finite(path: &Path, what: impl FnOnce() -> String, n: &Num) -> Result<f64> {
     match n.0 {
         Some(v) if v.is_finite() => Ok(v),
         Some(v) => Err(FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("{} = {v}", what()) }),
-        None => Err(FeaturesError::NonFinite {
-            path: path.to_path_buf(),
-            what: format!("{} (null, NaN or Infinity)", what()),
-        }),
+        None => Err(FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("{} (null, NaN or Infinity)", what()) }),
     }
 }
 
@@ -134,10 +131,7 @@ fn check_frame_header(path: &Path, width: u32, height: u32, k: &Intrinsics) -> R
     crate::png_io::check_pixel_limit(path, width.into(), height.into())?;
     for (name, v) in [("fx", k.fx), ("fy", k.fy), ("cx", k.cx), ("cy", k.cy)] {
         if !v.is_finite() {
-            return Err(FeaturesError::NonFinite {
-                path: path.to_path_buf(),
-                what: format!("intrinsics.{name} = {v}"),
-            });
+            return Err(FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("intrinsics.{name} = {v}") });
         }
     }
     if k.fx <= 0.0 || k.fy <= 0.0 {
@@ -149,8 +143,8 @@ fn check_frame_header(path: &Path, width: u32, height: u32, k: &Intrinsics) -> R
 /// Parses features JSON text; `path` is only used in errors.
 pub fn parse_features_json(text: &str, path: impl AsRef<Path>) -> Result<FrameFeatures> {
     let path = path.as_ref();
-    let raw: RawFrame = serde_json::from_str(&nan_tokens_to_null(text))
-        .map_err(|source| FeaturesError::Json { path: path.to_path_buf(), source })?;
+    let raw: RawFrame =
+        serde_json::from_str(&nan_tokens_to_null(text)).map_err(|source| FeaturesError::Json { path: path.to_path_buf(), source })?;
     if raw.version != FEATURES_JSON_VERSION {
         return Err(FeaturesError::invalid(
             path,
@@ -193,8 +187,7 @@ pub fn read_features_json(path: impl AsRef<Path>) -> Result<FrameFeatures> {
 pub fn validate_frame(frame: &FrameFeatures, path: impl AsRef<Path>) -> Result<()> {
     let path = path.as_ref();
     check_frame_header(path, frame.width, frame.height, &frame.intrinsics)?;
-    let bad =
-        |what: String, v: f64| FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("{what} = {v}") };
+    let bad = |what: String, v: f64| FeaturesError::NonFinite { path: path.to_path_buf(), what: format!("{what} = {v}") };
     for (i, p) in frame.points.iter().enumerate() {
         for (name, v) in [("x", p.x), ("y", p.y), ("z", p.z)] {
             if !v.is_finite() {
@@ -203,9 +196,7 @@ pub fn validate_frame(frame: &FrameFeatures, path: impl AsRef<Path>) -> Result<(
         }
     }
     for (i, l) in frame.lines.iter().enumerate() {
-        for (name, v) in
-            [("x_s", l.x_s), ("y_s", l.y_s), ("z_s", l.z_s), ("x_e", l.x_e), ("y_e", l.y_e), ("z_e", l.z_e)]
-        {
+        for (name, v) in [("x_s", l.x_s), ("y_s", l.y_s), ("z_s", l.z_s), ("x_e", l.x_e), ("y_e", l.y_e), ("z_e", l.z_e)] {
             if !v.is_finite() {
                 return Err(bad(format!("lines[{i}].{name}"), v));
             }
@@ -269,13 +260,7 @@ pub fn write_features_json(path: impl AsRef<Path>, frame: &FrameFeatures) -> Res
 
 /// Parses the features CSV text: `p,x,y,z` and `l,x_s,y_s,z_s,x_e,y_e,z_e` rows, `#` comments,
 /// blank lines ignored. Image size and intrinsics are not in the CSV, so the caller gives them.
-pub fn parse_features_csv(
-    text: &str,
-    path: impl AsRef<Path>,
-    width: u32,
-    height: u32,
-    intrinsics: Intrinsics,
-) -> Result<FrameFeatures> {
+pub fn parse_features_csv(text: &str, path: impl AsRef<Path>, width: u32, height: u32, intrinsics: Intrinsics) -> Result<FrameFeatures> {
     let path = path.as_ref();
     check_frame_header(path, width, height, &intrinsics)?;
     let mut frame = FrameFeatures::new(width, height, intrinsics);
@@ -317,12 +302,7 @@ pub fn parse_features_csv(
 }
 
 /// Reads a features CSV file (see [`parse_features_csv`]).
-pub fn read_features_csv(
-    path: impl AsRef<Path>,
-    width: u32,
-    height: u32,
-    intrinsics: Intrinsics,
-) -> Result<FrameFeatures> {
+pub fn read_features_csv(path: impl AsRef<Path>, width: u32, height: u32, intrinsics: Intrinsics) -> Result<FrameFeatures> {
     let path = path.as_ref();
     parse_features_csv(&read_text(path)?, path, width, height, intrinsics)
 }

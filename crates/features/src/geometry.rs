@@ -21,23 +21,13 @@ impl Rect {
     /// The area a `width` x `height` image covers, `[-0.5, width - 0.5] x [-0.5, height - 0.5]`;
     /// `None` for an empty image.
     pub fn image(width: u32, height: u32) -> Option<Rect> {
-        (width > 0 && height > 0).then(|| Rect {
-            x_min: -0.5,
-            y_min: -0.5,
-            x_max: f64::from(width) - 0.5,
-            y_max: f64::from(height) - 0.5,
-        })
+        (width > 0 && height > 0).then(|| Rect { x_min: -0.5, y_min: -0.5, x_max: f64::from(width) - 0.5, y_max: f64::from(height) - 0.5 })
     }
 
     /// The hull of a `width` x `height` image's pixel centres, `[0, width - 1] x [0, height - 1]`:
     /// every point in it rounds to a pixel of the image. `None` for an empty image.
     pub fn pixel_centres(width: u32, height: u32) -> Option<Rect> {
-        (width > 0 && height > 0).then(|| Rect {
-            x_min: 0.0,
-            y_min: 0.0,
-            x_max: f64::from(width - 1),
-            y_max: f64::from(height - 1),
-        })
+        (width > 0 && height > 0).then(|| Rect { x_min: 0.0, y_min: 0.0, x_max: f64::from(width - 1), y_max: f64::from(height - 1) })
     }
 
     /// Whether `(x, y)` lies in the rectangle (border included; `false` for NaN).

@@ -52,9 +52,7 @@ pub fn refuse_output_over_inputs(output: &Path, inputs: &[(&str, &Path)]) -> Res
     let out = resolve(output)?;
     for &(role, input) in inputs {
         let inp = resolve(input)?;
-        let err = |make: fn(PathBuf, String, PathBuf) -> GuardError| {
-            Err(make(output.to_path_buf(), role.to_string(), input.to_path_buf()))
-        };
+        let err = |make: fn(PathBuf, String, PathBuf) -> GuardError| Err(make(output.to_path_buf(), role.to_string(), input.to_path_buf()));
         if out == inp || same_file(output, input) {
             return err(|output, role, input| GuardError::Same { output, role, input });
         }

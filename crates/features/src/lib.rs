@@ -55,28 +55,22 @@ pub use budget::{apply_budget, distance_to_segment, select_features, BudgetSelec
 pub use error::{FeaturesError, Result};
 pub use exr_io::{read_depth_exr, write_depth_exr, DEPTH_EXR_CHANNEL};
 pub use features_io::{
-    features_to_json_string, parse_features_csv, parse_features_json, read_features_csv, read_features_json,
-    validate_frame, write_features_csv, write_features_json, FEATURES_JSON_VERSION,
+    features_to_json_string, parse_features_csv, parse_features_json, read_features_csv, read_features_json, validate_frame,
+    write_features_csv, write_features_json, FEATURES_JSON_VERSION,
 };
 pub use geometry::{clip_segment, ClippedSegment, Rect};
 pub use guard::{refuse_output_over_inputs, same_file, GuardError};
 pub use layout::{FileKind, PreparedFrame};
-pub use list::{
-    check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry,
-    write_list,
-};
+pub use list::{check_equal_lengths, check_list_entries_exist, read_list, read_list_in, read_list_raw, resolve_list_entry, write_list};
 pub use mask::Mask;
+pub use png_io::{
+    depth_to_png_value, max_image_pixels, png_value_to_depth, read_depth_png, read_depth_png_sized, read_rgb, read_rgb_sized,
+    read_validity_png, read_validity_png_sized, set_max_image_pixels, write_depth_png, write_mask_png8, write_rgb, write_validity_png,
+    DEFAULT_MAX_IMAGE_PIXELS, DEPTH_PNG_MAX_M, DEPTH_PNG_SCALE, VALIDITY_PNG_VALID,
+};
 pub use rng::rng_for;
 pub use stats::median;
-pub use png_io::{
-    depth_to_png_value, max_image_pixels, png_value_to_depth, set_max_image_pixels, DEFAULT_MAX_IMAGE_PIXELS, read_depth_png, read_depth_png_sized, read_rgb, read_rgb_sized,
-    read_validity_png, read_validity_png_sized, write_depth_png, write_mask_png8, write_rgb, write_validity_png,
-    DEPTH_PNG_MAX_M, DEPTH_PNG_SCALE, VALIDITY_PNG_VALID,
-};
-pub use text_io::{
-    read_intrinsics, read_pose, validate_pose, write_intrinsics, write_pose, write_pose_3x4,
-    POSE_ORTHONORMAL_TOLERANCE,
-};
+pub use text_io::{read_intrinsics, read_pose, validate_pose, write_intrinsics, write_pose, write_pose_3x4, POSE_ORTHONORMAL_TOLERANCE};
 pub use types::*;
 pub use void::{
     density_dir_name, list_file_name, BadVoidEntry, Split, VoidDataset, VoidSample, VoidSampleData, VoidSequence, VoidWriter,

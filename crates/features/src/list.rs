@@ -13,12 +13,7 @@ use crate::{atomic_write, FeaturesError, Result};
 /// The entries of a list file as written (trimmed; blank lines and `#` comment lines skipped).
 pub fn read_list_raw(path: impl AsRef<Path>) -> Result<Vec<PathBuf>> {
     let path = path.as_ref();
-    Ok(read_text(path)?
-        .lines()
-        .map(str::trim)
-        .filter(|l| !l.is_empty() && !l.starts_with('#'))
-        .map(PathBuf::from)
-        .collect())
+    Ok(read_text(path)?.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).map(PathBuf::from).collect())
 }
 
 fn parent_or_dot(p: &Path) -> &Path {
@@ -74,9 +69,10 @@ pub fn write_list<P: AsRef<Path>>(path: impl AsRef<Path>, entries: &[P]) -> Resu
         let e = e.as_ref();
         let mut parts = Vec::new();
         for c in e.components() {
-            let s = c.as_os_str().to_str().ok_or_else(|| {
-                FeaturesError::invalid(path, format!("entry {i} ({}) is not valid UTF-8", e.display()))
-            })?;
+            let s = c
+                .as_os_str()
+                .to_str()
+                .ok_or_else(|| FeaturesError::invalid(path, format!("entry {i} ({}) is not valid UTF-8", e.display())))?;
             parts.push(if matches!(c, Component::RootDir) { String::new() } else { s.to_string() });
         }
         let line = parts.join("/");
@@ -92,11 +88,7 @@ pub fn write_list<P: AsRef<Path>>(path: impl AsRef<Path>, entries: &[P]) -> Resu
 /// [`FeaturesError::MissingListEntry`] with its 0-based index.
 pub fn check_list_entries_exist(list: impl AsRef<Path>, entries: &[PathBuf]) -> Result<()> {
     match entries.iter().position(|e| !e.exists()) {
-        Some(index) => Err(FeaturesError::MissingListEntry {
-            list: list.as_ref().to_path_buf(),
-            index,
-            entry: entries[index].clone(),
-        }),
+        Some(index) => Err(FeaturesError::MissingListEntry { list: list.as_ref().to_path_buf(), index, entry: entries[index].clone() }),
         None => Ok(()),
     }
 }
@@ -107,12 +99,9 @@ pub fn check_list_entries_exist(list: impl AsRef<Path>, entries: &[PathBuf]) -> 
 pub fn check_equal_lengths(lists: &[(&Path, usize)]) -> Result<()> {
     let Some(&(first, expected)) = lists.first() else { return Ok(()) };
     match lists.iter().find(|(_, n)| *n != expected) {
-        Some(&(list, found)) => Err(FeaturesError::ListLengthMismatch {
-            list: list.to_path_buf(),
-            found,
-            other: first.to_path_buf(),
-            expected,
-        }),
+        Some(&(list, found)) => {
+            Err(FeaturesError::ListLengthMismatch { list: list.to_path_buf(), found, other: first.to_path_buf(), expected })
+        }
         None => Ok(()),
     }
 }

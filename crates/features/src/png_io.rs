@@ -82,13 +82,9 @@ fn decode_error(path: &Path, e: image::ImageError) -> FeaturesError {
 
 fn check_size(path: &Path, (w, h): (u32, u32), expected: Option<(u32, u32)>) -> Result<()> {
     match expected {
-        Some((ew, eh)) if (ew, eh) != (w, h) => Err(FeaturesError::WrongSize {
-            path: path.to_path_buf(),
-            expected_w: ew,
-            expected_h: eh,
-            found_w: w,
-            found_h: h,
-        }),
+        Some((ew, eh)) if (ew, eh) != (w, h) => {
+            Err(FeaturesError::WrongSize { path: path.to_path_buf(), expected_w: ew, expected_h: eh, found_w: w, found_h: h })
+        }
         _ => Ok(()),
     }
 }
@@ -135,10 +131,7 @@ fn check_len(path: &Path, width: u32, height: u32, len: usize) -> Result<()> {
     if len != width as usize * height as usize {
         return Err(FeaturesError::invalid(
             path,
-            format!(
-                "{width}x{height} image has {len} pixels in its buffer, expected {}",
-                width as usize * height as usize
-            ),
+            format!("{width}x{height} image has {len} pixels in its buffer, expected {}", width as usize * height as usize),
         ));
     }
     Ok(())

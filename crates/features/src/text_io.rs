@@ -43,10 +43,7 @@ fn parse_rows(path: &Path, text: &str) -> Result<Vec<(usize, Vec<f64>)>> {
 fn check_shape(path: &Path, rows: &[(usize, Vec<f64>)], ncols: usize, nrows: &[usize], what: &str) -> Result<()> {
     if !nrows.contains(&rows.len()) {
         let want: Vec<String> = nrows.iter().map(|r| format!("{r}x{ncols}")).collect();
-        return Err(FeaturesError::invalid(
-            path,
-            format!("{what}: expected a {} matrix, found {} rows", want.join(" or "), rows.len()),
-        ));
+        return Err(FeaturesError::invalid(path, format!("{what}: expected a {} matrix, found {} rows", want.join(" or "), rows.len())));
     }
     for (line, row) in rows {
         if row.len() != ncols {
@@ -89,10 +86,7 @@ pub fn read_intrinsics(path: impl AsRef<Path>) -> Result<Intrinsics> {
     }
     let tol = 1e-9 * k[0][0].max(k[1][1]);
     if k[0][1].abs() > tol || k[1][0].abs() > tol {
-        return Err(FeaturesError::invalid(
-            path,
-            format!("K: skew entries K[0][1] = {} and K[1][0] = {} must be 0", k[0][1], k[1][0]),
-        ));
+        return Err(FeaturesError::invalid(path, format!("K: skew entries K[0][1] = {} and K[1][0] = {} must be 0", k[0][1], k[1][0])));
     }
     Ok(Intrinsics { fx: k[0][0], fy: k[1][1], cx: k[0][2], cy: k[1][2] })
 }
@@ -148,11 +142,9 @@ pub fn read_pose(path: impl AsRef<Path>) -> Result<Pose> {
     let path = path.as_ref();
     let rows = parse_rows(path, &read_text(path)?)?;
     check_shape(path, &rows, 4, &[3, 4], "pose")?;
-    let row = |i: usize| -> DVec4 {
-        rows.get(i).map(|(_, r)| DVec4::new(r[0], r[1], r[2], r[3])).unwrap_or(DVec4::new(0.0, 0.0, 0.0, 1.0))
-    };
-    let m = DMat4::from_cols_array_2d(&[row(0).to_array(), row(1).to_array(), row(2).to_array(), row(3).to_array()])
-        .transpose();
+    let row =
+        |i: usize| -> DVec4 { rows.get(i).map(|(_, r)| DVec4::new(r[0], r[1], r[2], r[3])).unwrap_or(DVec4::new(0.0, 0.0, 0.0, 1.0)) };
+    let m = DMat4::from_cols_array_2d(&[row(0).to_array(), row(1).to_array(), row(2).to_array(), row(3).to_array()]).transpose();
     validate_pose(path, &m)?;
     Ok(Pose::new(m))
 }

@@ -69,11 +69,7 @@ impl Intrinsics {
     pub const PLAD: Intrinsics = Intrinsics { fx: 624.83, fy: 625.38, cx: 638.59, cy: 364.40 };
 
     pub fn matrix(&self) -> DMat3 {
-        DMat3::from_cols(
-            DVec3::new(self.fx, 0.0, 0.0),
-            DVec3::new(0.0, self.fy, 0.0),
-            DVec3::new(self.cx, self.cy, 1.0),
-        )
+        DMat3::from_cols(DVec3::new(self.fx, 0.0, 0.0), DVec3::new(0.0, self.fy, 0.0), DVec3::new(self.cx, self.cy, 1.0))
     }
     pub fn from_matrix(k: DMat3) -> Self {
         Self { fx: k.x_axis.x, fy: k.y_axis.y, cx: k.z_axis.x, cy: k.z_axis.y }

@@ -17,8 +17,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::list::{check_equal_lengths, check_list_entries_exist, read_list, write_list};
 use crate::{
-    write_depth_png, write_intrinsics, write_pose, write_rgb, write_validity_png, DepthMap, FeaturesError, Intrinsics,
-    Mask, Pose, Result,
+    write_depth_png, write_intrinsics, write_pose, write_rgb, write_validity_png, DepthMap, FeaturesError, Intrinsics, Mask, Pose, Result,
 };
 
 /// Train or test split.
@@ -40,8 +39,7 @@ impl Split {
 }
 
 /// The per-sample file kinds of the layout, in list order; `absolute_pose` is optional on read.
-pub const VOID_LIST_KINDS: [&str; 6] =
-    ["image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose"];
+pub const VOID_LIST_KINDS: [&str; 6] = ["image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose"];
 
 /// The name of a list file, e.g. `train_sparse_depth.txt`.
 pub fn list_file_name(split: Split, kind: &str) -> String {
@@ -207,12 +205,7 @@ fn lexical_abs(path: &Path) -> PathBuf {
     out
 }
 
-fn read_split(
-    root: &Path,
-    dir: &Path,
-    split: Split,
-    check_exist: bool,
-) -> Result<Vec<Result<VoidSample, BadVoidEntry>>> {
+fn read_split(root: &Path, dir: &Path, split: Split, check_exist: bool) -> Result<Vec<Result<VoidSample, BadVoidEntry>>> {
     let mut lists: Vec<(PathBuf, Vec<PathBuf>)> = Vec::new();
     for kind in &VOID_LIST_KINDS[..5] {
         let p = dir.join(list_file_name(split, kind));
@@ -327,9 +320,7 @@ pub struct VoidWriter {
 }
 
 fn check_name(what: &str, s: &str) -> Result<()> {
-    let bad = s.is_empty()
-        || s.starts_with('.')
-        || s.chars().any(|c| c == '/' || c == '\\' || c.is_whitespace() || c.is_control());
+    let bad = s.is_empty() || s.starts_with('.') || s.chars().any(|c| c == '/' || c == '\\' || c.is_whitespace() || c.is_control());
     if bad {
         return Err(FeaturesError::invalid(what, format!("{what} {s:?} is not usable as a file name")));
     }
@@ -348,13 +339,7 @@ impl VoidWriter {
     /// Writes one sample's image, sparse depth, validity map, ground truth and pose, and the
     /// sequence's `K.txt` the first time the sequence is seen (later samples must carry the
     /// same intrinsics). All rasters must have one size. Returns the sample's paths.
-    pub fn write_sample(
-        &mut self,
-        split: Split,
-        sequence: &str,
-        timestamp: &str,
-        data: &VoidSampleData<'_>,
-    ) -> Result<VoidSample> {
+    pub fn write_sample(&mut self, split: Split, sequence: &str, timestamp: &str, data: &VoidSampleData<'_>) -> Result<VoidSample> {
         check_name("sequence", sequence)?;
         check_name("timestamp", timestamp)?;
         let d = density_dir_name(self.density);
@@ -381,10 +366,7 @@ impl VoidWriter {
             Some(k) if k != data.intrinsics => {
                 return Err(FeaturesError::invalid(
                     self.root.join(&k_rel),
-                    format!(
-                        "sequence {sequence} already has intrinsics {k:?}, sample {timestamp} has {:?}",
-                        data.intrinsics
-                    ),
+                    format!("sequence {sequence} already has intrinsics {k:?}, sample {timestamp} has {:?}", data.intrinsics),
                 ))
             }
             Some(_) => {}

@@ -46,8 +46,7 @@ fn documented_json_example_parses() {
 
 #[test]
 fn documented_csv_example_parses() {
-    let f = parse_features_csv(&doc_block("<!-- example-csv -->", "text"), "doc.csv", 640, 480, Intrinsics::VOID)
-        .unwrap();
+    let f = parse_features_csv(&doc_block("<!-- example-csv -->", "text"), "doc.csv", 640, 480, Intrinsics::VOID).unwrap();
     let j = parse_features_json(&doc_block("<!-- example-json -->", "json"), "doc.json").unwrap();
     assert_eq!(f, j, "the doc's CSV and JSON examples describe the same frame");
 }

@@ -26,8 +26,7 @@ fn mutate(base: &[u8], ops: &[(u8, usize, u8)]) -> Vec<u8> {
             }
             4 => b.truncate(i),
             _ => {
-                let tokens: [&[u8]; 8] =
-                    [b"NaN", b"-1e400", b"4294967295", b"18446744073709551616", b"[", b"}", b"\"", b",,"];
+                let tokens: [&[u8]; 8] = [b"NaN", b"-1e400", b"4294967295", b"18446744073709551616", b"[", b"}", b"\"", b",,"];
                 let t = tokens[v as usize % tokens.len()];
                 let at = i.min(b.len());
                 b.splice(at..at, t.iter().copied());

@@ -76,10 +76,7 @@ fn relative_and_dotdot_paths_are_resolved() {
     assert!(matches!(e, GuardError::OutputInsideInput { .. }), "{e}");
     // `..` inside the part that does not exist yet.
     let out = root.join("elsewhere/new/../../data/new2");
-    assert!(matches!(
-        refuse_output_over_inputs(&out, &[("data set root", &root.join("data"))]),
-        Err(GuardError::OutputInsideInput { .. })
-    ));
+    assert!(matches!(refuse_output_over_inputs(&out, &[("data set root", &root.join("data"))]), Err(GuardError::OutputInsideInput { .. })));
     refuse_output_over_inputs(&root.join("data/new/../../elsewhere/x"), &[("root", &root.join("data"))]).unwrap();
 }
 

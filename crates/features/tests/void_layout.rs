@@ -86,10 +86,7 @@ fn writer_then_dataset_round_trip() {
     }
     let seqs = ds.sequences(Split::Train);
     assert_eq!(seqs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>(), vec!["seq_a", "seq_b"]);
-    assert_eq!(
-        seqs[0].samples.iter().map(|s| s.timestamp.as_str()).collect::<Vec<_>>(),
-        vec!["1552097915.2416", "1552097915.3416"]
-    );
+    assert_eq!(seqs[0].samples.iter().map(|s| s.timestamp.as_str()).collect::<Vec<_>>(), vec!["1552097915.2416", "1552097915.3416"]);
     // No temp files left anywhere.
     let mut stack = vec![root.to_path_buf()];
     while let Some(d) = stack.pop() {

@@ -118,7 +118,12 @@ mod tests {
         let mut ff = FrameFeatures::new(640, 480, Intrinsics::VOID);
         ff.points = (0..150).map(|i| PointFeature::new(10.0 + (i % 25) as f64 * 25.0, 300.0 + (i / 25) as f64 * 25.0, 2.0)).collect();
         ff.lines = (0..60)
-            .map(|i| LineFeature::new(PointFeature::new(10.0, 10.0 + i as f64 * 4.0, 2.0), PointFeature::new(400.0 - i as f64, 10.0 + i as f64 * 4.0, 2.0)))
+            .map(|i| {
+                LineFeature::new(
+                    PointFeature::new(10.0, 10.0 + i as f64 * 4.0, 2.0),
+                    PointFeature::new(400.0 - i as f64, 10.0 + i as f64 * 4.0, 2.0),
+                )
+            })
             .collect();
         ff
     }

@@ -85,7 +85,15 @@ pub fn inference_input_from_maps(img: &RgbImage, maps: PrecomputedDepth<'_>, k: 
     image_chw(img, &Crop::full(w, h), &mut image);
     // KBNet's inference filters the validity of precomputed sparse depth too.
     let validity_filter = InputSpec::for_variant(variant).validity_filter;
-    Ok(InferenceInput { width: w, height: h, image, input_depth: depth.data.clone(), input_validity: validity, k: k_row_major(k), validity_filter })
+    Ok(InferenceInput {
+        width: w,
+        height: h,
+        image,
+        input_depth: depth.data.clone(),
+        input_validity: validity,
+        k: k_row_major(k),
+        validity_filter,
+    })
 }
 
 impl InferenceInput {
@@ -106,7 +114,15 @@ impl InferenceInput {
         let mut k = self.k;
         k[2] -= margin as f32;
         k[5] -= margin as f32;
-        InferenceInput { width: crop.width, height: crop.height, image, input_depth: depth, input_validity: validity, k, validity_filter: self.validity_filter }
+        InferenceInput {
+            width: crop.width,
+            height: crop.height,
+            image,
+            input_depth: depth,
+            input_validity: validity,
+            k,
+            validity_filter: self.validity_filter,
+        }
     }
 
     /// Dense depth `[h * w]` (metres) from `model`, batch 1, without gradients. The copy back to
@@ -118,9 +134,11 @@ impl InferenceInput {
             let depth = Tensor::from_slice(&self.input_depth).view([1, 1, h, w]).to_device(device);
             let valid = Tensor::from_slice(&self.input_validity).view([1, 1, h, w]).to_device(device);
             let valid = match self.validity_filter {
-                Some((kernel, threshold)) if !model.variant().uses_mdr() => structmdc_losses::remove_outliers(&depth, &valid, kernel, threshold)
-                    .map(|(_, v)| v)
-                    .map_err(|e| ModelError::InvalidConfig(format!("validity filter: {e}")))?,
+                Some((kernel, threshold)) if !model.variant().uses_mdr() => {
+                    structmdc_losses::remove_outliers(&depth, &valid, kernel, threshold)
+                        .map(|(_, v)| v)
+                        .map_err(|e| ModelError::InvalidConfig(format!("validity filter: {e}")))?
+                }
                 _ => valid,
             };
             let k = Tensor::from_slice(&self.k).view([1, 3, 3]).to_device(device);
@@ -136,7 +154,10 @@ impl InferenceInput {
             return self.predict(model, device);
         }
         if 2 * margin + structmdc_models::MIN_INPUT_SIZE as u32 > self.width.min(self.height) {
-            return Err(ModelError::InvalidConfig(format!("crop margin {margin} leaves too little of a {}x{} frame", self.width, self.height)));
+            return Err(ModelError::InvalidConfig(format!(
+                "crop margin {margin} leaves too little of a {}x{} frame",
+                self.width, self.height
+            )));
         }
         let inner = self.cropped(margin);
         let pred = inner.predict(model, device)?;

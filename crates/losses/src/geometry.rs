@@ -70,13 +70,7 @@ pub fn sample_bilinear(image: &Tensor, xy: &Tensor) -> Result<Tensor> {
     let size = image.size();
     let (b, _, h, w) = match size.as_slice() {
         &[b, c, h, w] if c >= 1 && h >= 2 && w >= 2 => (b, c, h, w),
-        _ => {
-            return Err(crate::LossError::Shape {
-                name: "image",
-                expected: "[B,C,H,W] with H,W >= 2".into(),
-                got: size,
-            })
-        }
+        _ => return Err(crate::LossError::Shape { name: "image", expected: "[B,C,H,W] with H,W >= 2".into(), got: size }),
     };
     let (bx, _, _) = check_bchw(xy, "xy", 2)?;
     if bx != b {
@@ -104,23 +98,12 @@ pub fn sample_bilinear(image: &Tensor, xy: &Tensor) -> Result<Tensor> {
 /// in front of the source camera (`z > MIN_PROJECTION_DEPTH`) and projects inside the image,
 /// i.e. `0 <= x <= W-1`, `0 <= y <= H-1` (the span of pixel centres, where bilinear sampling
 /// needs no padding), and 0 elsewhere. `valid` carries no gradient.
-pub fn warp(
-    source_image: &Tensor,
-    target_depth: &Tensor,
-    pose_target_to_source: &Tensor,
-    k: &Tensor,
-) -> Result<(Tensor, Tensor)> {
+pub fn warp(source_image: &Tensor, target_depth: &Tensor, pose_target_to_source: &Tensor, k: &Tensor) -> Result<(Tensor, Tensor)> {
     let (b, h, w) = check_bchw(target_depth, "target_depth", 1)?;
     let image_size = source_image.size();
     match image_size.as_slice() {
         &[bi, c, hi, wi] if bi == b && c >= 1 && hi == h && wi == w => {}
-        _ => {
-            return Err(crate::LossError::Shape {
-                name: "source_image",
-                expected: format!("[{b},C,{h},{w}]"),
-                got: image_size,
-            })
-        }
+        _ => return Err(crate::LossError::Shape { name: "source_image", expected: format!("[{b},C,{h},{w}]"), got: image_size }),
     }
     check_like(source_image, "source_image", target_depth)?;
     check_shape(k, "k", &[b, 3, 3])?;

@@ -124,14 +124,7 @@ pub fn photometric_parts(target: &Tensor, warped: &Tensor, mask: Option<&Tensor>
 
 /// Photometric loss of one neighbour frame: `w_1 * color + w_2 * structure` (see
 /// [`photometric_parts`]), a scalar tensor.
-pub fn photometric_loss(
-    target: &Tensor,
-    warped: &Tensor,
-    mask: Option<&Tensor>,
-    border: SsimBorder,
-    w_1: f64,
-    w_2: f64,
-) -> Result<Tensor> {
+pub fn photometric_loss(target: &Tensor, warped: &Tensor, mask: Option<&Tensor>, border: SsimBorder, w_1: f64, w_2: f64) -> Result<Tensor> {
     let (color, structure) = photometric_parts(target, warped, mask, border)?;
     Ok(color * w_1 + structure * w_2)
 }

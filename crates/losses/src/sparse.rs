@@ -17,12 +17,7 @@ use crate::photometric::image_mean;
 /// the window clipped at the image border) and `clean_sparse_depth = z * clean_validity`.
 /// `validity` is 1 at feature pixels, 0 elsewhere. `kernel_size` must be odd and >= 1
 /// (1 disables the removal), `threshold_m` >= 0 (infinity disables it).
-pub fn remove_outliers(
-    sparse_depth: &Tensor,
-    validity: &Tensor,
-    kernel_size: i64,
-    threshold_m: f64,
-) -> Result<(Tensor, Tensor)> {
+pub fn remove_outliers(sparse_depth: &Tensor, validity: &Tensor, kernel_size: i64, threshold_m: f64) -> Result<(Tensor, Tensor)> {
     let (b, h, w) = check_bchw(sparse_depth, "sparse_depth", 1)?;
     check_shape(validity, "validity", &[b, 1, h, w])?;
     check_like(validity, "validity", sparse_depth)?;

@@ -58,10 +58,7 @@ fn smooth_image(b: i64, h: i64, w: i64, seed: u64) -> Tensor {
             .collect();
         for y in 0..h {
             for x in 0..w {
-                let s: f64 = waves
-                    .iter()
-                    .map(|(kx, ky, p)| (std::f64::consts::TAU * (kx * x as f64 + ky * y as f64) + p).sin())
-                    .sum();
+                let s: f64 = waves.iter().map(|(kx, ky, p)| (std::f64::consts::TAU * (kx * x as f64 + ky * y as f64) + p).sin()).sum();
                 data.push((0.5 + 0.4 * s / 3.0) as f32);
             }
         }
@@ -454,8 +451,7 @@ fn total_loss_reports_every_term_and_combines_them_with_the_weights() {
     sparse[(6 * w + 6) as usize] = 9.0; // outlier: 6.5 m behind (5,5)
     let sparse = Tensor::from_slice(&sparse).view([1, 1, h, w]);
     let depth = Tensor::full([1, 1, h, w], 2.0, F).set_requires_grad(true);
-    let neighbours: Vec<Neighbour> =
-        scene.neighbours.iter().map(|(i, p)| Neighbour { image: i, pose_target_to_source: p }).collect();
+    let neighbours: Vec<Neighbour> = scene.neighbours.iter().map(|(i, p)| Neighbour { image: i, pose_target_to_source: p }).collect();
     let inputs = LossInputs {
         image: &scene.image,
         depth: &depth,
@@ -518,8 +514,8 @@ fn gradients_are_finite_for_tiny_depth_and_projections_leaving_the_image() {
     let depth_init = Tensor::cat(&[tiny, raw.narrow(3, 5, w - 5)], 3);
     let sparse = (Tensor::rand([b, 1, h, w], F).gt(0.8).to_kind(Kind::Float)) * (Tensor::rand([b, 1, h, w], F) * 8.0);
     let poses = [
-        translation(b, 5.0, 0.0, 0.0),   // everything leaves the image
-        translation(b, 0.0, 0.1, -3.0),  // many points end up behind the camera
+        translation(b, 5.0, 0.0, 0.0),  // everything leaves the image
+        translation(b, 0.0, 0.1, -3.0), // many points end up behind the camera
         translation(b, 0.0, 0.0, 0.0),
     ];
     let neighbours_img = [smooth_image(b, h, w, 2), smooth_image(b, h, w, 3), smooth_image(b, h, w, 4)];
@@ -527,14 +523,8 @@ fn gradients_are_finite_for_tiny_depth_and_projections_leaving_the_image() {
         poses.iter().zip(&neighbours_img).map(|(p, i)| Neighbour { image: i, pose_target_to_source: p }).collect();
     for config in [LossConfig::paper(), LossConfig { mask_photometric: true, ..LossConfig::released() }] {
         let depth = depth_init.copy().set_requires_grad(true);
-        let inputs = LossInputs {
-            image: &image,
-            depth: &depth,
-            sparse_depth: &sparse,
-            validity: None,
-            intrinsics: &k,
-            neighbours: &neighbours,
-        };
+        let inputs =
+            LossInputs { image: &image, depth: &depth, sparse_depth: &sparse, validity: None, intrinsics: &k, neighbours: &neighbours };
         let terms = total_loss(&inputs, &config).unwrap();
         assert!(scalar(&terms.total).is_finite());
         for v in [terms.photometric, terms.sparse, terms.smoothness, terms.valid_fraction] {

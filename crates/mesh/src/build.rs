@@ -74,12 +74,7 @@ pub fn classify_point(p: &PointFeature, width: u32, height: u32, cfg: &MeshConfi
 /// Validates a line feature and, with [`MeshConfig::clip_lines`], clips it to the image rectangle
 /// (the depth at a cut is taken along the line, perspective-correct). Returns the usable segment
 /// and whether it was clipped.
-pub fn prepare_line(
-    l: &LineFeature,
-    width: u32,
-    height: u32,
-    cfg: &MeshConfig,
-) -> Result<(LineFeature, bool), DropReason> {
+pub fn prepare_line(l: &LineFeature, width: u32, height: u32, cfg: &MeshConfig) -> Result<(LineFeature, bool), DropReason> {
     if ![l.x_s, l.y_s, l.x_e, l.y_e].iter().all(|v| v.is_finite()) {
         return Err(DropReason::NonFinite);
     }
@@ -270,19 +265,10 @@ pub type FlatPairSource<'a> = dyn Fn(&[[f64; 4]], f64) -> Vec<(u32, u32)> + 'a;
 
 /// Builds the spade CDT of a frame's valid points and line endpoints, lines as constraints
 /// (`with_lines = false` gives the plain Delaunay of the points, the VOICED-style scaffold).
-fn build(
-    ff: &FrameFeatures,
-    cfg: &MeshConfig,
-    with_lines: bool,
-    pairs: &PairSource<'_>,
-) -> Result<(Cdt, MeshStats), MeshError> {
+fn build(ff: &FrameFeatures, cfg: &MeshConfig, with_lines: bool, pairs: &PairSource<'_>) -> Result<(Cdt, MeshStats), MeshError> {
     cfg.validate()?;
     let (w, h) = (ff.width, ff.height);
-    let mut stats = MeshStats {
-        points_in: ff.points.len(),
-        lines_in: if with_lines { ff.lines.len() } else { 0 },
-        ..Default::default()
-    };
+    let mut stats = MeshStats { points_in: ff.points.len(), lines_in: if with_lines { ff.lines.len() } else { 0 }, ..Default::default() };
     let capacity = ff.points.len().min(cfg.max_points) + 2 * ff.lines.len().min(cfg.max_lines);
     let mut vs = VertexSet::new(cfg.merge_distance, capacity.min(1 << 20));
 
@@ -520,8 +506,7 @@ fn build(
     stats.triangles = cdt.num_inner_faces();
     stats.constraint_edges = cdt.num_constraints();
     if stats.triangles == 0 {
-        stats.empty_reason =
-            Some(if stats.vertices < 3 { EmptyReason::TooFewVertices } else { EmptyReason::Collinear });
+        stats.empty_reason = Some(if stats.vertices < 3 { EmptyReason::TooFewVertices } else { EmptyReason::Collinear });
     }
     Ok((cdt, stats))
 }
@@ -688,11 +673,8 @@ pub fn build_cdt(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<(Cdt, MeshStats
 fn to_mesh(cdt: &Cdt, stats: MeshStats) -> Mesh {
     let vertices = cdt.vertices().map(|v| MeshVertex { x: v.position().x, y: v.position().y, z: v.data().z }).collect();
     let triangles = cdt.inner_faces().map(|f| f.vertices().map(|v| v.fix().index() as u32)).collect();
-    let constraint_edges = cdt
-        .undirected_edges()
-        .filter(|e| e.is_constraint_edge())
-        .map(|e| e.vertices().map(|v| v.fix().index() as u32))
-        .collect();
+    let constraint_edges =
+        cdt.undirected_edges().filter(|e| e.is_constraint_edge()).map(|e| e.vertices().map(|v| v.fix().index() as u32)).collect();
     Mesh { vertices, triangles, constraint_edges, stats }
 }
 
@@ -716,11 +698,7 @@ pub fn build_point_delaunay(ff: &FrameFeatures, cfg: &MeshConfig) -> Result<Mesh
 /// kept segment's endpoints and the merge distance and returns pairs `(i, j)`, `i < j`. For tests
 /// that compare the grid with an all-pairs reference; not a stable API.
 #[doc(hidden)]
-pub fn build_mesh_with_pairs(
-    ff: &FrameFeatures,
-    cfg: &MeshConfig,
-    pairs: &FlatPairSource<'_>,
-) -> Result<Mesh, MeshError> {
+pub fn build_mesh_with_pairs(ff: &FrameFeatures, cfg: &MeshConfig, pairs: &FlatPairSource<'_>) -> Result<Mesh, MeshError> {
     let adapt = |segs: &[[DVec2; 2]], r: f64| {
         let flat: Vec<[f64; 4]> = segs.iter().map(|[p, q]| [p.x, p.y, q.x, q.y]).collect();
         pairs(&flat, r)

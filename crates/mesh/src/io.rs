@@ -144,8 +144,7 @@ pub fn write_mesh_json(path: &Path, mesh: &Mesh) -> Result<(), MeshError> {
 /// Reads a mesh written by [`write_mesh_json`].
 pub fn read_mesh_json(path: &Path) -> Result<Mesh, MeshError> {
     let text = std::fs::read(path).map_err(|e| MeshError::io(path, e))?;
-    let mesh: Mesh =
-        serde_json::from_slice(&text).map_err(|e| MeshError::Json { path: path.to_path_buf(), source: e })?;
+    let mesh: Mesh = serde_json::from_slice(&text).map_err(|e| MeshError::Json { path: path.to_path_buf(), source: e })?;
     let n = mesh.vertices.len() as u64;
     if mesh.triangles.iter().flatten().chain(mesh.constraint_edges.iter().flatten()).any(|&i| i as u64 >= n) {
         return Err(MeshError::Format { path: path.to_path_buf(), message: "vertex index out of range".into() });

@@ -35,13 +35,11 @@ mod error;
 mod io;
 
 pub use build::{
-    build_cdt, build_mesh, build_mesh_with_pairs, build_point_delaunay, classify_point, line_candidate_pairs,
-    prepare_line, Cdt, CdtVertex,
+    build_cdt, build_mesh, build_mesh_with_pairs, build_point_delaunay, classify_point, line_candidate_pairs, prepare_line, Cdt, CdtVertex,
 };
 pub use error::MeshError;
 pub use io::{
-    depth_lookup, mesh_from_uv_triangles, read_mesh_json, read_mesh_uv_csv, write_atomic, write_mesh_json,
-    write_mesh_uv_csv, UvTriangle,
+    depth_lookup, mesh_from_uv_triangles, read_mesh_json, read_mesh_uv_csv, write_atomic, write_mesh_json, write_mesh_uv_csv, UvTriangle,
 };
 
 use serde::{Deserialize, Serialize};

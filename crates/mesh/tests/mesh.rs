@@ -125,9 +125,9 @@ fn every_drop_reason_is_counted() {
         p(0.1, 0.0, 2.0), // duplicate of a corner
     ]);
     ff.lines.extend([
-        l((1.0, 1.0, 1.0), (1.2, 1.0, 1.0)),   // zero length
-        l((1.0, 1.0, 1.0), (f64::NAN, 1.0, 1.0)), // non-finite
-        l((1.0, 1.0, -1.0), (5.0, 1.0, 1.0)),  // non-positive depth
+        l((1.0, 1.0, 1.0), (1.2, 1.0, 1.0)),        // zero length
+        l((1.0, 1.0, 1.0), (f64::NAN, 1.0, 1.0)),   // non-finite
+        l((1.0, 1.0, -1.0), (5.0, 1.0, 1.0)),       // non-positive depth
         l((-10.0, -10.0, 1.0), (-5.0, -20.0, 1.0)), // out of image
         l((10.0, 10.0, 1.0), (20.0, 10.0, 1.0)),
         l((20.0, 10.0, 1.0), (10.0, 10.0, 1.0)), // duplicate (reversed)
@@ -264,8 +264,7 @@ fn wild_z() -> impl Strategy<Value = f64> {
 }
 fn wild_frame() -> impl Strategy<Value = FrameFeatures> {
     let pt = (wild(), wild(), wild_z()).prop_map(|(x, y, z)| p(x, y, z));
-    let ln = (wild(), wild(), wild_z(), wild(), wild(), wild_z())
-        .prop_map(|(a, b, c, d, e, f)| l((a, b, c), (d, e, f)));
+    let ln = (wild(), wild(), wild_z(), wild(), wild(), wild_z()).prop_map(|(a, b, c, d, e, f)| l((a, b, c), (d, e, f)));
     (proptest::collection::vec(pt, 0..40), proptest::collection::vec(ln, 0..20)).prop_map(|(points, lines)| {
         let mut ff = frame(64, 48);
         ff.points = points;

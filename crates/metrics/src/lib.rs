@@ -65,9 +65,7 @@ impl MetricsConfig {
         if ok {
             Ok(())
         } else {
-            Err(MetricsError::InvalidConfig(format!(
-                "need finite 0 <= min_depth_m < max_depth_m and inverse_floor_m > 0, got {self:?}"
-            )))
+            Err(MetricsError::InvalidConfig(format!("need finite 0 <= min_depth_m < max_depth_m and inverse_floor_m > 0, got {self:?}")))
         }
     }
 }

@@ -44,10 +44,7 @@ fn delta_thresholds_are_strict_at_their_boundaries() {
     // Exactly at each power of 1.25 (exact in binary), both directions: not counted.
     for (k, t) in [(2usize, 1.25f32), (3, 1.5625), (4, 1.953125)] {
         for (p, gt) in [(g * t, g), (g, g * t)] {
-            let e = evaluate_image(&[p], &[gt], None, &MetricsConfig { max_depth_m: 10.0, ..Default::default() })
-                .unwrap()
-                .errors
-                .unwrap();
+            let e = evaluate_image(&[p], &[gt], None, &MetricsConfig { max_depth_m: 10.0, ..Default::default() }).unwrap().errors.unwrap();
             assert_eq!(e.deltas()[k], 0.0, "ratio exactly {t}");
             if k + 1 < 5 {
                 assert_eq!(e.deltas()[k + 1], 100.0, "ratio {t} < next threshold");
@@ -57,11 +54,7 @@ fn delta_thresholds_are_strict_at_their_boundaries() {
     // Just inside / just outside 1.05 and 1.10 (f32 neighbours around the f64 thresholds).
     for (k, t) in [(0usize, 1.05f64), (1, 1.10)] {
         let c = t as f32;
-        let (below, above) = if f64::from(c) < t {
-            (c, f32::from_bits(c.to_bits() + 1))
-        } else {
-            (f32::from_bits(c.to_bits() - 1), c)
-        };
+        let (below, above) = if f64::from(c) < t { (c, f32::from_bits(c.to_bits() + 1)) } else { (f32::from_bits(c.to_bits() - 1), c) };
         assert!(f64::from(below) < t && f64::from(above) > t);
         let eb = evaluate_image(&[below], &[1.0], None, &MetricsConfig::default()).unwrap().errors.unwrap();
         let ea = evaluate_image(&[above], &[1.0], None, &MetricsConfig::default()).unwrap().errors.unwrap();
@@ -147,10 +140,7 @@ fn bad_inputs_are_errors() {
         evaluate_image(&[1.0], &[1.0, 2.0], None, &cfg),
         Err(MetricsError::LengthMismatch { what: "prediction", expected: 2, found: 1 })
     ));
-    assert!(matches!(
-        evaluate_image(&[1.0], &[1.0], Some(&[true, true]), &cfg),
-        Err(MetricsError::LengthMismatch { what: "mask", .. })
-    ));
+    assert!(matches!(evaluate_image(&[1.0], &[1.0], Some(&[true, true]), &cfg), Err(MetricsError::LengthMismatch { what: "mask", .. })));
     let bad = MetricsConfig { min_depth_m: 5.0, max_depth_m: 0.2, ..cfg };
     assert!(matches!(evaluate_image(&[1.0], &[1.0], None, &bad), Err(MetricsError::InvalidConfig(_))));
     let bad = MetricsConfig { inverse_floor_m: 0.0, ..cfg };

@@ -151,11 +151,7 @@ pub fn load_var_store_checked(vs: &mut VarStore, path: &Path, label: &str) -> Re
 
 /// Builds the network described by `cfg` on `device` and loads the weights at `path` into it
 /// (checked: see [`load_var_store_checked`]). Ignores any `config.json` on disk.
-pub fn load_checkpoint_with_config(
-    path: &Path,
-    cfg: &ModelConfig,
-    device: Device,
-) -> Result<(VarStore, DepthCompletionModel), ModelError> {
+pub fn load_checkpoint_with_config(path: &Path, cfg: &ModelConfig, device: Device) -> Result<(VarStore, DepthCompletionModel), ModelError> {
     let weights = weights_path(path)?;
     let mut vs = VarStore::new(device);
     let model = DepthCompletionModel::try_new(&vs.root(), cfg)?;

@@ -73,9 +73,7 @@ impl FromStr for Variant {
             "P+L" | "p+l" => Ok(Variant::PL),
             "P+L+M" | "p+l+m" => Ok(Variant::PLM),
             "P+L+M+R" | "p+l+m+r" | "struct-mdc" | "Struct-MDC" => Ok(Variant::PLMR),
-            other => Err(ModelError::InvalidConfig(format!(
-                "unknown variant {other:?}: expected P, P+L, P+L+M or P+L+M+R"
-            ))),
+            other => Err(ModelError::InvalidConfig(format!("unknown variant {other:?}: expected P, P+L, P+L+M or P+L+M+R"))),
         }
     }
 }
@@ -235,7 +233,12 @@ impl Default for PoseNetConfig {
 
 impl PoseNetConfig {
     pub fn tiny() -> Self {
-        PoseNetConfig { encoder_filters: vec![4, 8, 8, 16, 16], blocks: vec![1, 1, 1, 1], decoder_filters: vec![16, 16], output_scale: 0.01 }
+        PoseNetConfig {
+            encoder_filters: vec![4, 8, 8, 16, 16],
+            blocks: vec![1, 1, 1, 1],
+            decoder_filters: vec![16, 16],
+            output_scale: 0.01,
+        }
     }
 
     pub fn validate(&self) -> Result<(), ModelError> {

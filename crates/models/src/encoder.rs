@@ -11,10 +11,7 @@ use crate::layers::{hw, Activation, Conv, ForwardPath};
 pub fn scale_intrinsics(k: &Tensor, full: (i64, i64), level: (i64, i64)) -> Tensor {
     let sx = level.1 as f64 / full.1 as f64;
     let sy = level.0 as f64 / full.0 as f64;
-    let scale = Tensor::from_slice(&[sx, 1.0, sx, 1.0, sy, sy, 1.0, 1.0, 1.0])
-        .to_kind(k.kind())
-        .to_device(k.device())
-        .view([1, 3, 3]);
+    let scale = Tensor::from_slice(&[sx, 1.0, sx, 1.0, sy, sy, 1.0, 1.0, 1.0]).to_kind(k.kind()).to_device(k.device()).view([1, 3, 3]);
     k * scale
 }
 

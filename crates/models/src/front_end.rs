@@ -4,7 +4,7 @@ use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
 use crate::layers::{
-    max_pool, max_pool_separable, min_pool_ignoring_zeros, negated_zero_flagged, unflag_min, channels_last, Activation, Conv, ForwardPath,
+    channels_last, max_pool, max_pool_separable, min_pool_ignoring_zeros, negated_zero_flagged, unflag_min, Activation, Conv, ForwardPath,
 };
 
 /// Densifies `[depth, validity]` with min- and max-pools of several kernel sizes (stride 1, same

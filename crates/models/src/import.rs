@@ -313,8 +313,8 @@ fn our_depth_name(dict: &str, name: &str) -> Option<String> {
             let layer = w.strip_suffix(".conv")?;
             match layer {
                 "conv_img" => "conv_image".to_string(),
-                "conv_depth1" | "conv_depth2" | "conv_pool1" | "conv_pool2" | "conv_pool3" | "conv_pool4" | "conv_pool5"
-                | "conv_last1" | "conv_last2" | "conv_last3" => layer.to_string(),
+                "conv_depth1" | "conv_depth2" | "conv_pool1" | "conv_pool2" | "conv_pool3" | "conv_pool4" | "conv_pool5" | "conv_last1"
+                | "conv_last2" | "conv_last3" => layer.to_string(),
                 _ => return None,
             }
         }
@@ -493,10 +493,9 @@ fn infer_depth_config(
             let key = "mesh_depth_refine_state_dict";
             let s = shape_of(file, front, key, "conv_depth1.conv.weight")?;
             if s[2] != 3 || s[3] != 3 {
-                return Err(file.layout(format!(
-                    "{key}: MDR kernel {}x{} (n_convolution_mesh_depth_refine); only 3 is supported",
-                    s[2], s[3]
-                )));
+                return Err(
+                    file.layout(format!("{key}: MDR kernel {}x{} (n_convolution_mesh_depth_refine); only 3 is supported", s[2], s[3]))
+                );
             }
             if s[0] != front_end_channels {
                 return Err(file.layout(format!("{key}: MDR gives {} channels, the encoder takes {front_end_channels}", s[0])));

@@ -4,7 +4,9 @@
 use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
-use crate::layers::{channels_last, hw, max_pool, min_pool2_ignoring_zeros_fast, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv, ForwardPath};
+use crate::layers::{
+    channels_last, hw, max_pool, min_pool2_ignoring_zeros_fast, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv, ForwardPath,
+};
 
 /// MDR with n = `front_end_channels` (8); all 3x3 convolutions unless noted, LeakyReLU 0.2, tanh on
 /// the last layer.

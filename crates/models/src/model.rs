@@ -142,7 +142,14 @@ impl DepthCompletionModel {
     ///
     /// The fast path stores activations channels-last from the image on (oneDNN's convolutions then
     /// skip their layout conversions); the output is the same [B,1,H,W] tensor either way.
-    pub(crate) fn forward_staged(&self, path: ForwardPath, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> (Tensor, [f64; 3]) {
+    pub(crate) fn forward_staged(
+        &self,
+        path: ForwardPath,
+        image: &Tensor,
+        depth: &Tensor,
+        validity: &Tensor,
+        k: &Tensor,
+    ) -> (Tensor, [f64; 3]) {
         let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
         let full = hw(image);
         let t = std::time::Instant::now();

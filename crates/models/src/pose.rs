@@ -50,7 +50,11 @@ impl ResBlock {
     fn new(path: &nn::Path, c_in: i64, c_out: i64, stride: i64) -> Self {
         let projection =
             (c_in != c_out || stride != 1).then(|| Conv::new(&(path / "projection"), c_in, c_out, 1, stride, Activation::Identity));
-        ResBlock { conv1: ConvBn::new(&(path / "conv1"), c_in, c_out, 3, stride, true), conv2: ConvBn::new(&(path / "conv2"), c_out, c_out, 3, 1, true), projection }
+        ResBlock {
+            conv1: ConvBn::new(&(path / "conv1"), c_in, c_out, 3, stride, true),
+            conv2: ConvBn::new(&(path / "conv2"), c_out, c_out, 3, 1, true),
+            projection,
+        }
     }
 
     fn forward_t(&self, x: &Tensor, train: bool) -> Tensor {
@@ -170,6 +174,7 @@ pub fn pose_from_params(v: &Tensor) -> Tensor {
     let rot = rotation_from_axis_angle(&v.narrow(1, 0, 3));
     let t = v.narrow(1, 3, 3).view([b, 3, 1]);
     let top = Tensor::cat(&[rot, t], 2);
-    let bottom = Tensor::from_slice(&[0.0f32, 0.0, 0.0, 1.0]).to_kind(v.kind()).to_device(v.device()).view([1, 1, 4]).expand([b, 1, 4], false);
+    let bottom =
+        Tensor::from_slice(&[0.0f32, 0.0, 0.0, 1.0]).to_kind(v.kind()).to_device(v.device()).view([1, 1, 4]).expand([b, 1, 4], false);
     Tensor::cat(&[top, bottom], 1)
 }

@@ -257,7 +257,15 @@ fn bench_paths(
         (Some(s), Some(k)) if k > 0.0 => Some(s / k),
         _ => None,
     };
-    Ok(BenchReport { height, width, device: device_name(device), threads: tch::get_num_threads(), warmup, entries, ratio_struct_mdc_over_kbnet: ratio })
+    Ok(BenchReport {
+        height,
+        width,
+        device: device_name(device),
+        threads: tch::get_num_threads(),
+        warmup,
+        entries,
+        ratio_struct_mdc_over_kbnet: ratio,
+    })
 }
 
 /// [`bench_latency_with`] with 2 warm-up passes.

@@ -77,7 +77,12 @@ fn fast_path_equals_reference_on_the_authors_fixtures() {
 }
 
 /// Gradients of one loss w.r.t. every variable and w.r.t. the input depth, on `path`.
-fn gradients(model: &DepthCompletionModel, vs: &VarStore, inputs: &(Tensor, Tensor, Tensor, Tensor), fast: bool) -> (Vec<(String, Tensor)>, Tensor) {
+fn gradients(
+    model: &DepthCompletionModel,
+    vs: &VarStore,
+    inputs: &(Tensor, Tensor, Tensor, Tensor),
+    fast: bool,
+) -> (Vec<(String, Tensor)>, Tensor) {
     let (image, depth, validity, k) = inputs;
     let depth = depth.detach().set_requires_grad(true);
     let out = if fast { model.forward(image, &depth, validity, k) } else { model.forward_reference(image, &depth, validity, k) };

@@ -22,8 +22,9 @@ fn struct_mdc_forward_and_mdr_equal_the_authors_in_both_formats() {
     let want_depth = reference("structmdc_output_depth.npy");
     let want_mdr = reference("structmdc_mdr_features.npy");
     for file in ["structmdc_depth_model.pth", "structmdc_depth_model-legacy.pth"] {
-        let imported = import_depth(&common::official(file), AuthorsModel::StructMdc, &ImportOptions::for_dataset("void").unwrap(), Device::Cpu)
-            .unwrap_or_else(|e| panic!("{file}: {e}"));
+        let imported =
+            import_depth(&common::official(file), AuthorsModel::StructMdc, &ImportOptions::for_dataset("void").unwrap(), Device::Cpu)
+                .unwrap_or_else(|e| panic!("{file}: {e}"));
         let r = &imported.report;
         assert_eq!(r.variant, Variant::PLMR);
         assert_eq!(r.config.encoder_image_filters, vec![8, 8, 16, 16, 16]);
@@ -75,7 +76,8 @@ fn per_level_intrinsics_differ_from_the_authors() {
     common::init();
     let f = common::official_frame();
     let want = reference("kbnet_output_depth.npy");
-    let imported = import_depth(&common::official("kbnet_depth_model.pth"), AuthorsModel::Kbnet, &small_kbnet_options(), Device::Cpu).unwrap();
+    let imported =
+        import_depth(&common::official("kbnet_depth_model.pth"), AuthorsModel::Kbnet, &small_kbnet_options(), Device::Cpu).unwrap();
     let mut cfg = imported.config.clone();
     cfg.intrinsics_scaling = IntrinsicsScaling::PerLevel;
     let vs = tch::nn::VarStore::new(Device::Cpu);
@@ -100,7 +102,8 @@ fn wrong_source_and_wrong_pool_count_are_refused() {
     assert!(e.to_string().contains("use --from kbnet"), "{e}");
     // Pool sizes have no weights; only their number (the first 1x1 convolution's input) is checked.
     let four = ImportOptions { min_pool_sizes: vec![3], ..small_kbnet_options() };
-    let e = import_depth(&common::official("kbnet_depth_model.pth"), AuthorsModel::Kbnet, &four, Device::Cpu).err().expect("4 kernels for 5");
+    let e =
+        import_depth(&common::official("kbnet_depth_model.pth"), AuthorsModel::Kbnet, &four, Device::Cpu).err().expect("4 kernels for 5");
     assert!(e.to_string().contains("the pool pyramid has 5 kernels"), "{e}");
 }
 

@@ -36,9 +36,15 @@ fn rotations_are_orthonormal_and_continuous_across_the_small_angle_switch() {
         let (s, c) = (f64::sin(theta), f64::cos(theta));
         let (x, y, z) = (axis[0], axis[1], axis[2]);
         let exact = [
-            c + x * x * (1.0 - c), x * y * (1.0 - c) - z * s, x * z * (1.0 - c) + y * s,
-            y * x * (1.0 - c) + z * s, c + y * y * (1.0 - c), y * z * (1.0 - c) - x * s,
-            z * x * (1.0 - c) - y * s, z * y * (1.0 - c) + x * s, c + z * z * (1.0 - c),
+            c + x * x * (1.0 - c),
+            x * y * (1.0 - c) - z * s,
+            x * z * (1.0 - c) + y * s,
+            y * x * (1.0 - c) + z * s,
+            c + y * y * (1.0 - c),
+            y * z * (1.0 - c) - x * s,
+            z * x * (1.0 - c) - y * s,
+            z * y * (1.0 - c) + x * s,
+            c + z * z * (1.0 - c),
         ];
         assert!(common::max_abs_diff(&rot, &Tensor::from_slice(&exact).view([1, 3, 3])) < 1e-14, "theta {theta}");
     }

@@ -22,8 +22,8 @@ use std::path::PathBuf;
 use rayon::prelude::*;
 use structmdc_detect::{extract_features, DetectConfig};
 use structmdc_features::{
-    apply_budget, depth_to_png_value, png_value_to_depth, read_depth_png, read_intrinsics, read_rgb, DepthMap,
-    FeatureBudget, FrameFeatures, Intrinsics, RgbImage, Split, VoidDataset,
+    apply_budget, depth_to_png_value, png_value_to_depth, read_depth_png, read_intrinsics, read_rgb, DepthMap, FeatureBudget,
+    FrameFeatures, Intrinsics, RgbImage, Split, VoidDataset,
 };
 use structmdc_mesh::{build_mesh, MeshConfig};
 use structmdc_metrics::{evaluate_image, MetricsConfig};
@@ -77,7 +77,14 @@ fn score_frame(rgb: &RgbImage, gt: &DepthMap, k: &Intrinsics, rules: &[Rule]) ->
     for r in rules {
         let input: FrameFeatures = apply_budget(&every, &r.budget, true);
         let p = apply_budget(&every, &r.budget, false);
-        let mut s = Score { frames: 1, p_points: p.points.len(), points: input.points.len(), lines: input.lines.len(), in_range: n_in, ..Default::default() };
+        let mut s = Score {
+            frames: 1,
+            p_points: p.points.len(),
+            points: input.points.len(),
+            lines: input.lines.len(),
+            in_range: n_in,
+            ..Default::default()
+        };
         if let Ok(mesh) = build_mesh(&input, &MeshConfig::default()) {
             let mut md = rasterize(&mesh, gt.width, gt.height, FillMode::Plane).depth;
             for z in &mut md.data {
@@ -134,7 +141,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         };
         for sp in splits {
             for s in ds.samples(sp) {
-                frames_in.push((format!("{}/{}", s.sequence, s.timestamp), read_rgb(&s.image)?, read_depth_png(&s.ground_truth)?, read_intrinsics(&s.intrinsics)?));
+                frames_in.push((
+                    format!("{}/{}", s.sequence, s.timestamp),
+                    read_rgb(&s.image)?,
+                    read_depth_png(&s.ground_truth)?,
+                    read_intrinsics(&s.intrinsics)?,
+                ));
             }
         }
         eprintln!("synthetic: {} frames of the {split} split ({sequences} x {frames} at {width}x{height}, seed {seed})", frames_in.len());
@@ -143,8 +155,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         frames_in.push((i.display().to_string(), read_rgb(i)?, read_depth_png(g)?, read_intrinsics(k)?));
     }
     let rules = rules();
-    let scored: Vec<FrameResult> =
-        frames_in.par_iter().map(|(_, rgb, gt, k)| score_frame(rgb, gt, k, &rules)).collect::<Result<_, _>>()?;
+    let scored: Vec<FrameResult> = frames_in.par_iter().map(|(_, rgb, gt, k)| score_frame(rgb, gt, k, &rules)).collect::<Result<_, _>>()?;
     let n = scored.len().max(1) as f64;
     let (dp, dl) = scored.iter().fold((0, 0), |a, s| (a.0 + s.0 .0, a.1 + s.0 .1));
     let (pp, pl) = scored.iter().fold((0, 0), |a, s| (a.0 + s.1 .0, a.1 + s.1 .1));

@@ -22,10 +22,7 @@ pub(crate) fn list_dir(dir: &Path) -> Result<Vec<PathBuf>> {
 
 /// The frame size of a run: the configured one, else that of the first of `images` whose header
 /// reads (`None` when none does: each frame then keeps its own size).
-pub(crate) fn probe_image_size<P: AsRef<Path>>(
-    configured: Option<[u32; 2]>,
-    images: impl IntoIterator<Item = P>,
-) -> Option<[u32; 2]> {
+pub(crate) fn probe_image_size<P: AsRef<Path>>(configured: Option<[u32; 2]>, images: impl IntoIterator<Item = P>) -> Option<[u32; 2]> {
     configured.or_else(|| images.into_iter().find_map(|p| image::image_dimensions(p.as_ref()).ok().map(|(w, h)| [w, h])))
 }
 

@@ -9,11 +9,11 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use structmdc_features::{
-    apply_budget, depth_to_png_value, layout, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap,
-    FeatureBudget, FileKind, PreparedFrame,
+    apply_budget, depth_to_png_value, layout, png_value_to_depth, read_depth_png_sized, read_features_json, DepthMap, FeatureBudget,
+    FileKind, PreparedFrame,
 };
-use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_mesh::{build_point_delaunay, MeshConfig};
+use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_raster::{rasterize, FillMode};
 
 use crate::common::list_dir;
@@ -87,8 +87,8 @@ fn score(
     let (w, h) = (ff.width, ff.height);
     let gt = read_depth_png_sized(frame.path(out, FileKind::GroundTruth), w, h)?;
     let mesh = read_depth_png_sized(frame.path(out, FileKind::MeshDepth), w, h)?;
-    let scaffold_mesh = build_point_delaunay(&ff, mesh_cfg)
-        .map_err(|e| PrepareError::Config(format!("{}: {e}", out.join(&frame.sequence).display())))?;
+    let scaffold_mesh =
+        build_point_delaunay(&ff, mesh_cfg).map_err(|e| PrepareError::Config(format!("{}: {e}", out.join(&frame.sequence).display())))?;
     let mut scaffold = rasterize(&scaffold_mesh, w, h, mode).depth;
     // Same 1/256 m quantisation as the prepared mesh depth PNG, so neither side gains from it.
     for z in &mut scaffold.data {
@@ -118,10 +118,8 @@ pub fn compare_sketch_to_scaffold(out: &Path, mesh_cfg: &MeshConfig, mode: FillM
     let protocol = MetricsConfig::default();
     let budget = manifest_budget(out);
     let frames = features_files(out)?;
-    let scores: Vec<FrameScore> = frames
-        .par_iter()
-        .map(|frame| score(out, frame, &budget, mesh_cfg, mode, &protocol))
-        .collect::<Result<Vec<_>>>()?;
+    let scores: Vec<FrameScore> =
+        frames.par_iter().map(|frame| score(out, frame, &budget, mesh_cfg, mode, &protocol)).collect::<Result<Vec<_>>>()?;
     let mean = |f: &dyn Fn(&FrameScore) -> &ImageMetrics| {
         let mut acc = MetricsAccumulator::new();
         scores.iter().for_each(|s| acc.add(f(s)));

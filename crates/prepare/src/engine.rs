@@ -46,14 +46,7 @@ pub(crate) struct Job {
 
 impl Job {
     pub fn new(sequence: String, timestamp: String, split: Split, index: usize) -> Self {
-        Self {
-            sequence,
-            timestamp,
-            train: split == Split::Train,
-            test: split == Split::Test,
-            index,
-            inputs: Vec::new(),
-        }
+        Self { sequence, timestamp, train: split == Split::Train, test: split == Split::Test, index, inputs: Vec::new() }
     }
 
     pub fn with_inputs(mut self, inputs: Vec<PathBuf>) -> Self {
@@ -378,8 +371,7 @@ pub(crate) fn validate_common(out: &Path, offset: usize, root: &Path) -> Result<
     if root.as_os_str().is_empty() {
         return Err(PrepareError::Config("root (the source data set's folder) is empty".into()));
     }
-    structmdc_features::refuse_output_over_inputs(out, &[("data set root", root)])
-        .map_err(structmdc_features::FeaturesError::from)?;
+    structmdc_features::refuse_output_over_inputs(out, &[("data set root", root)]).map_err(structmdc_features::FeaturesError::from)?;
     if offset == 0 {
         return Err(PrepareError::Config("offset must be at least 1 (triplets are t-k, t, t+k)".into()));
     }
@@ -389,9 +381,7 @@ pub(crate) fn validate_common(out: &Path, offset: usize, root: &Path) -> Result<
 /// A required frame size, when given, must be positive.
 pub(crate) fn validate_image_size(size: Option<[u32; 2]>) -> Result<()> {
     match size {
-        Some([w, h]) if w == 0 || h == 0 => {
-            Err(PrepareError::Config(format!("image_size {w}x{h} must be positive in both dimensions")))
-        }
+        Some([w, h]) if w == 0 || h == 0 => Err(PrepareError::Config(format!("image_size {w}x{h} must be positive in both dimensions"))),
         _ => Ok(()),
     }
 }
@@ -413,10 +403,8 @@ fn stamp_path(out: &Path, job: &Job) -> PathBuf {
 fn done_stats(out: &Path, job: &Job, hash: &str) -> Option<FrameStats> {
     let text = std::fs::read(stamp_path(out, job)).ok()?;
     let stamp: Stamp = serde_json::from_slice(&text).ok()?;
-    (stamp.config_hash == hash
-        && stamp.inputs == input_stamps(&job.inputs)
-        && stamp.outputs.iter().all(|o| out.join(o).is_file()))
-    .then_some(stamp.stats)
+    (stamp.config_hash == hash && stamp.inputs == input_stamps(&job.inputs) && stamp.outputs.iter().all(|o| out.join(o).is_file()))
+        .then_some(stamp.stats)
 }
 
 /// Prepares one frame: the stale stamp goes first (so an interrupted rewrite never leaves a frame
@@ -467,14 +455,7 @@ struct Acc {
 }
 
 /// Prepares every job with `prepare` (in parallel), skipping the ones already done.
-pub(crate) fn run_frames<F>(
-    jobs: &[Job],
-    out: &Path,
-    hash: &str,
-    opts: &RunOptions,
-    label: &str,
-    prepare: F,
-) -> Result<RunOutcome>
+pub(crate) fn run_frames<F>(jobs: &[Job], out: &Path, hash: &str, opts: &RunOptions, label: &str, prepare: F) -> Result<RunOutcome>
 where
     F: Fn(&Job) -> std::result::Result<FrameDone, FrameError> + Sync,
 {
@@ -482,9 +463,9 @@ where
     let bar = if opts.progress { ProgressBar::new(jobs.len() as u64) } else { ProgressBar::hidden() };
     if opts.progress {
         bar.set_draw_target(ProgressDrawTarget::stderr());
-        if let Ok(style) = ProgressStyle::with_template(
-            "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} frames ({per_sec}, eta {eta}) {msg}",
-        ) {
+        if let Ok(style) =
+            ProgressStyle::with_template("{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} frames ({per_sec}, eta {eta}) {msg}")
+        {
             bar.set_style(style);
         }
         bar.set_prefix(label.to_string());

@@ -5,9 +5,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use structmdc_features::{
-    apply_budget, write_depth_png, write_features_json, write_intrinsics, write_mask_png8, write_rgb,
-    write_validity_png, DepthMap, FeatureBudget, FileKind, FrameFeatures, Intrinsics, Mask, PointFeature, PreparedFrame,
-    RgbImage,
+    apply_budget, write_depth_png, write_features_json, write_intrinsics, write_mask_png8, write_rgb, write_validity_png, DepthMap,
+    FeatureBudget, FileKind, FrameFeatures, Intrinsics, Mask, PointFeature, PreparedFrame, RgbImage,
 };
 use structmdc_mesh::{build_mesh, write_mesh_uv_csv, Mesh, MeshConfig};
 use structmdc_raster::{rasterize, sparse_depth, FillMode, SparseOptions};

@@ -52,13 +52,12 @@ mod void;
 
 pub use compare::{compare_sketch_to_scaffold, SketchComparison};
 pub use config::{
-    BudgetPreset, FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidConfig, RunOptions,
-    PLAD_TEST_SEQUENCES,
+    BudgetPreset, FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidConfig, RunOptions, PLAD_TEST_SEQUENCES,
 };
 pub use engine::{CountRange, FeatureTotals, FrameStats, PerFrameCounts, PrepareReport, StageSeconds, Timing};
 pub use error::{FailedFrame, PrepareError, Result};
+pub use nyu::{prepare_nyu, NYU_SIZE};
 #[cfg(feature = "hdf5")]
 pub use nyu::{read_nyu_h5, write_nyu_h5};
-pub use nyu::{prepare_nyu, NYU_SIZE};
 pub use plad::{prepare_plad, PLAD_SIZE};
 pub use void::prepare_void;

@@ -32,8 +32,7 @@ pub(crate) fn link_or_copy(src: &Path, dst: &Path, hard_link: bool) -> Result<()
         let dir = dst.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         std::fs::create_dir_all(dir).map_err(|e| FrameError::about(dir, e))?;
         let name = dst.file_name().and_then(|n| n.to_str()).unwrap_or("file");
-        let tmp =
-            dir.join(format!(".{name}.{}.{}.link.tmp", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
+        let tmp = dir.join(format!(".{name}.{}.{}.link.tmp", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed)));
         if std::fs::hard_link(src, &tmp).is_ok() {
             return match std::fs::rename(&tmp, dst) {
                 Ok(()) => Ok(()),

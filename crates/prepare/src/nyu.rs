@@ -163,16 +163,8 @@ mod imp {
             }
         }
         let file = hdf5::File::create(path).map_err(|e| h5err(path, e))?;
-        file.new_dataset::<u8>()
-            .shape([3, h, w])
-            .create("rgb")
-            .and_then(|d| d.write_raw(&planes))
-            .map_err(|e| h5err(path, e))?;
-        file.new_dataset::<f32>()
-            .shape([h, w])
-            .create("depth")
-            .and_then(|d| d.write_raw(&depth.data))
-            .map_err(|e| h5err(path, e))?;
+        file.new_dataset::<u8>().shape([3, h, w]).create("rgb").and_then(|d| d.write_raw(&planes)).map_err(|e| h5err(path, e))?;
+        file.new_dataset::<f32>().shape([h, w]).create("depth").and_then(|d| d.write_raw(&depth.data)).map_err(|e| h5err(path, e))?;
         Ok(())
     }
 

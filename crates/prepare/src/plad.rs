@@ -36,8 +36,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 use structmdc_features::{
-    read_depth_png_sized, read_intrinsics, read_validity_png_sized, select_features,
-    DepthMap, FeatureBudget, FrameFeatures, Intrinsics, LineFeature, PointFeature, Split,
+    read_depth_png_sized, read_intrinsics, read_validity_png_sized, select_features, DepthMap, FeatureBudget, FrameFeatures, Intrinsics,
+    LineFeature, PointFeature, Split,
 };
 use structmdc_mesh::{depth_lookup, mesh_from_uv_triangles, read_mesh_uv_csv};
 
@@ -99,10 +99,7 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
     cfg.budget.validate().map_err(PrepareError::Config)?;
     let seqs = find_sequences(&cfg.root)?;
     if seqs.is_empty() {
-        return Err(PrepareError::Dataset {
-            root: cfg.root.clone(),
-            message: "no sequence folder with an image/ folder inside".into(),
-        });
+        return Err(PrepareError::Dataset { root: cfg.root.clone(), message: "no sequence folder with an image/ folder inside".into() });
     }
     let mut jobs = Vec::new();
     let mut frames = Vec::new();
@@ -148,12 +145,7 @@ pub fn prepare_plad(cfg: &PreparePladConfig) -> Result<PrepareReport> {
     run_and_finish(spec, cfg, &hashed, &jobs, |job| prepare_frame(cfg, &job.sequence, &frames[job.index], size))
 }
 
-fn prepare_frame(
-    cfg: &PreparePladConfig,
-    sequence: &str,
-    f: &PladFrame,
-    size: Option<[u32; 2]>,
-) -> Result<FrameDone, FrameError> {
+fn prepare_frame(cfg: &PreparePladConfig, sequence: &str, f: &PladFrame, size: Option<[u32; 2]>) -> Result<FrameDone, FrameError> {
     let mut sec = StageSeconds::default();
     let t = Instant::now();
     let file = |kind: &str, ext: &str| f.dir.join(kind).join(format!("{}.{ext}", f.timestamp));
@@ -231,8 +223,7 @@ struct Px {
 /// 8-connected components of `pixels` (each a list of indices into it), in order of their first
 /// pixel.
 fn components(pixels: &[Px]) -> Vec<Vec<usize>> {
-    let index: std::collections::HashMap<(i64, i64), usize> =
-        pixels.iter().enumerate().map(|(i, p)| ((p.x, p.y), i)).collect();
+    let index: std::collections::HashMap<(i64, i64), usize> = pixels.iter().enumerate().map(|(i, p)| ((p.x, p.y), i)).collect();
     let mut seen = vec![false; pixels.len()];
     let mut out = Vec::new();
     for s in 0..pixels.len() {
@@ -319,10 +310,8 @@ fn classify(pixels: Vec<Px>, level: u32, points: &mut Vec<Px>, lines: &mut Vec<L
         let long_enough = ((e.x - s.x).abs().max((e.y - s.y).abs()) as usize) + 1 >= LINE_MIN_PIXELS;
         if long_enough {
             if depth_is_straight(&pixels, &t) {
-                lines.push(LineFeature::new(
-                    PointFeature::new(s.x as f64, s.y as f64, s.z),
-                    PointFeature::new(e.x as f64, e.y as f64, e.z),
-                ));
+                lines
+                    .push(LineFeature::new(PointFeature::new(s.x as f64, s.y as f64, s.z), PointFeature::new(e.x as f64, e.y as f64, e.z)));
             } else {
                 points.extend(pixels);
             }
@@ -344,7 +333,11 @@ fn classify(pixels: Vec<Px>, level: u32, points: &mut Vec<Px>, lines: &mut Vec<L
     }
     let (mut a, mut b) = (Vec::new(), Vec::new());
     for (p, v) in pixels.into_iter().zip(t) {
-        if v < cut { a.push(p) } else { b.push(p) }
+        if v < cut {
+            a.push(p)
+        } else {
+            b.push(p)
+        }
     }
     for part in [a, b] {
         if part.is_empty() {

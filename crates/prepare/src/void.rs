@@ -6,8 +6,8 @@ use std::time::Instant;
 use serde::Serialize;
 use structmdc_detect::{detect_features, extract_features, sample_depth};
 use structmdc_features::{
-    read_depth_png_sized, read_intrinsics, read_pose, read_validity_png_sized, BadVoidEntry, DepthMap, Mask,
-    PointFeature, Split, VoidDataset, VoidSample,
+    read_depth_png_sized, read_intrinsics, read_pose, read_validity_png_sized, BadVoidEntry, DepthMap, Mask, PointFeature, Split,
+    VoidDataset, VoidSample,
 };
 
 use crate::common::{depth_points, masked_depth, probe_image_size, read_rgb_at, run_and_finish, RunSpec};
@@ -79,10 +79,7 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         samples.push(Err(b));
     }
     if jobs.is_empty() {
-        return Err(PrepareError::Dataset {
-            root: ds.density_dir(),
-            message: "the train and test lists name no frames".into(),
-        });
+        return Err(PrepareError::Dataset { root: ds.density_dir(), message: "the train and test lists name no frames".into() });
     }
     let size = probe_image_size(cfg.image_size, samples.iter().flatten().map(|s| &s.image));
     let hashed = Hashed {

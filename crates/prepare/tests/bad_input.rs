@@ -6,9 +6,9 @@ mod common;
 use std::path::Path;
 
 use structmdc_features::{write_depth_png, write_rgb, DepthMap, RgbImage, VoidDataset};
-use structmdc_prepare::{prepare_void, FillMode, PrepareError};
 #[cfg(not(feature = "hdf5"))]
 use structmdc_prepare::{prepare_nyu, PrepareNyuConfig};
+use structmdc_prepare::{prepare_void, FillMode, PrepareError};
 
 fn write_gray8(path: &Path, w: u32, h: u32) {
     let img = image::GrayImage::from_pixel(w, h, image::Luma([7u8]));

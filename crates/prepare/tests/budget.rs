@@ -6,8 +6,8 @@ mod common;
 
 use structmdc_detect::extract_features;
 use structmdc_features::{
-    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_rgb, read_validity_png, write_rgb,
-    FeatureBudget, FrameFeatures, RgbImage, VoidDataset,
+    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_rgb, read_validity_png, write_rgb, FeatureBudget,
+    FrameFeatures, RgbImage, VoidDataset,
 };
 use structmdc_prepare::{prepare_void, PreparePladConfig, PrepareReport};
 
@@ -17,9 +17,10 @@ fn same(a: &FrameFeatures, b: &FrameFeatures) -> bool {
     a.points.len() == b.points.len()
         && a.lines.len() == b.lines.len()
         && a.points.iter().zip(&b.points).all(|(p, q)| c(p.x, q.x) && c(p.y, q.y) && c(p.z, q.z))
-        && a.lines.iter().zip(&b.lines).all(|(l, m)| {
-            c(l.x_s, m.x_s) && c(l.y_s, m.y_s) && c(l.z_s, m.z_s) && c(l.x_e, m.x_e) && c(l.y_e, m.y_e) && c(l.z_e, m.z_e)
-        })
+        && a.lines
+            .iter()
+            .zip(&b.lines)
+            .all(|(l, m)| c(l.x_s, m.x_s) && c(l.y_s, m.y_s) && c(l.z_s, m.z_s) && c(l.x_e, m.x_e) && c(l.y_e, m.y_e) && c(l.z_e, m.z_e))
 }
 
 /// A checkerboard of 16 px squares with pseudo-random gray levels: corners at every vertex, of
@@ -130,7 +131,10 @@ fn unconstrained_keeps_every_detected_feature_and_the_manifest_says_so() {
         assert_eq!(input.lines, ff.lines);
     }
     assert!(most > 150, "unconstrained goes past the paper's budget: {most}");
-    assert_eq!(report.features.per_frame.points.total + report.features.per_frame.lines.total, report.features.points + report.features.lines);
+    assert_eq!(
+        report.features.per_frame.points.total + report.features.per_frame.lines.total,
+        report.features.points + report.features.lines
+    );
     // PLAD's default is unconstrained, as in the paper.
     assert_eq!(PreparePladConfig::default().budget, FeatureBudget::unconstrained());
 }

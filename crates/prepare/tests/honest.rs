@@ -204,7 +204,6 @@ fn invalid_configurations_are_refused_naming_the_field() {
     assert!(prepare_void(&cfg).unwrap_err().to_string().contains("image_size"));
     assert!(!out.exists(), "nothing written");
     // On load: a negative mesh value in the JSON configuration is refused by name.
-    let e = serde_json::from_str::<structmdc_prepare::PrepareVoidConfig>(r#"{"mesh": {"merge_distance": -1}}"#)
-        .unwrap_err();
+    let e = serde_json::from_str::<structmdc_prepare::PrepareVoidConfig>(r#"{"mesh": {"merge_distance": -1}}"#).unwrap_err();
     assert!(e.to_string().contains("merge_distance"), "{e}");
 }

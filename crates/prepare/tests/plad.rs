@@ -6,8 +6,8 @@ use std::io::Write;
 use std::path::Path;
 
 use structmdc_features::{
-    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_validity_png, write_depth_png, write_rgb,
-    write_validity_png, DepthMap, FeatureBudget, Intrinsics, Mask, RgbImage,
+    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_validity_png, write_depth_png, write_rgb, write_validity_png,
+    DepthMap, FeatureBudget, Intrinsics, Mask, RgbImage,
 };
 use structmdc_prepare::{prepare_plad, PreparePladConfig, RunOptions, PLAD_SIZE};
 
@@ -90,10 +90,7 @@ fn fake_plad_tree_prepares_with_the_authors_mesh() {
     assert_eq!((report.train_frames, report.test_frames), (4, 3));
     // lab_1 has 4 frames, offset 1: triplets (0,1,2) and (1,2,3), the second uses the failed frame.
     assert_eq!(std::fs::read_to_string(out.join("train_triplets.txt")).unwrap(), "lab_1/000000 lab_1/000001 lab_1/000002\n");
-    assert_eq!(
-        std::fs::read_to_string(out.join("test_frames.txt")).unwrap(),
-        "corridor_3/000000\ncorridor_3/000001\ncorridor_3/000002\n"
-    );
+    assert_eq!(std::fs::read_to_string(out.join("test_frames.txt")).unwrap(), "corridor_3/000000\ncorridor_3/000001\ncorridor_3/000002\n");
 
     let k = read_intrinsics(out.join("corridor_3/K.txt")).unwrap();
     let want = Intrinsics::PLAD.scaled(f64::from(W) / f64::from(PLAD_SIZE[0]), f64::from(H) / f64::from(PLAD_SIZE[1]));
@@ -254,9 +251,8 @@ fn drawn_line_runs_become_line_features() {
     let long: Vec<_> = ff.lines.iter().filter(|l| l.length() > 25.0).collect();
     assert_eq!(long.len(), 2, "{:?}", ff.lines);
     for (l, (a, b, za, zb)) in long.iter().zip([HORIZONTAL, DIAGONAL]) {
-        let near = |x: f64, y: f64, z: f64, p: (i64, i64), zp: f64| {
-            (x - p.0 as f64).hypot(y - p.1 as f64) <= 1.0 && (z - zp).abs() <= 0.01 * zp
-        };
+        let near =
+            |x: f64, y: f64, z: f64, p: (i64, i64), zp: f64| (x - p.0 as f64).hypot(y - p.1 as f64) <= 1.0 && (z - zp).abs() <= 0.01 * zp;
         let fwd = near(l.x_s, l.y_s, l.z_s, a, za) && near(l.x_e, l.y_e, l.z_e, b, zb);
         let back = near(l.x_s, l.y_s, l.z_s, b, zb) && near(l.x_e, l.y_e, l.z_e, a, za);
         assert!(fwd || back, "{l:?} is not the line {a:?}-{b:?}");

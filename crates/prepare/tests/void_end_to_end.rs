@@ -4,8 +4,7 @@
 mod common;
 
 use structmdc_features::{
-    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_list_raw, read_pose, read_rgb, read_validity_png,
-    VoidDataset,
+    apply_budget, read_depth_png, read_features_json, read_intrinsics, read_list_raw, read_pose, read_rgb, read_validity_png, VoidDataset,
 };
 use structmdc_mesh::read_mesh_uv_csv;
 use structmdc_prepare::{compare_sketch_to_scaffold, prepare_void, FillMode, PointSource, PrepareReport};
@@ -83,10 +82,7 @@ fn synthetic_void_prepares_reads_back_and_mesh_beats_scaffold() {
     assert_eq!(trip.len(), 2);
     assert_eq!(report.train_triplets, 2);
     let train_ts: Vec<&str> = ds.train.iter().map(|s| s.timestamp.as_str()).collect();
-    assert_eq!(
-        trip[0],
-        format!("synth_000/{} synth_000/{} synth_000/{}", train_ts[0], train_ts[2], train_ts[4])
-    );
+    assert_eq!(trip[0], format!("synth_000/{} synth_000/{} synth_000/{}", train_ts[0], train_ts[2], train_ts[4]));
     let test: Vec<String> = read_list_raw(out.join("test_frames.txt")).unwrap().iter().map(|p| p.display().to_string()).collect();
     let want: Vec<String> = ds.test.iter().map(|s| format!("{}/{}", s.sequence, s.timestamp)).collect();
     assert_eq!(test, want);

@@ -11,7 +11,7 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use spade::handles::FixedVertexHandle;
-use spade::{PositionInTriangulation, Point2, Triangulation};
+use spade::{Point2, PositionInTriangulation, Triangulation};
 use structmdc_features::{DepthMap, Mask};
 use structmdc_mesh::{build_cdt, build_mesh, classify_point, prepare_line, Cdt, CdtVertex, FrameFeatures, MeshConfig};
 use structmdc_raster::{bench_frame, rasterize, rasterize_by_locate, FillMode, MeshDepth};
@@ -93,9 +93,7 @@ fn bench(c: &mut Criterion) {
                 rasterize_by_locate(&cdt, 640, 480, FillMode::Plane)
             })
         });
-        c.bench_function(&format!("mesh_only_{name}_features"), |b| {
-            b.iter(|| build_mesh(std::hint::black_box(&ff), &cfg).unwrap())
-        });
+        c.bench_function(&format!("mesh_only_{name}_features"), |b| b.iter(|| build_mesh(std::hint::black_box(&ff), &cfg).unwrap()));
     }
 }
 

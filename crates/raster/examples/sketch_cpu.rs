@@ -55,7 +55,10 @@ fn main() {
                 }
             }
             let fill = RasterOptions { overlay_features: false, ..Default::default() };
-            show(&format!("grid {} triangles, fill", m.triangles.len()), time(secs, || drop(black_box(rasterize_with(black_box(&m), 640, 480, &fill)))));
+            show(
+                &format!("grid {} triangles, fill", m.triangles.len()),
+                time(secs, || drop(black_box(rasterize_with(black_box(&m), 640, 480, &fill)))),
+            );
         }
     }
     for (name, p, l) in [("150", 100, 50), ("1500", 1000, 500)] {
@@ -75,7 +78,14 @@ fn main() {
         let fast = rasterize_with(&mesh, 640, 480, &RasterOptions { overlay_features: false, ..Default::default() });
         let slow = rasterize_by_locate(&cdt, 640, 480, FillMode::Plane);
         let differ = fast.mask.data.iter().zip(&slow.mask.data).filter(|(a, b)| a != b).count();
-        let rel = fast.depth.data.iter().zip(&slow.depth.data).filter(|(_, b)| **b > 0.0).map(|(a, b)| ((a - b) / b).abs()).fold(0.0f32, f32::max);
+        let rel = fast
+            .depth
+            .data
+            .iter()
+            .zip(&slow.depth.data)
+            .filter(|(_, b)| **b > 0.0)
+            .map(|(a, b)| ((a - b) / b).abs())
+            .fold(0.0f32, f32::max);
         println!("  vs locate reference: {differ} mask pixels differ, max rel depth diff {rel:.1e}");
         let sketch = time(secs, || {
             let m = build_mesh(black_box(&ff), &cfg).unwrap();

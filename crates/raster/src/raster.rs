@@ -237,14 +237,7 @@ mod kernels {
 
     /// SSE2 kernel. Safety: `mask.len() >= out.len()`.
     #[inline(always)]
-    pub(super) unsafe fn fill_sse2<const PLANE: bool>(
-        out: &mut [f32],
-        mask: &mut [bool],
-        qa: f64,
-        ga: f64,
-        zmin: f32,
-        zmax: f32,
-    ) {
+    pub(super) unsafe fn fill_sse2<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
         fill4::<PLANE>(out, mask, qa, ga, zmin, zmax)
     }
 
@@ -263,14 +256,7 @@ mod kernels {
     /// AVX kernel. Safety: the CPU has AVX, `mask.len() >= out.len()`.
     #[inline]
     #[target_feature(enable = "avx")]
-    pub(super) unsafe fn fill_avx<const PLANE: bool>(
-        out: &mut [f32],
-        mask: &mut [bool],
-        qa: f64,
-        ga: f64,
-        zmin: f32,
-        zmax: f32,
-    ) {
+    pub(super) unsafe fn fill_avx<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
         let n = out.len();
         if n < 8 {
             return fill4::<PLANE>(out, mask, qa, ga, zmin, zmax);
@@ -321,14 +307,7 @@ impl Kernel {
 /// Writes one run of a row with kernel `K` (a [`Kernel`] as `u8`); every kernel writes the bits
 /// of [`fill_run_scalar`]. Safety: `K` is a kernel this CPU runs; `mask.len() == out.len()`.
 #[inline(always)]
-unsafe fn fill_run<const K: u8, const PLANE: bool>(
-    out: &mut [f32],
-    mask: &mut [bool],
-    qa: f64,
-    ga: f64,
-    zmin: f32,
-    zmax: f32,
-) {
+unsafe fn fill_run<const K: u8, const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
     debug_assert_eq!(out.len(), mask.len());
     #[cfg(target_arch = "x86_64")]
     {
@@ -440,14 +419,7 @@ unsafe fn fill_triangles_avx(mesh: &Mesh, width: u32, height: u32, opts: &Raster
 /// The scan conversion of [`rasterize_with`] into `depth` and `mask` (`width * height`, zeroed),
 /// runs written by kernel `K`. Safety: `K` is a kernel this CPU runs.
 #[inline(always)]
-unsafe fn fill_triangles<const K: u8>(
-    mesh: &Mesh,
-    width: u32,
-    height: u32,
-    opts: &RasterOptions,
-    depth: &mut [f32],
-    mask: &mut [bool],
-) {
+unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, depth: &mut [f32], mask: &mut [bool]) {
     assert!(depth.len() == width as usize * height as usize && mask.len() == depth.len());
     let w = width as usize;
     let nv = mesh.vertices.len();

@@ -5,8 +5,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use structmdc_features::{
-    read_features_json, read_intrinsics, read_rgb, refuse_output_over_inputs, write_depth_exr, write_depth_png,
-    write_mask_png8, write_rgb, FeaturesError, GuardError, Intrinsics,
+    read_features_json, read_intrinsics, read_rgb, refuse_output_over_inputs, write_depth_exr, write_depth_png, write_mask_png8, write_rgb,
+    FeaturesError, GuardError, Intrinsics,
 };
 use structmdc_mesh::{build_mesh, build_point_delaunay, write_atomic, write_mesh_uv_csv, MeshConfig, MeshStats};
 
@@ -144,12 +144,10 @@ pub fn run_sketch(job: &SketchJob) -> Result<SketchReport, RasterError> {
 
 /// The files [`run_sketch`] writes into its output folder, in order.
 pub const SKETCH_OUTPUT_NAMES: [&str; 6] = OUTPUT_NAMES;
-const OUTPUT_NAMES: [&str; 6] =
-    ["mesh_depth.png", "mesh_mask.png", "mesh_depth.exr", "mesh_uv.csv", "preview.png", "sketch.json"];
+const OUTPUT_NAMES: [&str; 6] = ["mesh_depth.png", "mesh_mask.png", "mesh_depth.exr", "mesh_uv.csv", "preview.png", "sketch.json"];
 
 fn write_report(path: &Path, report: &SketchReport) -> Result<(), RasterError> {
-    let bytes = serde_json::to_vec_pretty(report)
-        .map_err(|e| RasterError::Encode { path: path.to_path_buf(), message: e.to_string() })?;
+    let bytes = serde_json::to_vec_pretty(report).map_err(|e| RasterError::Encode { path: path.to_path_buf(), message: e.to_string() })?;
     write_atomic(path, &bytes)?;
     Ok(())
 }

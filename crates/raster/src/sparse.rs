@@ -27,17 +27,7 @@ impl Default for SparseOptions {
 /// linear in the image parameter between `z0` and `z1`). One sample per pixel step along the
 /// major axis, so consecutive pixels are 8-neighbours.
 #[allow(clippy::too_many_arguments)]
-pub fn draw_line_pixels(
-    x0: f64,
-    y0: f64,
-    z0: f64,
-    x1: f64,
-    y1: f64,
-    z1: f64,
-    width: u32,
-    height: u32,
-    mut f: impl FnMut(u32, u32, f64),
-) {
+pub fn draw_line_pixels(x0: f64, y0: f64, z0: f64, x1: f64, y1: f64, z1: f64, width: u32, height: u32, mut f: impl FnMut(u32, u32, f64)) {
     if ![x0, y0, z0, x1, y1, z1].iter().all(|v| v.is_finite()) || z0 <= 0.0 || z1 <= 0.0 {
         return;
     }

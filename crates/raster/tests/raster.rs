@@ -176,8 +176,7 @@ fn single_triangle_coverage_matches_the_hand_count() {
     // Right triangle (0,0), (4,0), (0,4). Top-left rule (p inside iff p + (e^2, e) is): the legs
     // x = 0 and y = 0 are owned, the hypotenuse is not, so the pixels are x, y >= 0, x + y <= 3.
     let v = [(0.0, 0.0, 1.0), (4.0, 0.0, 1.0), (0.0, 4.0, 1.0)];
-    let expected: Vec<(u32, u32)> =
-        (0..8).flat_map(|y| (0..8).map(move |x| (x, y))).filter(|&(x, y)| x + y <= 3).collect();
+    let expected: Vec<(u32, u32)> = (0..8).flat_map(|y| (0..8).map(move |x| (x, y))).filter(|&(x, y)| x + y <= 3).collect();
     assert_eq!(expected.len(), 10);
     assert_eq!(covered(&mesh_of(&v, &[[0, 1, 2]]), 8, 8), expected);
     assert_eq!(covered(&mesh_of(&v, &[[0, 2, 1]]), 8, 8), expected, "orientation must not matter");
@@ -193,8 +192,7 @@ fn single_triangle_coverage_matches_the_hand_count() {
         let (a, b, c) = (e(v2[0], v2[1]), e(v2[1], v2[2]), e(v2[2], v2[0]));
         (a > 0.0 && b > 0.0 && c > 0.0) || (a < 0.0 && b < 0.0 && c < 0.0)
     };
-    let brute: Vec<(u32, u32)> =
-        (0..8).flat_map(|y| (0..8).map(move |x| (x, y))).filter(|&(x, y)| inside(x as f64, y as f64)).collect();
+    let brute: Vec<(u32, u32)> = (0..8).flat_map(|y| (0..8).map(move |x| (x, y))).filter(|&(x, y)| inside(x as f64, y as f64)).collect();
     assert!(brute.len() >= 8, "{brute:?}");
     assert_eq!(covered(&mesh_of(&v2, &[[0, 1, 2]]), 8, 8), brute);
 }

@@ -1,8 +1,6 @@
 //! The sketch job never writes over its inputs.
 
-use structmdc_features::{
-    write_features_json, write_rgb, FeaturesError, FrameFeatures, Intrinsics, PointFeature, RgbImage,
-};
+use structmdc_features::{write_features_json, write_rgb, FeaturesError, FrameFeatures, Intrinsics, PointFeature, RgbImage};
 use structmdc_raster::{run_sketch, RasterError, SketchJob, SKETCH_OUTPUT_NAMES};
 
 fn inputs(dir: &std::path::Path, image_name: &str) -> (std::path::PathBuf, std::path::PathBuf) {

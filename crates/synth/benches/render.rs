@@ -14,15 +14,11 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(FRAMES as u64));
     let dir = tempfile::tempdir().expect("tempdir");
     let cfg = SynthConfig { out: dir.path().to_path_buf(), sequences: 1, frames: FRAMES, ..SynthConfig::default() };
-    g.bench_function("render_and_write_8_frames", |b| {
-        b.iter(|| generate_with(&cfg, &GenerateOptions { force: true }).expect("generate"))
-    });
+    g.bench_function("render_and_write_8_frames", |b| b.iter(|| generate_with(&cfg, &GenerateOptions { force: true }).expect("generate")));
     let spec = random_sequence(0, 0);
     let k = intrinsics_for(640, 480);
     g.throughput(Throughput::Elements(1));
-    g.bench_function("render_frame", |b| {
-        b.iter(|| render_frame(&spec.scene, &spec.trajectory.pose(7.0), &k, 640, 480))
-    });
+    g.bench_function("render_frame", |b| b.iter(|| render_frame(&spec.scene, &spec.trajectory.pose(7.0), &k, 640, 480)));
     g.finish();
 }
 

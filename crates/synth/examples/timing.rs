@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use structmdc_synth::{intrinsics_for, random_sequence, render_frame, vio_points, rng_for};
+use structmdc_synth::{intrinsics_for, random_sequence, render_frame, rng_for, vio_points};
 
 /// CPU time of the process so far (ns), from /proc (timings here are on a shared machine).
 fn cpu_ns() -> f64 {
@@ -41,7 +41,12 @@ fn main() {
                 f.rgb.as_raw().hash(&mut h);
                 f.depth.data.iter().for_each(|z| z.to_bits().hash(&mut h));
                 f.surface.hash(&mut h);
-                for l in f.lines.iter().flat_map(|l| [l.x_s, l.y_s, l.z_s, l.x_e, l.y_e, l.z_e]).chain(f.corners.iter().flat_map(|p| [p.x, p.y, p.z])) {
+                for l in f
+                    .lines
+                    .iter()
+                    .flat_map(|l| [l.x_s, l.y_s, l.z_s, l.x_e, l.y_e, l.z_e])
+                    .chain(f.corners.iter().flat_map(|p| [p.x, p.y, p.z]))
+                {
                     l.to_bits().hash(&mut h);
                 }
             }
@@ -57,7 +62,12 @@ fn main() {
         let (t, c) = (Instant::now(), cpu_ns());
         let report = structmdc_synth::generate(&cfg).expect("generate");
         let (wall, cpu) = (t.elapsed().as_secs_f64(), (cpu_ns() - c) / 1e9);
-        println!("generate {n} frames: {:.2} frames/s wall, {:.1} ms CPU/frame, {:.2} frames/s per 2 cores of CPU", report.frames_written as f64 / wall, cpu * 1e3 / n as f64, 2.0 * n as f64 / cpu);
+        println!(
+            "generate {n} frames: {:.2} frames/s wall, {:.1} ms CPU/frame, {:.2} frames/s per 2 cores of CPU",
+            report.frames_written as f64 / wall,
+            cpu * 1e3 / n as f64,
+            2.0 * n as f64 / cpu
+        );
         let _ = std::fs::remove_dir_all(&dir);
         return;
     }
@@ -67,7 +77,11 @@ fn main() {
     for _ in 0..reps {
         f = Some(render_frame(&spec.scene, &pose, &k, 640, 480));
     }
-    println!("render_frame: {:.1} ms wall, {:.1} ms CPU", t.elapsed().as_secs_f64() * 1e3 / reps as f64, (cpu_ns() - c) / 1e6 / reps as f64);
+    println!(
+        "render_frame: {:.1} ms wall, {:.1} ms CPU",
+        t.elapsed().as_secs_f64() * 1e3 / reps as f64,
+        (cpu_ns() - c) / 1e6 / reps as f64
+    );
     let mut scene = spec.scene.clone();
     scene.light.shadows = false;
     let c = cpu_ns();
@@ -76,7 +90,12 @@ fn main() {
     }
     println!("render_frame without shadows: {:.1} ms CPU", (cpu_ns() - c) / 1e6 / reps as f64);
     let f = f.unwrap();
-    println!("lines {} corners {} supersampled {:.1} %", f.lines.len(), f.corners.len(), 100.0 * f.supersampled_pixels as f64 / (640.0 * 480.0));
+    println!(
+        "lines {} corners {} supersampled {:.1} %",
+        f.lines.len(),
+        f.corners.len(),
+        100.0 * f.supersampled_pixels as f64 / (640.0 * 480.0)
+    );
     let t = Instant::now();
     let mut rng = rng_for(&[1]);
     for _ in 0..reps {
@@ -96,7 +115,11 @@ fn main() {
         for j in 0..n {
             acc += m.albedo(glam::DVec2::new(j as f64 * 1e-3, 0.37 + j as f64 * 1e-6)).x;
         }
-        println!("material {i} ({}): {:.1} ns/albedo ({acc})", format!("{:?}", m.texture).split_whitespace().next().unwrap_or(""), t.elapsed().as_secs_f64() * 1e9 / n as f64);
+        println!(
+            "material {i} ({}): {:.1} ns/albedo ({acc})",
+            format!("{:?}", m.texture).split_whitespace().next().unwrap_or(""),
+            t.elapsed().as_secs_f64() * 1e9 / n as f64
+        );
     }
     let eye = pose.camera_to_world.w_axis.truncate();
     let t = Instant::now();

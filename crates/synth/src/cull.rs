@@ -61,16 +61,20 @@ pub(crate) fn candidates(cone: &Cone, spheres: &[Option<(DVec3, f64)>], keep: im
 /// The shadow casters that may block a shadow ray from any point within `rho` of `m` to the
 /// light at `light`: the cone from the light round the ball `(m, rho)`, and only spheres that
 /// start no further from the light than the farthest start point.
-pub(crate) fn shadow_candidates(light: DVec3, m: DVec3, rho: f64, spheres: &[Option<(DVec3, f64)>], casts: impl Fn(usize) -> bool) -> Vec<u32> {
+pub(crate) fn shadow_candidates(
+    light: DVec3,
+    m: DVec3,
+    rho: f64,
+    spheres: &[Option<(DVec3, f64)>],
+    casts: impl Fn(usize) -> bool,
+) -> Vec<u32> {
     let v = m - light;
     let dist = v.length();
     let half_angle = if dist > rho * (1.0 + 1e-6) + 1e-9 { (rho / dist).asin() } else { std::f64::consts::PI };
     let axis = if dist > 0.0 { v / dist } else { DVec3::Z };
     let cone = Cone { apex: light, axis, half_angle };
     let reach = dist + rho + 1e-6;
-    candidates(&cone, spheres, |i| {
-        casts(i) && spheres[i].is_none_or(|(c, r)| (c - light).length() - r <= reach)
-    })
+    candidates(&cone, spheres, |i| casts(i) && spheres[i].is_none_or(|(c, r)| (c - light).length() - r <= reach))
 }
 
 #[cfg(test)]
@@ -79,7 +83,10 @@ mod tests {
 
     #[test]
     fn cone_keeps_spheres_its_rays_can_reach_and_drops_far_off_ones() {
-        let cone = Cone::around(DVec3::ZERO, &[DVec3::new(-0.1, -0.1, 1.0), DVec3::new(0.1, 0.1, 1.0), DVec3::new(0.1, -0.1, 1.0), DVec3::new(-0.1, 0.1, 1.0)]);
+        let cone = Cone::around(
+            DVec3::ZERO,
+            &[DVec3::new(-0.1, -0.1, 1.0), DVec3::new(0.1, 0.1, 1.0), DVec3::new(0.1, -0.1, 1.0), DVec3::new(-0.1, 0.1, 1.0)],
+        );
         assert!((cone.half_angle - (0.1f64.hypot(0.1)).atan()).abs() < 1e-12);
         // Straight ahead, and just grazing the corner ray's direction.
         assert!(cone.may_hit(Some((DVec3::new(0.0, 0.0, 5.0), 0.1))));
@@ -97,7 +104,8 @@ mod tests {
     #[test]
     fn shadow_candidates_skip_casters_beyond_the_points_and_non_casters() {
         let light = DVec3::new(0.0, 0.0, 3.0);
-        let spheres = [None, Some((DVec3::new(0.0, 0.0, 1.5), 0.2)), Some((DVec3::new(0.0, 0.0, -2.0), 0.5)), Some((DVec3::new(0.0, 0.0, 1.0), 0.2))];
+        let spheres =
+            [None, Some((DVec3::new(0.0, 0.0, 1.5), 0.2)), Some((DVec3::new(0.0, 0.0, -2.0), 0.5)), Some((DVec3::new(0.0, 0.0, 1.0), 0.2))];
         // Points round the origin: the sphere between them and the light may block, the one
         // below them cannot, index 3 does not cast shadows, the room (0) is no caster either.
         let got = shadow_candidates(light, DVec3::ZERO, 0.3, &spheres, |i| i == 1 || i == 2);

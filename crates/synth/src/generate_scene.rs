@@ -84,8 +84,15 @@ const WOODS: [([f32; 3], [f32; 3]); 4] = [
     ([0.55, 0.36, 0.22], [0.30, 0.18, 0.10]),
     ([0.80, 0.62, 0.42], [0.52, 0.34, 0.20]),
 ];
-const PAINTS: [[f32; 3]; 7] =
-    [[0.85, 0.85, 0.85], [0.25, 0.30, 0.38], [0.62, 0.20, 0.18], [0.30, 0.45, 0.35], [0.90, 0.80, 0.55], [0.35, 0.35, 0.35], [0.55, 0.65, 0.80]];
+const PAINTS: [[f32; 3]; 7] = [
+    [0.85, 0.85, 0.85],
+    [0.25, 0.30, 0.38],
+    [0.62, 0.20, 0.18],
+    [0.30, 0.45, 0.35],
+    [0.90, 0.80, 0.55],
+    [0.35, 0.35, 0.35],
+    [0.55, 0.65, 0.80],
+];
 const FABRICS: [[f32; 3]; 5] = [[0.35, 0.40, 0.55], [0.55, 0.25, 0.22], [0.45, 0.50, 0.40], [0.60, 0.55, 0.48], [0.30, 0.30, 0.32]];
 
 struct Builder {
@@ -109,7 +116,13 @@ impl Builder {
 
 fn wood(rng: &mut ChaCha8Rng, planks: Option<f32>) -> Texture {
     let (light, dark) = pick(rng, &WOODS);
-    Texture::Wood { light: c3(rng, light, 0.08), dark: c3(rng, dark, 0.08), rings_per_metre: rng.gen_range(5.0..12.0), plank_width: planks, seed: rng.gen() }
+    Texture::Wood {
+        light: c3(rng, light, 0.08),
+        dark: c3(rng, dark, 0.08),
+        rings_per_metre: rng.gen_range(5.0..12.0),
+        plank_width: planks,
+        seed: rng.gen(),
+    }
 }
 
 fn furniture_texture(rng: &mut ChaCha8Rng) -> Texture {
@@ -164,7 +177,11 @@ fn wall_decals(rng: &mut ChaCha8Rng, len: f64, height: f64, door: bool, window: 
             let y = rng.gen_range(0.8..(height - h - 0.2).max(0.81));
             let (a, b) = (DVec2::new(x, y), DVec2::new(x + w, y + h));
             if !overlaps(&decals, a, b) {
-                decals.push(Decal { min: a, max: b, kind: DecalKind::Window { frame: 0.06, frame_color: [0.95, 0.95, 0.95], sky: [0.62, 0.78, 0.95] } });
+                decals.push(Decal {
+                    min: a,
+                    max: b,
+                    kind: DecalKind::Window { frame: 0.06, frame_color: [0.95, 0.95, 0.95], sky: [0.62, 0.78, 0.95] },
+                });
                 break;
             }
         }
@@ -175,7 +192,11 @@ fn wall_decals(rng: &mut ChaCha8Rng, len: f64, height: f64, door: bool, window: 
         if placed == posters {
             break;
         }
-        let (w, h) = if rng.gen_bool(0.5) { (rng.gen_range(0.3..0.9), rng.gen_range(0.4..1.0)) } else { (rng.gen_range(0.5..1.2), rng.gen_range(0.3..0.7)) };
+        let (w, h) = if rng.gen_bool(0.5) {
+            (rng.gen_range(0.3..0.9), rng.gen_range(0.4..1.0))
+        } else {
+            (rng.gen_range(0.5..1.2), rng.gen_range(0.3..0.7))
+        };
         let x = rng.gen_range(0.1..(len - w - 0.1).max(0.11));
         let y = rng.gen_range(1.0..(height - h - 0.25).max(1.01));
         let (a, b) = (DVec2::new(x, y), DVec2::new(x + w, y + h));
@@ -223,13 +244,18 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
     let window_wall = (door_wall + rng.gen_range(1..3)) % 3;
     let mut walls = Vec::new();
     for (k, len) in [(2usize, ly), (3, ly), (4, lx), (5, lx)] {
-        let tex = Texture::Plaster { color: jitter(paint, 0.03, rng.gen()), scale: rng.gen_range(1.5..4.0), amplitude: 0.15, seed: rng.gen() };
+        let tex =
+            Texture::Plaster { color: jitter(paint, 0.03, rng.gen()), scale: rng.gen_range(1.5..4.0), amplitude: 0.15, seed: rng.gen() };
         let mut m = Material::new(tex);
         let which = k as i32 - 3;
         m.decals = wall_decals(&mut rng, len, lz, which == door_wall, which == window_wall);
         walls.push(b.material(m));
     }
-    b.add(Shape::Room { min: DVec3::ZERO, max: DVec3::new(lx, ly, lz) }, vec![floor, ceiling, walls[0], walls[1], walls[2], walls[3]], false);
+    b.add(
+        Shape::Room { min: DVec3::ZERO, max: DVec3::new(lx, ly, lz) },
+        vec![floor, ceiling, walls[0], walls[1], walls[2], walls[3]],
+        false,
+    );
 
     // Camera region: near wall x = 0, looking into the room.
     let cam_y = ly * rng.gen_range(0.35..0.65);
@@ -243,8 +269,13 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
             let (w, dpt, hgt) = (rng.gen_range(0.6..1.6), rng.gen_range(0.35..0.6), rng.gen_range(0.8..2.1));
             let (center, yaw) = match wall {
                 0 => (DVec3::new(lx - dpt / 2.0 - 0.01, rng.gen_range(w / 2.0 + 0.05..ly - w / 2.0 - 0.05), hgt / 2.0), FRAC_PI_2),
-                1 => (DVec3::new(rng.gen_range(1.8 + w / 2.0..(lx - w / 2.0 - 0.05).max(1.81 + w / 2.0)), dpt / 2.0 + 0.01, hgt / 2.0), 0.0),
-                _ => (DVec3::new(rng.gen_range(1.8 + w / 2.0..(lx - w / 2.0 - 0.05).max(1.81 + w / 2.0)), ly - dpt / 2.0 - 0.01, hgt / 2.0), 0.0),
+                1 => {
+                    (DVec3::new(rng.gen_range(1.8 + w / 2.0..(lx - w / 2.0 - 0.05).max(1.81 + w / 2.0)), dpt / 2.0 + 0.01, hgt / 2.0), 0.0)
+                }
+                _ => (
+                    DVec3::new(rng.gen_range(1.8 + w / 2.0..(lx - w / 2.0 - 0.05).max(1.81 + w / 2.0)), ly - dpt / 2.0 - 0.01, hgt / 2.0),
+                    0.0,
+                ),
             };
             let r = 0.5 * (w * w + dpt * dpt).sqrt();
             let c2 = center.truncate();
@@ -252,7 +283,11 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
                 b.footprints.push((c2, r));
                 let tex = furniture_texture(&mut rng);
                 let m = b.material(Material::new(tex));
-                b.add(Shape::Cuboid { center, half: DVec3::new(w / 2.0, dpt / 2.0, hgt / 2.0), rotation: DMat3::from_rotation_z(yaw) }, vec![m], true);
+                b.add(
+                    Shape::Cuboid { center, half: DVec3::new(w / 2.0, dpt / 2.0, hgt / 2.0), rotation: DMat3::from_rotation_z(yaw) },
+                    vec![m],
+                    true,
+                );
                 // A smaller box on top sometimes (stacked, a depth discontinuity against the wall).
                 if hgt < 1.3 && rng.gen_bool(0.6) {
                     let s = DVec3::new(rng.gen_range(0.15..0.35), rng.gen_range(0.12..0.25), rng.gen_range(0.1..0.35));
@@ -260,7 +295,11 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
                     let top = center + DMat3::from_rotation_z(yaw) * DVec3::new(off, 0.0, 0.0) + DVec3::Z * (hgt / 2.0 + s.z);
                     let t = furniture_texture(&mut rng);
                     let m2 = b.material(Material::new(t));
-                    b.add(Shape::Cuboid { center: top, half: s, rotation: DMat3::from_rotation_z(yaw + rng.gen_range(-0.6..0.6)) }, vec![m2], true);
+                    b.add(
+                        Shape::Cuboid { center: top, half: s, rotation: DMat3::from_rotation_z(yaw + rng.gen_range(-0.6..0.6)) },
+                        vec![m2],
+                        true,
+                    );
                 }
                 break;
             }
@@ -278,13 +317,25 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
             let top = b.material(Material::new(t));
             let leg = b.material(Material::new(Texture::Plaster { color: [0.2, 0.2, 0.22], scale: 10.0, amplitude: 0.2, seed: 1 }));
             b.add(Shape::Cylinder { base: DVec3::new(c.x, c.y, h - 0.04), radius: r, height: 0.04 }, vec![top], true);
-            b.add(Shape::Cylinder { base: DVec3::new(c.x, c.y, 0.02), radius: rng.gen_range(0.035..0.06), height: h - 0.06 }, vec![leg], true);
+            b.add(
+                Shape::Cylinder { base: DVec3::new(c.x, c.y, 0.02), radius: rng.gen_range(0.035..0.06), height: h - 0.06 },
+                vec![leg],
+                true,
+            );
             b.add(Shape::Cylinder { base: DVec3::new(c.x, c.y, 0.0), radius: r * 0.55, height: 0.02 }, vec![leg], true);
             if rng.gen_bool(0.7) {
                 let s = DVec3::new(rng.gen_range(0.08..0.18), rng.gen_range(0.06..0.14), rng.gen_range(0.03..0.12));
                 let t = furniture_texture(&mut rng);
                 let m = b.material(Material::new(t));
-                b.add(Shape::Cuboid { center: DVec3::new(c.x, c.y, h) + DVec3::new(rng.gen_range(-0.1..0.1), rng.gen_range(-0.1..0.1), s.z), half: s, rotation: DMat3::from_rotation_z(rng.gen_range(0.0..PI)) }, vec![m], true);
+                b.add(
+                    Shape::Cuboid {
+                        center: DVec3::new(c.x, c.y, h) + DVec3::new(rng.gen_range(-0.1..0.1), rng.gen_range(-0.1..0.1), s.z),
+                        half: s,
+                        rotation: DMat3::from_rotation_z(rng.gen_range(0.0..PI)),
+                    },
+                    vec![m],
+                    true,
+                );
             }
             break;
         }
@@ -300,7 +351,11 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
                 b.footprints.push((c, r));
                 let t = furniture_texture(&mut rng);
                 let m = b.material(Material::new(t));
-                b.add(Shape::Cuboid { center: c.extend(s.z), half: s, rotation: DMat3::from_rotation_z(rng.gen_range(0.0..TAU)) }, vec![m], true);
+                b.add(
+                    Shape::Cuboid { center: c.extend(s.z), half: s, rotation: DMat3::from_rotation_z(rng.gen_range(0.0..TAU)) },
+                    vec![m],
+                    true,
+                );
                 break;
             }
         }
@@ -335,10 +390,19 @@ pub fn random_sequence(seed: u64, seq: u64) -> SequenceSpec {
     // A rug: thin fabric box on the floor (fine edges and texture, tiny depth step).
     if rng.gen_bool(0.6) {
         let (w, d) = (rng.gen_range(1.0..2.0), rng.gen_range(0.7..1.4));
-        let c = DVec2::new(rng.gen_range(1.5..(lx - 1.0).max(1.51)), rng.gen_range(d / 2.0 + 0.2..(ly - d / 2.0 - 0.2).max(d / 2.0 + 0.21)));
+        let c =
+            DVec2::new(rng.gen_range(1.5..(lx - 1.0).max(1.51)), rng.gen_range(d / 2.0 + 0.2..(ly - d / 2.0 - 0.2).max(d / 2.0 + 0.21)));
         let t = Texture::Fabric { color: pick_c3(&mut rng, &FABRICS, 0.2), seed: rng.gen() };
         let m = b.material(Material::new(t));
-        b.add(Shape::Cuboid { center: c.extend(0.006), half: DVec3::new(w / 2.0, d / 2.0, 0.006), rotation: DMat3::from_rotation_z(rng.gen_range(-0.3..0.3)) }, vec![m], true);
+        b.add(
+            Shape::Cuboid {
+                center: c.extend(0.006),
+                half: DVec3::new(w / 2.0, d / 2.0, 0.006),
+                rotation: DMat3::from_rotation_z(rng.gen_range(-0.3..0.3)),
+            },
+            vec![m],
+            true,
+        );
     }
 
     // Ceiling lamp: an emissive disc; the point light hangs just below it.

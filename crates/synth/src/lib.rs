@@ -42,16 +42,16 @@ use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use structmdc_features::{
-    atomic_write_bytes, density_dir_name, write_features_json, DepthMap, FeaturesError, FrameFeatures, Intrinsics, Mask,
-    Pose, Split, VoidSampleData, VoidWriter,
+    atomic_write_bytes, density_dir_name, write_features_json, DepthMap, FeaturesError, FrameFeatures, Intrinsics, Mask, Pose, Split,
+    VoidSampleData, VoidWriter,
 };
 
 pub use generate_scene::{look_at, random_sequence, SequenceSpec, Trajectory};
-/// The workspace's seeded generator, moved to `structmdc-features` (same stream).
-pub use structmdc_features::rng_for;
 pub use render::{render_frame, RenderedFrame};
 pub use scene::{yaw_rotation, Decal, DecalKind, FaceFrame, Hit, Light, Material, PosterShape, Primitive, Scene, Shape};
 pub use sparse::{sparse_depth_map, vio_points};
+/// The workspace's seeded generator, moved to `structmdc-features` (same stream).
+pub use structmdc_features::rng_for;
 pub use texture::Texture;
 pub use warp::{covisibility_mask, perturbation, photometric_error, photometric_error_masked, WarpStats};
 
@@ -375,7 +375,8 @@ pub fn generate_with(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<SynthR
 
     let config_path = density_dir.join("synth_config.json");
     // Without `out`, so the same configuration gives the same bytes wherever it is written.
-    let json = serde_json::to_string_pretty(&SynthConfig { out: PathBuf::new(), ..cfg.clone() }).map_err(|e| FeaturesError::Json { path: config_path.clone(), source: e })?;
+    let json = serde_json::to_string_pretty(&SynthConfig { out: PathBuf::new(), ..cfg.clone() })
+        .map_err(|e| FeaturesError::Json { path: config_path.clone(), source: e })?;
     atomic_write_bytes(&config_path, json.as_bytes())?;
 
     let seconds = start.elapsed().as_secs_f64();
@@ -386,7 +387,11 @@ pub fn generate_with(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<SynthR
         density: cfg.density,
         intrinsics: k,
         sequences: (0..cfg.sequences)
-            .map(|s| SequenceReport { name: sequence_name(s), split: *splits_of(s, cfg.sequences).last().unwrap_or(&Split::Train), frames: cfg.frames })
+            .map(|s| SequenceReport {
+                name: sequence_name(s),
+                split: *splits_of(s, cfg.sequences).last().unwrap_or(&Split::Train),
+                frames: cfg.frames,
+            })
             .collect(),
         frames_written: stats.0,
         mean_points_per_frame: stats.1 as f64 / frames,

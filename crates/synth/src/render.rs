@@ -150,54 +150,60 @@ pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: 
     // EDGE_CONTRAST) get the mean of a 2x2 grid of subsamples; smooth interiors keep the centre
     // sample, which is where supersampling would change nothing visible.
     let mut rgb = RgbImage::new(width, height);
-    let supersampled_pixels: usize = rgb.par_chunks_mut(3 * w).enumerate().map(|(y, row)| {
-        let mut count = 0usize;
-        for x in 0..w {
-            let i = y * w + x;
-            let (hit0, shadow0, colour0) = centre[i];
-            let id = surface[i];
-            let (mut same_surface, mut smooth) = (id != 0, true);
-            for dy in -1i64..=1 {
-                for dx in -1i64..=1 {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
-                        let j = ny as usize * w + nx as usize;
-                        same_surface &= surface[j] == id;
-                        smooth &= (centre[j].2 - colour0).abs().max_element() <= EDGE_CONTRAST;
+    let supersampled_pixels: usize = rgb
+        .par_chunks_mut(3 * w)
+        .enumerate()
+        .map(|(y, row)| {
+            let mut count = 0usize;
+            for x in 0..w {
+                let i = y * w + x;
+                let (hit0, shadow0, colour0) = centre[i];
+                let id = surface[i];
+                let (mut same_surface, mut smooth) = (id != 0, true);
+                for dy in -1i64..=1 {
+                    for dx in -1i64..=1 {
+                        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                        if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                            let j = ny as usize * w + nx as usize;
+                            same_surface &= surface[j] == id;
+                            smooth &= (centre[j].2 - colour0).abs().max_element() <= EDGE_CONTRAST;
+                        }
                     }
                 }
-            }
-            let c = if same_surface && smooth {
-                colour0
-            } else {
-                count += 1;
-                let prims = &tile_prims[tile_of(x, y)];
-                let mut acc = Vec3::ZERO;
-                for (ox, oy) in SUBSAMPLES {
-                    let d = cam.ray(x as f64 + ox, y as f64 + oy);
-                    // Inside one surface only that primitive can be hit (and it shares the
-                    // centre's shadow); on geometric edges trace the whole scene.
-                    let hit = match hit0 {
-                        Some(c) if same_surface => match scene.primitives[c.primitive as usize].intersect_bounded(cam.eye, d, spheres[c.primitive as usize]) {
-                            Some((t, face)) if face == c.face => Some(Hit { t, ..c }),
+                let c = if same_surface && smooth {
+                    colour0
+                } else {
+                    count += 1;
+                    let prims = &tile_prims[tile_of(x, y)];
+                    let mut acc = Vec3::ZERO;
+                    for (ox, oy) in SUBSAMPLES {
+                        let d = cam.ray(x as f64 + ox, y as f64 + oy);
+                        // Inside one surface only that primitive can be hit (and it shares the
+                        // centre's shadow); on geometric edges trace the whole scene.
+                        let hit = match hit0 {
+                            Some(c) if same_surface => {
+                                match scene.primitives[c.primitive as usize].intersect_bounded(cam.eye, d, spheres[c.primitive as usize]) {
+                                    Some((t, face)) if face == c.face => Some(Hit { t, ..c }),
+                                    _ => scene.trace_among(cam.eye, d, prims, &spheres),
+                                }
+                            }
                             _ => scene.trace_among(cam.eye, d, prims, &spheres),
-                        },
-                        _ => scene.trace_among(cam.eye, d, prims, &spheres),
-                    };
-                    if let Some(hit) = hit {
-                        let shadow = if same_surface { shadow0 } else { scene.shadow_factor(cam.eye, d, &hit) };
-                        acc += scene.shade(cam.eye, d, &hit, shadow);
+                        };
+                        if let Some(hit) = hit {
+                            let shadow = if same_surface { shadow0 } else { scene.shadow_factor(cam.eye, d, &hit) };
+                            acc += scene.shade(cam.eye, d, &hit, shadow);
+                        }
                     }
+                    acc * 0.25
+                };
+                for ch in 0..3 {
+                    // `+ 0.5` and truncation: `round` for values >= 0, without a libm call.
+                    row[3 * x + ch] = (c[ch].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
                 }
-                acc * 0.25
-            };
-            for ch in 0..3 {
-                // `+ 0.5` and truncation: `round` for values >= 0, without a libm call.
-                row[3 * x + ch] = (c[ch].clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
             }
-        }
-        count
-    }).sum();
+            count
+        })
+        .sum();
 
     let lines = visible_lines(scene, &cam, width, height);
     let corners = visible_corners(scene, &cam, width, height);

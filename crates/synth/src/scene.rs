@@ -485,7 +485,9 @@ impl Primitive {
 
     /// 3D corners (box and room vertices).
     pub fn corners(&self) -> Vec<DVec3> {
-        let signs = (0..8).map(|i| DVec3::new(if i & 1 == 0 { -1.0 } else { 1.0 }, if i & 2 == 0 { -1.0 } else { 1.0 }, if i & 4 == 0 { -1.0 } else { 1.0 }));
+        let signs = (0..8).map(|i| {
+            DVec3::new(if i & 1 == 0 { -1.0 } else { 1.0 }, if i & 2 == 0 { -1.0 } else { 1.0 }, if i & 4 == 0 { -1.0 } else { 1.0 })
+        });
         match &self.shape {
             Shape::Room { min, max } => signs.map(|s| *min + (*max - *min) * (s + DVec3::ONE) * 0.5).collect(),
             Shape::Cuboid { center, half, rotation } => signs.map(|s| *center + *rotation * (s * *half)).collect(),
@@ -700,10 +702,18 @@ mod tests {
 
     #[test]
     fn room_and_cylinder_hits() {
-        let room = Primitive { shape: Shape::Room { min: DVec3::splat(-1.0), max: DVec3::new(3.0, 2.0, 2.5) }, materials: vec![0], casts_shadow: false };
+        let room = Primitive {
+            shape: Shape::Room { min: DVec3::splat(-1.0), max: DVec3::new(3.0, 2.0, 2.5) },
+            materials: vec![0],
+            casts_shadow: false,
+        };
         assert_eq!(room.intersect(DVec3::ZERO, DVec3::X), Some((3.0, 3)));
         assert_eq!(room.intersect(DVec3::ZERO, -DVec3::Z), Some((1.0, 0)));
-        let cyl = Primitive { shape: Shape::Cylinder { base: DVec3::new(4.0, 0.0, 0.0), radius: 0.5, height: 1.0 }, materials: vec![0], casts_shadow: true };
+        let cyl = Primitive {
+            shape: Shape::Cylinder { base: DVec3::new(4.0, 0.0, 0.0), radius: 0.5, height: 1.0 },
+            materials: vec![0],
+            casts_shadow: true,
+        };
         let (t, f) = cyl.intersect(DVec3::new(0.0, 0.0, 0.5), DVec3::X).unwrap();
         assert!((t - 3.5).abs() < 1e-12 && f == 0);
         // From above: hits the top cap.

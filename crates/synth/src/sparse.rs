@@ -17,8 +17,10 @@ fn corner_response(frame: &RenderedFrame) -> Vec<f32> {
     let mut ixy = vec![0f32; w * h];
     for y in 1..h.saturating_sub(1) {
         for x in 1..w.saturating_sub(1) {
-            let gx = (at(x + 1, y - 1) + 2.0 * at(x + 1, y) + at(x + 1, y + 1)) - (at(x - 1, y - 1) + 2.0 * at(x - 1, y) + at(x - 1, y + 1));
-            let gy = (at(x - 1, y + 1) + 2.0 * at(x, y + 1) + at(x + 1, y + 1)) - (at(x - 1, y - 1) + 2.0 * at(x, y - 1) + at(x + 1, y - 1));
+            let gx =
+                (at(x + 1, y - 1) + 2.0 * at(x + 1, y) + at(x + 1, y + 1)) - (at(x - 1, y - 1) + 2.0 * at(x - 1, y) + at(x - 1, y + 1));
+            let gy =
+                (at(x - 1, y + 1) + 2.0 * at(x, y + 1) + at(x + 1, y + 1)) - (at(x - 1, y - 1) + 2.0 * at(x, y - 1) + at(x + 1, y - 1));
             let i = y * w + x;
             ixx[i] = gx * gx;
             iyy[i] = gy * gy;
@@ -61,7 +63,8 @@ pub fn vio_points(frame: &RenderedFrame, density: usize, rng: &mut impl Rng) -> 
     }
     let min_dist = (4.0 * w as f64 / 640.0).max(2.0);
     let mut chosen: Vec<PointFeature> = Vec::with_capacity(density);
-    let far_enough = |chosen: &[PointFeature], x: f64, y: f64| chosen.iter().all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= min_dist * min_dist);
+    let far_enough =
+        |chosen: &[PointFeature], x: f64, y: f64| chosen.iter().all(|p| (p.x - x).powi(2) + (p.y - y).powi(2) >= min_dist * min_dist);
     let take = |chosen: &mut Vec<PointFeature>, x: usize, y: usize| {
         let z = frame.depth.get(x as u32, y as u32);
         if z > 0.0 && far_enough(chosen, x as f64, y as f64) {
@@ -69,12 +72,8 @@ pub fn vio_points(frame: &RenderedFrame, density: usize, rng: &mut impl Rng) -> 
         }
     };
     // Geometry corners: the structure a VIO tracks best; shuffled so the budget is not biased.
-    let mut corners: Vec<(usize, usize)> = frame
-        .corners
-        .iter()
-        .map(|c| (c.x.round() as usize, c.y.round() as usize))
-        .filter(|&(x, y)| x < w && y < h)
-        .collect();
+    let mut corners: Vec<(usize, usize)> =
+        frame.corners.iter().map(|c| (c.x.round() as usize, c.y.round() as usize)).filter(|&(x, y)| x < w && y < h).collect();
     for i in (1..corners.len()).rev() {
         corners.swap(i, rng.gen_range(0..=i));
     }

@@ -6,9 +6,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use glam::{DMat4, DVec3};
-use structmdc_features::{
-    read_depth_png, read_features_json, read_intrinsics, read_pose, read_rgb, read_validity_png, Split, VoidDataset,
-};
+use structmdc_features::{read_depth_png, read_features_json, read_intrinsics, read_pose, read_rgb, read_validity_png, Split, VoidDataset};
 use structmdc_synth::*;
 use structmdc_viz::contact_sheet;
 
@@ -23,12 +21,7 @@ fn wall_scene(d: f64) -> Scene {
     };
     Scene {
         primitives: vec![room],
-        materials: vec![Material::new(Texture::Plaster {
-            color: [0.8, 0.7, 0.6],
-            scale: 4.0,
-            amplitude: 0.3,
-            seed: 3,
-        })],
+        materials: vec![Material::new(Texture::Plaster { color: [0.8, 0.7, 0.6], scale: 4.0, amplitude: 0.3, seed: 3 })],
         light: Light { position: DVec3::new(0.0, 0.0, 1.0), ..Light::default() },
     }
 }
@@ -93,24 +86,10 @@ fn photometric_warp_is_consistent_with_true_pose_only() {
         let source = synth_frame(&spec, &cfg, 0, t + kk);
         let rel = target.pose.relative_to(&source.pose);
         let mask = covisibility_mask(&target.rendered.depth, &source.rendered.depth, rel, &k);
-        let good = photometric_error_masked(
-            &target.rendered.rgb,
-            &target.rendered.depth,
-            &source.rendered.rgb,
-            rel,
-            &k,
-            &mask,
-        );
+        let good = photometric_error_masked(&target.rendered.rgb, &target.rendered.depth, &source.rendered.rgb, rel, &k, &mask);
         // A wrong pose, 10 cm and 3 degrees off, compared on the same pixels.
         let wrong = perturbation(DVec3::new(0.3, 1.0, 0.1), 3.0, DVec3::new(0.08, -0.05, 0.03)) * rel;
-        let bad = photometric_error_masked(
-            &target.rendered.rgb,
-            &target.rendered.depth,
-            &source.rendered.rgb,
-            wrong,
-            &k,
-            &mask,
-        );
+        let bad = photometric_error_masked(&target.rendered.rgb, &target.rendered.depth, &source.rendered.rgb, wrong, &k, &mask);
         report.push((kk, good, bad));
         assert!(good.overlap > 0.4, "k={kk}: overlap {}", good.overlap);
         // Measured (seed 11, 160x120, no noise): true 0.010-0.012, wrong 0.098-0.106.
@@ -172,11 +151,7 @@ fn occluded_edges_are_split_or_dropped() {
     let mut scene = wall_scene(4.0);
     scene.primitives[0].shape = Shape::Room { min: DVec3::new(-1.0, -2.0, 0.0), max: DVec3::new(4.0, 2.0, 2.5) };
     scene.primitives.push(Primitive {
-        shape: Shape::Cuboid {
-            center: DVec3::new(2.0, 0.0, 1.25),
-            half: DVec3::new(0.2, 0.3, 2.0),
-            rotation: yaw_rotation(0.0),
-        },
+        shape: Shape::Cuboid { center: DVec3::new(2.0, 0.0, 1.25), half: DVec3::new(0.2, 0.3, 2.0), rotation: yaw_rotation(0.0) },
         materials: vec![0],
         casts_shadow: true,
     });
@@ -189,11 +164,8 @@ fn occluded_edges_are_split_or_dropped() {
     let pillar_x = |y: f64| k.project(pose.world_to_camera().transform_point3(DVec3::new(1.8, 0.0, y))).unwrap().x;
     let cx = pillar_x(1.25);
     let half_px = k.fx * 0.3 / 1.8;
-    let far_floor: Vec<_> = f
-        .lines
-        .iter()
-        .filter(|l| (l.z_s - 4.0).abs() < 1e-6 && (l.z_e - 4.0).abs() < 1e-6 && l.y_s > 60.0 && l.y_e > 60.0)
-        .collect();
+    let far_floor: Vec<_> =
+        f.lines.iter().filter(|l| (l.z_s - 4.0).abs() < 1e-6 && (l.z_e - 4.0).abs() < 1e-6 && l.y_s > 60.0 && l.y_e > 60.0).collect();
     assert_eq!(far_floor.len(), 2, "{far_floor:?}");
     for l in far_floor {
         let (a, b) = (l.x_s.min(l.x_e), l.x_s.max(l.x_e));
@@ -216,16 +188,7 @@ fn sparse_points_take_ground_truth_depth() {
 }
 
 fn small(out: &Path) -> SynthConfig {
-    SynthConfig {
-        out: out.to_path_buf(),
-        sequences: 2,
-        frames: 3,
-        width: 64,
-        height: 48,
-        seed: 5,
-        density: 40,
-        noise: 0.01,
-    }
+    SynthConfig { out: out.to_path_buf(), sequences: 2, frames: 3, width: 64, height: 48, seed: 5, density: 40, noise: 0.01 }
 }
 
 #[test]
@@ -344,8 +307,7 @@ fn contact_sheet_of_a_sequence() {
     // Writes target-synth/contact_sheet_test.png when run inside the workspace (for looking),
     // and checks the sheet's layout.
     let (spec, cfg) = spec_and_config();
-    let rows: Vec<Vec<image::RgbImage>> =
-        [0usize, 20].iter().map(|&i| frame_tiles(&synth_frame(&spec, &cfg, 0, i), 0.5, 5.0)).collect();
+    let rows: Vec<Vec<image::RgbImage>> = [0usize, 20].iter().map(|&i| frame_tiles(&synth_frame(&spec, &cfg, 0, i), 0.5, 5.0)).collect();
     let sheet = contact_sheet(&rows);
     assert_eq!(sheet.dimensions(), (4 + 3 * (W + 4), 4 + 2 * (H + 4)));
     let _ = DMat4::IDENTITY;
@@ -374,10 +336,7 @@ fn existing_data_sets_are_not_overwritten() {
         assert!(matches!(e, SynthError::OutputExists { .. } | SynthError::NotOurs { .. }), "{e}");
         assert_eq!(std::fs::read(&list).unwrap(), b"void_40/data/real/image/1.png\n");
     }
-    assert!(generate_with(&cfg, &GenerateOptions { force: true })
-        .unwrap_err()
-        .to_string()
-        .contains("synth_config.json"));
+    assert!(generate_with(&cfg, &GenerateOptions { force: true }).unwrap_err().to_string().contains("synth_config.json"));
     // Only a data/ folder counts too.
     let e2 = tempfile::tempdir().unwrap();
     std::fs::create_dir_all(e2.path().join("void_40/data/seq")).unwrap();

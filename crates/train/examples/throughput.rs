@@ -45,13 +45,15 @@ fn run(name: &str, config: &str, steps: u64, frames: (usize, usize, u32, u32)) {
     cfg.progress = false;
     cfg.checkpoint_every = 0;
     let out = dir.path().join("run");
-    let o = TrainOverrides { data: Some(data), out: Some(out.clone()), steps: Some(steps), device: Some("cpu".into()), ..Default::default() };
+    let o =
+        TrainOverrides { data: Some(data), out: Some(out.clone()), steps: Some(steps), device: Some("cpu".into()), ..Default::default() };
     let report = run_training(&cfg, &o).expect("training");
     let log: Vec<TrainRecord> = read_log(&out.join("train_log.jsonl"));
     let rest = if log.len() > 1 { &log[1..] } else { &log[..] };
     let n = rest.len() as f64;
     let mean = |f: fn(&TrainRecord) -> f64| rest.iter().map(f).sum::<f64>() / n;
-    let (l, f, b, w) = (mean(|r| r.time.loading_s), mean(|r| r.time.forward_s), mean(|r| r.time.backward_s), mean(|r| r.time.worker_build_s));
+    let (l, f, b, w) =
+        (mean(|r| r.time.loading_s), mean(|r| r.time.forward_s), mean(|r| r.time.backward_s), mean(|r| r.time.worker_build_s));
     println!(
         "{name}: batch {} crop {}x{}, {} trainable parameters, {steps} steps; first step {:.3} s; after it: {:.3} steps/s, \
          per step loading {l:.4} s, forward {f:.4} s, backward {b:.4} s (worker build {w:.4} s, overlapped)",

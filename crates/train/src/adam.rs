@@ -112,10 +112,8 @@ impl Adam {
     /// present with its shape, and nothing else may be (else the error names what differs, and
     /// nothing is changed).
     pub fn load(&mut self, path: &Path) -> Result<()> {
-        let file: BTreeMap<String, Tensor> = Tensor::read_safetensors(path)
-            .map_err(|e| TrainError::checkpoint(path, e))?
-            .into_iter()
-            .collect();
+        let file: BTreeMap<String, Tensor> =
+            Tensor::read_safetensors(path).map_err(|e| TrainError::checkpoint(path, e))?.into_iter().collect();
         let step = file.get("step").ok_or_else(|| TrainError::checkpoint(path, "no `step` entry"))?;
         if step.numel() != 1 {
             return Err(TrainError::checkpoint(path, "`step` must hold one number"));
@@ -139,10 +137,7 @@ impl Adam {
                 match file.get(&key) {
                     None => return Err(TrainError::checkpoint(path, format!("missing {key}"))),
                     Some(t) if t.size() != s.param.size() => {
-                        return Err(TrainError::checkpoint(
-                            path,
-                            format!("{key} has shape {:?}, expected {:?}", t.size(), s.param.size()),
-                        ))
+                        return Err(TrainError::checkpoint(path, format!("{key} has shape {:?}, expected {:?}", t.size(), s.param.size())))
                     }
                     Some(_) => {}
                 }
@@ -254,7 +249,8 @@ mod tests {
         assert_eq!(file["step"].size(), Vec::<i64>::new());
         assert_eq!(file["step"].kind(), Kind::Int64);
         let with_step = |step: Tensor| {
-            let mut named: Vec<(String, Tensor)> = file.iter().filter(|(k, _)| *k != "step").map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
+            let mut named: Vec<(String, Tensor)> =
+                file.iter().filter(|(k, _)| *k != "step").map(|(k, v)| (k.clone(), v.shallow_clone())).collect();
             named.push(("step".into(), step));
             Tensor::write_safetensors(&named, &path).unwrap();
             let mut b = Adam::new(&[("model.", &vs)], AdamConfig::default());

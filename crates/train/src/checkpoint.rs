@@ -51,13 +51,7 @@ fn sync_file(path: &Path) -> Result<()> {
 }
 
 /// Writes a checkpoint of step `state.step` atomically and points `latest` at it.
-pub fn save_training_checkpoint(
-    out: &Path,
-    state: &TrainState,
-    model_vs: &VarStore,
-    pose_vs: &VarStore,
-    adam: &Adam,
-) -> Result<PathBuf> {
+pub fn save_training_checkpoint(out: &Path, state: &TrainState, model_vs: &VarStore, pose_vs: &VarStore, adam: &Adam) -> Result<PathBuf> {
     let root = out.join(CHECKPOINTS_DIR);
     std::fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
     recover_checkpoints(out)?;

@@ -226,8 +226,7 @@ impl TrainConfig {
     pub fn from_file(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-        let cfg: TrainConfig =
-            serde_json::from_str(&text).map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
+        let cfg: TrainConfig = serde_json::from_str(&text).map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
         cfg.validate().map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
         Ok(cfg)
     }
@@ -255,8 +254,8 @@ impl TrainConfig {
             c.init = Some(i.clone());
         }
         if let Some(dir) = c.init.clone() {
-            let m = structmdc_models::read_checkpoint_config(&dir)
-                .map_err(|e| TrainError::Config(format!("--init {}: {e}", dir.display())))?;
+            let m =
+                structmdc_models::read_checkpoint_config(&dir).map_err(|e| TrainError::Config(format!("--init {}: {e}", dir.display())))?;
             if o.variant.is_some() && m.variant != c.variant {
                 return Err(TrainError::Config(format!(
                     "--init {} holds a {} network, but --variant {} was asked for",

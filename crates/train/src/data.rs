@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 use rand::seq::index::sample as sample_indices;
 use rand::Rng;
 use structmdc_features::layout::{intrinsics_path, FileKind, PreparedFrame, MANIFEST_FILE, TEST_FRAMES_FILE, TRAIN_TRIPLETS_FILE};
-use structmdc_features::{read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FrameFeatures, Intrinsics, Mask, RgbImage};
+use structmdc_features::{
+    read_depth_png, read_features_json, read_intrinsics, read_rgb, DepthMap, FrameFeatures, Intrinsics, Mask, RgbImage,
+};
 use structmdc_infer::{
     crop_map, frame_inputs, image_chw, inference_input, inference_input_from_maps, k_row_major, Crop, InferenceInput, InputSpec,
     PrecomputedDepth,
@@ -53,12 +55,7 @@ pub struct PreparedData {
 
 fn read_lines(path: &Path) -> Result<Vec<(usize, String)>> {
     let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-    Ok(text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim().to_string()))
-        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
-        .collect())
+    Ok(text.lines().enumerate().map(|(i, l)| (i + 1, l.trim().to_string())).filter(|(_, l)| !l.is_empty() && !l.starts_with('#')).collect())
 }
 
 impl PreparedData {
@@ -329,7 +326,10 @@ pub fn load_val_frame(data: &PreparedData, f: &PreparedFrame, spec: &InputSpec) 
     let gt_path = f.path(root, FileKind::GroundTruth);
     let ground_truth = read_depth_png(&gt_path)?;
     if (ground_truth.width, ground_truth.height) != (w, h) {
-        return Err(TrainError::data(&gt_path, format!("ground truth is {}x{}, the image {w}x{h}", ground_truth.width, ground_truth.height)));
+        return Err(TrainError::data(
+            &gt_path,
+            format!("ground truth is {}x{}, the image {w}x{h}", ground_truth.width, ground_truth.height),
+        ));
     }
     let features_path = f.path(root, FileKind::Features);
     let ff = read_features_json(&features_path)?;
@@ -369,7 +369,12 @@ mod tests {
         let mut ff = FrameFeatures::new(640, 480, Intrinsics::VOID);
         ff.points = (0..150).map(|i| PointFeature::new(10.0 + (i % 25) as f64 * 25.0, 300.0 + (i / 25) as f64 * 25.0, 2.0)).collect();
         ff.lines = (0..60)
-            .map(|i| LineFeature::new(PointFeature::new(10.0, 10.0 + i as f64 * 4.0, 2.0), PointFeature::new(400.0 - i as f64, 10.0 + i as f64 * 4.0, 2.0)))
+            .map(|i| {
+                LineFeature::new(
+                    PointFeature::new(10.0, 10.0 + i as f64 * 4.0, 2.0),
+                    PointFeature::new(400.0 - i as f64, 10.0 + i as f64 * 4.0, 2.0),
+                )
+            })
             .collect();
         ff
     }
@@ -415,7 +420,8 @@ mod tests {
         assert!((bottom - 0.15).abs() < 0.04, "bottom anchor on {bottom} of the samples, expected 0.3 / 2");
         // Without anchors: any column; off: the centre.
         let free = AugmentConfig { crop_types: vec![CropType::Horizontal], ..AugmentConfig::default() };
-        let xs: std::collections::BTreeSet<u32> = (0..500).map(|_| authors_crop(640, 480, 448, 608, &free, &mut rng).unwrap().left).collect();
+        let xs: std::collections::BTreeSet<u32> =
+            (0..500).map(|_| authors_crop(640, 480, 448, 608, &free, &mut rng).unwrap().left).collect();
         assert!(xs.len() > 20 && xs.iter().all(|&x| x < 32));
         let off = AugmentConfig { random_crop: false, ..AugmentConfig::default() };
         assert_eq!(authors_crop(640, 480, 448, 608, &off, &mut rng).unwrap(), Crop { left: 16, top: 16, width: 608, height: 448 });
@@ -467,5 +473,4 @@ mod tests {
         assert!(random_crop(104, 80, 81, 96, true, &mut rng).is_none());
         assert_eq!(random_crop(10, 10, 10, 10, true, &mut rng).unwrap().left, 0);
     }
-
 }

@@ -22,9 +22,9 @@ use tch::{Device, Tensor};
 
 use crate::config::AugmentConfig;
 use crate::data::{load_sample, PreparedData, Sample};
+use crate::error::{Result, TrainError};
 use structmdc_features::rng_for;
 use structmdc_infer::InputSpec;
-use crate::error::{Result, TrainError};
 
 const PERMUTATION_TAG: u64 = 0x7065_726d;
 const SAMPLE_TAG: u64 = 0x7361_6d70;
@@ -227,14 +227,8 @@ impl Loader {
                 })
             })
             .collect();
-        let mut loader = Loader {
-            jobs: Some(job_tx),
-            results: res_rx,
-            workers,
-            pending: BTreeMap::new(),
-            next_to_issue: start,
-            next_to_return: start,
-        };
+        let mut loader =
+            Loader { jobs: Some(job_tx), results: res_rx, workers, pending: BTreeMap::new(), next_to_issue: start, next_to_return: start };
         for _ in 0..prefetch {
             loader.issue();
         }

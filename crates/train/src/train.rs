@@ -17,10 +17,10 @@ use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
 use crate::config::{TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
-use structmdc_features::layout::{FileKind, PreparedFrame, TRAIN_TRIPLETS_FILE};
-use structmdc_infer::InputSpec;
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
+use structmdc_features::layout::{FileKind, PreparedFrame, TRAIN_TRIPLETS_FILE};
+use structmdc_infer::InputSpec;
 use structmdc_viz::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
 
 pub const TRAIN_LOG: &str = "train_log.jsonl";
@@ -468,8 +468,8 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
     );
     bar.set_position(start_step);
 
-    let mut loader = (start_step < total_steps)
-        .then(|| Loader::start(tr.loader_spec(), start_step, cfg.loader_threads, cfg.prefetch_batches));
+    let mut loader =
+        (start_step < total_steps).then(|| Loader::start(tr.loader_spec(), start_step, cfg.loader_threads, cfg.prefetch_batches));
     let (mut first, mut last) = (None, None);
     let mut sums = StepTimes::default();
     while tr.step < total_steps {
@@ -521,7 +521,11 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         // Training time only (validation and checkpoints excluded).
         steps_per_second: {
             let busy = sums.loading_s + sums.forward_s + sums.backward_s + sums.optimizer_s;
-            if busy > 0.0 { steps_run as f64 / busy } else { 0.0 }
+            if busy > 0.0 {
+                steps_run as f64 / busy
+            } else {
+                0.0
+            }
         },
         mean_times: StepTimes {
             loading_s: sums.loading_s / n,

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 
 use structmdc_features::{read_depth_png, read_intrinsics, read_rgb};
-use structmdc_losses::{total_loss, LossConfig, LossInputs, LossWeights, Neighbour, SsimBorder};
 use structmdc_infer::{image_chw, Crop};
+use structmdc_losses::{total_loss, LossConfig, LossInputs, LossWeights, Neighbour, SsimBorder};
 use tch::Tensor;
 
 fn official(name: &str) -> PathBuf {
@@ -41,8 +41,16 @@ fn our_terms(border: SsimBorder) -> [f64; 5] {
     let k = read_intrinsics(official("K.txt")).unwrap();
     let k = Tensor::from_slice(&[k.fx as f32, 0.0, k.cx as f32, 0.0, k.fy as f32, k.cy as f32, 0.0, 0.0, 1.0]).view([1, 3, 3]);
     let (pose01, pose02) = (npy("pose01.npy").view([1, 4, 4]), npy("pose02.npy").view([1, 4, 4]));
-    let neighbours = [Neighbour { image: &image1, pose_target_to_source: &pose01 }, Neighbour { image: &image2, pose_target_to_source: &pose02 }];
-    let inputs = LossInputs { image: &image0, depth: &depth, sparse_depth: &sparse, validity: Some(&validity), intrinsics: &k, neighbours: &neighbours };
+    let neighbours =
+        [Neighbour { image: &image1, pose_target_to_source: &pose01 }, Neighbour { image: &image2, pose_target_to_source: &pose02 }];
+    let inputs = LossInputs {
+        image: &image0,
+        depth: &depth,
+        sparse_depth: &sparse,
+        validity: Some(&validity),
+        intrinsics: &k,
+        neighbours: &neighbours,
+    };
     // The fixture's weights; compute_loss itself removes no outliers (kernel 1 disables it).
     let config = LossConfig {
         weights: LossWeights { w_p: 1.0, w_s: 0.6, w_l: 0.04, w_1: 0.15, w_2: 0.95 },

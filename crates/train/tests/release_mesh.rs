@@ -3,10 +3,10 @@
 
 mod common;
 
-use structmdc_features::{write_depth_png, DepthMap};
-use structmdc_models::Variant;
-use structmdc_infer::InputSpec;
 use structmdc_features::FileKind;
+use structmdc_features::{write_depth_png, DepthMap};
+use structmdc_infer::InputSpec;
+use structmdc_models::Variant;
 use structmdc_train::data::{load_sample, load_val_frame, PreparedData};
 use structmdc_train::AugmentConfig;
 

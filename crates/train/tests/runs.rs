@@ -7,7 +7,7 @@ mod common;
 use std::path::Path;
 
 use structmdc_models::{import_depth, save_import, AuthorsModel, ImportOptions, IntrinsicsScaling};
-use structmdc_train::{run_training, Trainer, TrainOverrides};
+use structmdc_train::{run_training, TrainOverrides, Trainer};
 use tch::{Device, Tensor};
 
 fn max_diff(a: &tch::nn::VarStore, b: &tch::nn::VarStore) -> f64 {
@@ -43,7 +43,9 @@ fn training_starts_from_imported_weights_and_from_a_checkpoints_pose_net() {
     assert!(max_diff(&vs, &imported.vs) > 0.0, "training changed nothing");
 
     // A training checkpoint as --init starts the pose network too.
-    let cfg3 = base.with_overrides(&TrainOverrides { init: Some(step.clone()), out: Some(dir.path().join("run2")), ..Default::default() }).unwrap();
+    let cfg3 = base
+        .with_overrides(&TrainOverrides { init: Some(step.clone()), out: Some(dir.path().join("run2")), ..Default::default() })
+        .unwrap();
     let tr3 = Trainer::new(&cfg3).unwrap();
     let saved_pose = Tensor::read_safetensors(step.join("pose_net.safetensors")).unwrap();
     for (name, t) in saved_pose {

@@ -1,6 +1,6 @@
 #![allow(dead_code)]
-use tch::{Device, Kind, Tensor};
 use structmdc_models::Variant;
+use tch::{Device, Kind, Tensor};
 
 /// libtorch intra-op threads for tests: the machine is shared.
 pub fn init() {
@@ -23,9 +23,15 @@ pub fn inputs(variant: Variant, b: i64, h: i64, w: i64, seed: i64) -> (Tensor, T
     };
     let depth = values * &validity;
     let k = Tensor::from_slice(&[
-        514.638f32 * w as f32 / 640.0, 0.0, w as f32 / 2.0,
-        0.0, 518.858 * h as f32 / 480.0, h as f32 / 2.0,
-        0.0, 0.0, 1.0,
+        514.638f32 * w as f32 / 640.0,
+        0.0,
+        w as f32 / 2.0,
+        0.0,
+        518.858 * h as f32 / 480.0,
+        h as f32 / 2.0,
+        0.0,
+        0.0,
+        1.0,
     ])
     .view([1, 3, 3])
     .repeat([b, 1, 1]);

@@ -61,8 +61,7 @@ pub fn frame(seed: u64) -> (FrameFeatures, MeshConfig) {
     let k = Intrinsics { fx: 50.0, fy: 50.0, cx: w as f64 / 2.0, cy: h as f64 / 2.0 };
     let mut ff = FrameFeatures::new(w, h, k);
     // A pool of positions reused by points and line endpoints: duplicates and shared endpoints.
-    let pool: Vec<(f64, f64, f64)> =
-        (0..1 + r.below(24)).map(|_| (coord(&mut r, w), coord(&mut r, h), depth(&mut r))).collect();
+    let pool: Vec<(f64, f64, f64)> = (0..1 + r.below(24)).map(|_| (coord(&mut r, w), coord(&mut r, h), depth(&mut r))).collect();
     let from_pool = |r: &mut Rng| pool[r.below(pool.len() as u64) as usize];
     for _ in 0..r.below(40) {
         let (x, y, z) = match r.below(4) {
