@@ -4,6 +4,8 @@
 use clap::builder::{PossibleValue, TypedValueParser};
 
 /// The ablation variants.
+// The paper's names, as `structmdc_models::Variant` spells them.
+#[allow(clippy::upper_case_acronyms)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum VariantArg {
     /// KBNet: sparse depth of the points.

@@ -16,7 +16,7 @@ use structmdc_models::{load_checkpoint, parse_device, ModelConfig, Variant};
 
 #[derive(clap::Args)]
 pub struct CompleteArgs {
-    /// RGB image (PNG), or a folder of them (then every per-frame input is a folder holding <stem>.* and --out a folder).
+    /// RGB image (PNG), or a folder of them (then every per-frame input is a folder holding STEM.* for each image STEM.png, and --out a folder).
     #[arg(long)]
     image: PathBuf,
     /// Features JSON or CSV (docs/features-format.md), or a folder of them.
@@ -45,13 +45,13 @@ pub struct CompleteArgs {
     /// Fail unless the checkpoint is of this variant.
     #[arg(long, value_enum)]
     variant: Option<crate::args::VariantArg>,
-    /// Also write depth as one-channel f32 EXR (<out>.exr).
+    /// Also write depth as one-channel f32 EXR (OUT.exr: the --out file with its extension replaced).
     #[arg(long)]
     exr: bool,
-    /// Also write depth as a float32 NumPy array (<out>.npy).
+    /// Also write depth as a float32 NumPy array (OUT.npy).
     #[arg(long)]
     npy: bool,
-    /// Also write a preview: image | colour-mapped depth (<out>.preview.png).
+    /// Also write a preview: image | colour-mapped depth (OUT.preview.png).
     #[arg(long)]
     preview: bool,
     /// Where the network runs.
@@ -210,10 +210,10 @@ fn with_suffix(out: &Path, suffix: &str) -> PathBuf {
 fn write_outputs(a: &CompleteArgs, job: &Job, img: &RgbImage, depth: &DepthMap) -> Result<()> {
     write_depth_png(&job.out, depth)?;
     if a.exr {
-        write_depth_exr(&with_suffix(&job.out, ".exr"), depth)?;
+        write_depth_exr(with_suffix(&job.out, ".exr"), depth)?;
     }
     if a.npy {
-        atomic_write_bytes(&with_suffix(&job.out, ".npy"), &npy_bytes(depth))?;
+        atomic_write_bytes(with_suffix(&job.out, ".npy"), &npy_bytes(depth))?;
     }
     if a.preview {
         let hi = depth.data.iter().cloned().fold(0.0f32, f32::max);
@@ -222,7 +222,7 @@ fn write_outputs(a: &CompleteArgs, job: &Job, img: &RgbImage, depth: &DepthMap) 
         let mut sheet = RgbImage::new(img.width() * 2, img.height());
         image::imageops::replace(&mut sheet, img, 0, 0);
         image::imageops::replace(&mut sheet, &cm, img.width() as i64, 0);
-        write_rgb(&with_suffix(&job.out, ".preview.png"), &sheet)?;
+        write_rgb(with_suffix(&job.out, ".preview.png"), &sheet)?;
     }
     eprintln!("complete: {} -> {}", job.image.display(), job.out.display());
     Ok(())

@@ -8,7 +8,7 @@ use crate::args::{BudgetArg, FillModeArg, PointsArg};
 
 #[derive(clap::Args, Debug)]
 pub struct SynthVoidArgs {
-    /// Output folder; receives void_<density>/ exactly as the VOID release.
+    /// Output folder; receives void_DENSITY/ exactly as the VOID release.
     #[arg(long)]
     pub out: PathBuf,
     #[arg(long, default_value_t = 4)]
@@ -123,7 +123,7 @@ pub struct PrepareVoidArgs {
     /// The VOID release folder: the one holding void_150/ (real VOID or `structmdc synth-void` output).
     #[arg(long)]
     pub root: PathBuf,
-    /// 150, 500 or 1500: which void_<density>/ to read.
+    /// 150, 500 or 1500: which void_DENSITY/ to read.
     #[arg(long, default_value_t = 150)]
     pub density: u32,
     /// The prepared layout's folder (docs/prepared-layout.md).

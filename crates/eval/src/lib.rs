@@ -9,10 +9,10 @@
 //! [`render_table`] and [`render_ablation_table`].
 //!
 //! - **Model rows.** Each checkpoint's `config.json` names its variant; the network input is made
-//!   by the training crate's own `frame_inputs` (through `load_val_frame`), so evaluation sees
+//!   by `structmdc-infer` (through the training crate's `load_val_frame`), so evaluation sees
 //!   exactly what training fed, at the full prepared image size, under `no_grad`. A training
-//!   checkpoint's `state.json` supplies the sketch settings (mesh options, fill mode) it was
-//!   trained with. The time per frame is the forward pass (upload, network, download; after one
+//!   checkpoint's `state.json` supplies the sketch settings (mesh options, fill mode, feature
+//!   budget) it was trained with (`InputSpec::for_checkpoint`). The time per frame is the forward pass (upload, network, download; after one
 //!   untimed warm-up forward).
 //! - **Classical rows** (no network): mesh depth of the points-only Delaunay scaffold (`plane`
 //!   fill), and of the CDT of points and lines in `plane` and in `image-linear` mode. Mesh depth is
@@ -22,11 +22,9 @@
 //!   `ablation.{md,tex}`, `figures/<frame>.png` and `figures/<frame>/<method>.ply`, each written
 //!   atomically (temp file, then rename).
 //!
-//! Written by hand: the table renderer (two fixed formats), the PLY writer and reader (a header
-//! and fixed-size records), the colour bar, the error colour map, and a 5x7 bitmap font for the
-//! figure labels (a font crate would bring a TrueType font and a rasteriser for a few labels).
-//! The depth colour map and the contact sheet come from `structmdc-synth`, the mesh preview from
-//! `structmdc-raster`.
+//! Written by hand: the table renderer (two fixed formats) and the PLY writer and reader (a header
+//! and fixed-size records). The pictures (colour maps, font, contact sheets, colour bars) come
+//! from `structmdc-viz`, the mesh preview from `structmdc-raster`.
 
 pub mod config;
 pub mod error;

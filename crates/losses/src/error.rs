@@ -1,5 +1,5 @@
 //! Typed errors: every check names the argument and what was wrong with it, so a caller sees
-//! "target_depth: expected [B,1,H,W], got [2,3,48,64]" instead of a libtorch panic.
+//! "target_depth: expected \[B,1,H,W\], got \[2,3,48,64\]" instead of a libtorch panic.
 
 use thiserror::Error;
 

@@ -249,7 +249,7 @@ impl PoseNetConfig {
                 self.blocks.len()
             )));
         }
-        if self.encoder_filters.iter().chain(&self.decoder_filters).any(|&c| c < 1) || self.blocks.iter().any(|&b| b == 0) {
+        if self.encoder_filters.iter().chain(&self.decoder_filters).any(|&c| c < 1) || self.blocks.contains(&0) {
             return Err(ModelError::InvalidConfig("pose net: filters and block counts must be positive".into()));
         }
         Ok(())

@@ -70,7 +70,7 @@ impl DecoderBlock {
 }
 
 /// Blocks `block4` (1/32 -> 1/16, skip 1/16) ... `block1` (-> 1/2, skip 1/2), `block0` (-> full
-/// resolution, no skip), then `output`: 3x3 f_dec[4] -> 1, linear. With the default filters:
+/// resolution, no skip), then `output`: 3x3 f_dec\[4\] -> 1, linear. With the default filters:
 /// 512 -> 256 (+512 skip), 256 -> 128 (+256), 128 -> 128 (+128), 128 -> 64 (+64), 64 -> 12, 12 -> 1.
 #[derive(Debug)]
 pub struct Decoder {
@@ -97,7 +97,7 @@ impl Decoder {
         Decoder { blocks, output }
     }
 
-    /// Per-block outputs from 1/16 to full resolution, then the logits [B,1,H,W] last.
+    /// Per-block outputs from 1/16 to full resolution, then the logits \[B,1,H,W\] last.
     pub fn decode_all(&self, enc: &EncoderOutput, full: (i64, i64)) -> Vec<Tensor> {
         let mut outs = Vec::with_capacity(6);
         let mut x = enc.latent.shallow_clone();
@@ -126,7 +126,7 @@ impl Decoder {
         self.output.forward_path(&x, ForwardPath::Fast)
     }
 
-    /// Logits [B,1,H,W] at full resolution (the reference path).
+    /// Logits \[B,1,H,W\] at full resolution (the reference path).
     pub fn decode(&self, enc: &EncoderOutput, full: (i64, i64)) -> Tensor {
         let mut x = enc.latent.shallow_clone();
         for (i, block) in self.blocks.iter().enumerate() {

@@ -5,7 +5,7 @@ use tch::{nn, Tensor};
 use crate::config::{IntrinsicsScaling, ModelConfig};
 use crate::layers::{hw, Activation, Conv, ForwardPath};
 
-/// Intrinsics of a level whose input is `level` (h, w) pixels, from `k` [B,3,3] of the full `full`
+/// Intrinsics of a level whose input is `level` (h, w) pixels, from `k` \[B,3,3\] of the full `full`
 /// (h, w) image: fx and cx scale by the width ratio, fy and cy by the height ratio (KBNet's
 /// `scale_intrinsics`: an element-wise scale [[sx, 1, sx], [1, sy, sy], [1, 1, 1]], so skew is kept).
 pub fn scale_intrinsics(k: &Tensor, full: (i64, i64), level: (i64, i64)) -> Tensor {
@@ -152,12 +152,12 @@ impl EncoderParts {
 
 /// The KBNet encoder.
 ///
-/// - stems at full resolution: 3x3 image 3 -> f_img[0], 3x3 depth n -> f_dep[0];
+/// - stems at full resolution: 3x3 image 3 -> f_img\[0\], 3x3 depth n -> f_dep\[0\];
 /// - levels 0-3: calibrated back-projection; level l's image/depth inputs have f_img[l-1] / f_dep[l-1]
-///   channels (f[0] at level 0: the stems), its previous fused input f_img[l-1] (none at level 0);
+///   channels (f\[0\] at level 0: the stems), its previous fused input f_img[l-1] (none at level 0);
 ///   the fused filters equal the image filters (KBNet: `n_filters_encoder_fused = n_filters_encoder_image`);
-/// - level 4: 3x3/2 on the level-3 fused features f_img[3] -> f_img[4] and on the depth features
-///   f_dep[3] -> f_dep[4].
+/// - level 4: 3x3/2 on the level-3 fused features f_img\[3\] -> f_img\[4\] and on the depth features
+///   f_dep\[3\] -> f_dep\[4\].
 ///
 /// Every stride-2 convolution gives ceil(h / 2) rows (3x3 with padding 1 and 1x1 with padding 0 agree),
 /// so odd sizes concatenate. Variables: `stem_image`, `stem_depth`, `level{0..3}.{conv_image,
@@ -191,7 +191,7 @@ impl KbnetEncoder {
         KbnetEncoder { stem_image, stem_depth, blocks, level4_image, level4_depth, intrinsics_scaling: cfg.intrinsics_scaling }
     }
 
-    /// `image` [B,3,H,W], `depth_features` [B,n,H,W] (front-end output), `k` [B,3,3] of the full image.
+    /// `image` \[B,3,H,W\], `depth_features` \[B,n,H,W\] (front-end output), `k` \[B,3,3\] of the full image.
     pub fn encode(&self, image: &Tensor, depth_features: &Tensor, k: &Tensor) -> EncoderOutput {
         self.encode_parts(image, depth_features, k, ForwardPath::Fast).into_output()
     }

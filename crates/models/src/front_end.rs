@@ -66,7 +66,7 @@ impl SparseToDensePool {
         Tensor::cat(&levels, 1)
     }
 
-    /// `depth` [B,1,H,W] metres (0 = none), `validity` [B,1,H,W] 0/1 -> [B, n, H, W].
+    /// `depth` \[B,1,H,W\] metres (0 = none), `validity` \[B,1,H,W\] 0/1 -> [B, n, H, W].
     pub fn forward(&self, depth: &Tensor, validity: &Tensor) -> Tensor {
         self.forward_path(depth, validity, ForwardPath::Fast)
     }

@@ -69,7 +69,7 @@ impl MeshDepthRefinement {
         Tensor::cat(&[max_pool(x, 2, 2, 0), min_pool_ignoring_zeros(x, 2, 2, 0)], 1)
     }
 
-    /// `image` [B,3,H,W] in [0,1], `mesh_depth` [B,1,H,W] metres (0 outside the hull) -> [B, n, H, W].
+    /// `image` \[B,3,H,W\] in \[0,1\], `mesh_depth` \[B,1,H,W\] metres (0 outside the hull) -> [B, n, H, W].
     pub fn forward(&self, image: &Tensor, mesh_depth: &Tensor) -> Tensor {
         self.forward_fast(image, mesh_depth)
     }

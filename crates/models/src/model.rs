@@ -11,6 +11,8 @@ use crate::layers::{channels_last, hw, ForwardPath};
 use crate::mdr::MeshDepthRefinement;
 
 /// The front end chosen by the variant.
+// One per model, built once: the size difference of the variants costs nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug)]
 pub enum FrontEnd {
     /// KBNet's sparse-to-dense pool (P, P+L, P+L+M), variables under `front_end`.
@@ -115,9 +117,9 @@ impl DepthCompletionModel {
         (logits.sigmoid() + d_min / self.cfg.d_max).reciprocal() * d_min
     }
 
-    /// `image` [B,3,H,W] in [0,1]; `depth` [B,1,H,W] metres (sparse depth for P/P+L, mesh depth for
-    /// P+L+M/P+L+M+R, 0 = none); `validity` [B,1,H,W] 0/1 (validity map or mesh mask; unused by
-    /// P+L+M+R); `k` [B,3,3] intrinsics of this image -> dense depth [B,1,H,W] metres.
+    /// `image` \[B,3,H,W\] in \[0,1\]; `depth` \[B,1,H,W\] metres (sparse depth for P/P+L, mesh depth for
+    /// P+L+M/P+L+M+R, 0 = none); `validity` \[B,1,H,W\] 0/1 (validity map or mesh mask; unused by
+    /// P+L+M+R); `k` \[B,3,3\] intrinsics of this image -> dense depth \[B,1,H,W\] metres.
     ///
     /// Inputs are not checked (libtorch panics on inconsistent shapes); [`Self::try_forward`] checks.
     ///
@@ -185,7 +187,7 @@ impl DepthCompletionModel {
     }
 }
 
-/// Checks the forward inputs: float32 on one device, [B,3,H,W], [B,1,H,W] twice, [B,3,3], H and W at
+/// Checks the forward inputs: float32 on one device, \[B,3,H,W\], \[B,1,H,W\] twice, \[B,3,3\], H and W at
 /// least [`MIN_INPUT_SIZE`].
 pub fn check_inputs(image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Result<(), ModelError> {
     let is = image.size();

@@ -69,8 +69,8 @@ impl ResBlock {
 
 /// ResNet-18-style pose network on [I_t, I_t'] (6 channels).
 ///
-/// Encoder: 7x7/2 stem (BN, ReLU) 6 -> f[0], 3x3/2 max-pool, stages of `blocks[i]` residual blocks
-/// f[i] -> f[i+1] (stride 1 for the first stage, 2 after). Decoder: 3x3/2 convolutions with BN and
+/// Encoder: 7x7/2 stem (BN, ReLU) 6 -> f\[0\], 3x3/2 max-pool, stages of `blocks[i]` residual blocks
+/// f\[i\] -> f[i+1] (stride 1 for the first stage, 2 after). Decoder: 3x3/2 convolutions with BN and
 /// ReLU (256, 256), 1x1 to 6 (no BN, no activation), spatial mean, times 0.01. The first three
 /// numbers are an axis-angle rotation, the last three a translation; pose = T * R.
 ///
@@ -117,7 +117,7 @@ impl PoseNet {
         PoseNet { stem, stages, decoder, output, output_scale: cfg.output_scale }
     }
 
-    /// The 6 pose parameters [B,6]: (axis-angle rx, ry, rz, translation tx, ty, tz).
+    /// The 6 pose parameters \[B,6\]: (axis-angle rx, ry, rz, translation tx, ty, tz).
     pub fn forward_params(&self, image_t: &Tensor, image_tp: &Tensor, train: bool) -> Tensor {
         let x = Tensor::cat(&[image_t, image_tp], 1);
         let mut x = max_pool(&self.stem.forward_t(&x, train), 3, 2, 1);
@@ -132,14 +132,14 @@ impl PoseNet {
         self.output.forward(&x).mean_dim([2i64, 3].as_slice(), false, Kind::Float) * self.output_scale
     }
 
-    /// Pose of I_t' relative to I_t as [B,4,4] = T(t) * R(r); `train` switches batch norm statistics.
+    /// Pose of I_t' relative to I_t as \[B,4,4\] = T(t) * R(r); `train` switches batch norm statistics.
     pub fn forward_t(&self, image_t: &Tensor, image_tp: &Tensor, train: bool) -> Tensor {
         pose_from_params(&self.forward_params(image_t, image_tp, train))
     }
 }
 
-/// Rotation matrices [B,3,3] from axis-angle vectors [B,3] by Rodrigues' formula
-/// R = I + A(θ) [r]x + B(θ) [r]x², A = sin θ / θ, B = (1 - cos θ) / θ².
+/// Rotation matrices \[B,3,3\] from axis-angle vectors \[B,3\] by Rodrigues' formula
+/// R = I + A(θ) \[r\]x + B(θ) \[r\]x², A = sin θ / θ, B = (1 - cos θ) / θ².
 ///
 /// Differentiable everywhere and stable near θ = 0: below θ = 0.01 A and B come from their Taylor
 /// series in θ² (error < 1e-15), and the exact branch sees θ clamped away from 0, so neither branch
@@ -167,7 +167,7 @@ pub fn rotation_from_axis_angle(r: &Tensor) -> Tensor {
     eye + &a * &skew + bb * skew.matmul(&skew)
 }
 
-/// [B,4,4] pose T * R from [B,6] = (axis-angle, translation): rotation first, then translation,
+/// \[B,4,4\] pose T * R from \[B,6\] = (axis-angle, translation): rotation first, then translation,
 /// i.e. [[R, t], [0, 0, 0, 1]] (monodepth2's `transformation_from_parameters`, as in KBNet).
 pub fn pose_from_params(v: &Tensor) -> Tensor {
     let b = v.size()[0];

@@ -19,7 +19,7 @@ fn save_load_gives_identical_output() {
         let (image, depth, validity, k) = common::inputs(variant, 1, 40, 56, 9);
         let before = tch::no_grad(|| model.forward(&image, &depth, &validity, &k));
 
-        let path = dir.path().join(format!("{}", variant.name().replace('+', "")));
+        let path = dir.path().join(variant.name().replace('+', ""));
         let files = save_checkpoint(&path.join("epoch_3.safetensors"), &vs, &cfg).unwrap();
         assert_eq!(files.config, path.join(CONFIG_FILE));
         assert!(files.weights.is_file() && files.config.is_file());

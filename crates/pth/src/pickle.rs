@@ -415,7 +415,7 @@ impl<'a> Machine<'a> {
     }
 
     fn set_items(&mut self, dict: &Obj, pairs: Vec<Obj>) -> Result<(), PthError> {
-        if pairs.len() % 2 != 0 {
+        if !pairs.len().is_multiple_of(2) {
             return Err(self.malformed("an odd number of items to set in a dict"));
         }
         let Obj::Node(i) = *dict else {

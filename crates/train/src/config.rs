@@ -338,7 +338,8 @@ impl TrainConfig {
             return bad("lr_schedule must start with a [0, lr] entry".into());
         }
         for w in self.lr_schedule.windows(2) {
-            if !(w[1][0] > w[0][0]) {
+            // NaN boundaries fail too.
+            if w[1][0].partial_cmp(&w[0][0]) != Some(std::cmp::Ordering::Greater) {
                 return bad(format!("lr_schedule boundaries must increase: {:?}", self.lr_schedule));
             }
         }
@@ -346,12 +347,13 @@ impl TrainConfig {
             return bad(format!("learning rates must be finite and >= 0: {:?}", self.lr_schedule));
         }
         let a = &self.adam;
-        if !(0.0..1.0).contains(&a.beta1) || !(0.0..1.0).contains(&a.beta2) || !(a.eps > 0.0) {
+        if !(0.0..1.0).contains(&a.beta1) || !(0.0..1.0).contains(&a.beta2) || a.eps.is_nan() || a.eps <= 0.0 {
             return bad(format!("adam needs 0 <= beta < 1 and eps > 0, got {a:?}"));
         }
         let g = &self.augment;
         let [lo, hi] = g.feature_removal_fraction;
-        if !(0.0..=1.0).contains(&g.feature_removal_probability) || !(0.0 <= lo && lo <= hi && hi <= 1.0) {
+        let fractions_ordered = 0.0 <= lo && lo <= hi && hi <= 1.0; // false for NaN
+        if !((0.0..=1.0).contains(&g.feature_removal_probability) && fractions_ordered) {
             return bad(format!("augment: probability and fractions must lie in [0, 1] (low <= high), got {g:?}"));
         }
         if self.loader_threads == 0 || self.prefetch_batches == 0 {

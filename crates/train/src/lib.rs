@@ -12,20 +12,20 @@
 //!   and `checkpoints/latest` naming the newest ([`checkpoint`]);
 //! - `train_log.jsonl` (one [`TrainRecord`] a step: lr, every loss term, time split into loading,
 //!   forward and backward), `val_log.jsonl` ([`ValRecord`]: MAE, RMSE, iMAE, iRMSE, deltas on the
-//!   test list at full image size), `loss_curve.png` ([`plot`]), `train_config.json`.
+//!   test list at full image size), `loss_curve.png` (drawn by `structmdc-viz`), `train_config.json`.
 //!
 //! Data ([`data`], [`loader`]): random crops shared by the three frames (K's principal point
 //! shifted), feature-removal augmentation (half of the samples lose 30-60% of their features),
-//! and the network input recomputed from the remaining features (sparse depth of points for P,
-//! points and line pixels for P+L, the structural sketch's mesh depth and mask for P+L+M and
-//! P+L+M+R). The sparse-loss target is the sparse depth of the remaining points and line pixels.
+//! and the network input recomputed from the remaining features by `structmdc-infer`'s
+//! `frame_inputs` (sparse depth of points for P, points and line pixels for P+L, the structural
+//! sketch's mesh depth and mask for P+L+M and P+L+M+R), the one path validation, evaluation and
+//! `structmdc complete` use too. The sparse-loss target is the sparse depth of the remaining points and line pixels.
 //! Batches are built on worker threads, deterministically from `(seed, batch index)`, so a
 //! resumed run sees exactly the batches an uninterrupted one would.
 //!
 //! Written by hand: Adam ([`adam`]; tch's optimiser state cannot be saved, and a resume must
 //! keep the moments), the loader (a bounded job channel and reordering is all it takes; no crate
-//! gives determinism independent of the number of workers), the checkpoint layout, and the
-//! loss-curve plot (a few polylines; a plotting crate would bring a font stack).
+//! gives determinism independent of the number of workers) and the checkpoint layout.
 
 pub mod adam;
 pub mod checkpoint;
@@ -33,8 +33,6 @@ pub mod config;
 pub mod data;
 pub mod error;
 pub mod loader;
-/// The loss-curve plot, drawn by `structmdc-viz`.
-pub use structmdc_viz::plot;
 mod train;
 
 pub use adam::Adam;
