@@ -21,6 +21,7 @@ const FORWARDED: &str = "complete, import, sketch, synth-void, prepare-void, pre
 #[derive(Parser)]
 #[command(
     name = "cargo xtask",
+    bin_name = "cargo xtask",
     about = "structmdc project automation",
     version,
     after_help = format!("Every other command is the structmdc binary's, forwarded unchanged after setup:\n  {FORWARDED}\n`cargo xtask <command> --help` shows its flags.")
