@@ -35,6 +35,9 @@ pub struct TrainArgs {
     /// Start afresh in an --out folder that holds another run (its checkpoints and logs are removed).
     #[arg(long, conflicts_with = "resume")]
     pub force: bool,
+    /// Replaces the configuration's seed (initialisation, batches, crops, augmentation).
+    #[arg(long)]
+    pub seed: Option<u64>,
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {
@@ -48,6 +51,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         steps: a.steps,
         device: a.device,
         resume: a.resume,
+        seed: a.seed,
     };
     let report = structmdc_train::run_training(&cfg, &overrides).context("train")?;
     eprintln!(

@@ -136,6 +136,11 @@ pub struct TrainConfig {
     /// Which of a frame's ranked features the variant gets (the paper: 150; P takes points only).
     #[serde(default)]
     pub budget: FeatureBudget,
+    /// Sequences held out of training for validation: their triplets are not trained on and
+    /// validation scores their frames instead of `test_frames.txt`, so choices (steps, learning
+    /// rates) are made without looking at the test split. Empty: validate on `test_frames.txt`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub validation_sequences: Vec<String>,
     /// Structural-sketch settings used when the loader recomputes mesh depth.
     #[serde(default)]
     pub mesh: MeshConfig,
@@ -194,8 +199,8 @@ fn default_device() -> String {
     "cpu".into()
 }
 
-/// Command-line overrides (`cargo xtask train --config FILE [--variant ..] [--data ..] [--out ..]
-/// [--steps N] [--device ..] [--resume]`).
+/// Command-line overrides (`structmdc train --config FILE [--variant ..] [--data ..] [--out ..]
+/// [--steps N] [--seed N] [--device ..] [--resume]`).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrainOverrides {
     pub variant: Option<Variant>,
@@ -212,6 +217,9 @@ pub struct TrainOverrides {
     /// Start a fresh run in a folder that holds another run (its checkpoints and logs are removed).
     #[serde(default)]
     pub force: bool,
+    /// Replaces the configuration's `seed` (network initialisation, batches, crops, augmentation).
+    #[serde(default)]
+    pub seed: Option<u64>,
 }
 
 impl TrainConfig {
@@ -252,6 +260,9 @@ impl TrainConfig {
         }
         if let Some(i) = &o.init {
             c.init = Some(i.clone());
+        }
+        if let Some(s) = o.seed {
+            c.seed = s;
         }
         if let Some(dir) = c.init.clone() {
             let m =

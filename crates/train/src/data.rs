@@ -101,6 +101,31 @@ impl PreparedData {
     pub fn intrinsics(&self, sequence: &str) -> Option<Intrinsics> {
         self.intrinsics.get(sequence).copied()
     }
+
+    /// Holds `sequences` out of training: their triplets are dropped and their frames (each target
+    /// once, in list order) become the frames validation scores. Errors if a sequence has no
+    /// triplets (a misspelt name must not silently validate on nothing).
+    pub fn hold_out(&mut self, sequences: &[String]) -> Result<()> {
+        if sequences.is_empty() {
+            return Ok(());
+        }
+        let list = self.root.join(TRAIN_TRIPLETS_FILE);
+        for s in sequences {
+            if !self.triplets.iter().any(|t| &t.target.sequence == s) {
+                return Err(TrainError::data(&list, format!("validation sequence {s:?} has no training triplets")));
+            }
+        }
+        let (held, kept): (Vec<Triplet>, Vec<Triplet>) = self.triplets.drain(..).partition(|t| sequences.contains(&t.target.sequence));
+        self.triplets = kept;
+        let mut frames: Vec<PreparedFrame> = Vec::new();
+        for t in held {
+            if !frames.contains(&t.target) {
+                frames.push(t.target);
+            }
+        }
+        self.test_frames = frames;
+        Ok(())
+    }
 }
 
 /// Removes `round(fraction * n)` of the `n` features (points and lines together), chosen

@@ -261,7 +261,9 @@ impl Trainer {
         if let Some(t) = cfg.threads {
             tch::set_num_threads(t as i32);
         }
-        let data = Arc::new(PreparedData::open(&cfg.data)?);
+        let mut data = PreparedData::open(&cfg.data)?;
+        data.hold_out(&cfg.validation_sequences)?;
+        let data = Arc::new(data);
         if data.triplets.is_empty() {
             return Err(TrainError::data(cfg.data.join(TRAIN_TRIPLETS_FILE), "no training triplets"));
         }

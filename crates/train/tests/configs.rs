@@ -96,9 +96,11 @@ fn synth_tiny_is_small_and_overrides_apply() {
         resume: false,
         init: None,
         force: false,
+        seed: Some(11),
     };
     let d = c.with_overrides(&o).unwrap();
     assert_eq!((d.variant, d.steps, d.epochs), (Variant::P, Some(7), None));
+    assert_eq!(d.seed, 11);
     assert_eq!(d.model_config().variant, Variant::P);
     assert_eq!(d.data, PathBuf::from("elsewhere"));
     assert_eq!(d.out, PathBuf::from("out2"));
@@ -127,4 +129,28 @@ fn bad_configs_are_rejected_with_a_reason() {
     // Unknown fields are an error (a typo must not silently fall back to a default).
     let text = std::fs::read_to_string(configs_dir().join("synth-tiny.json")).unwrap().replacen('{', "{\"bach_size\": 3,", 1);
     assert!(serde_json::from_str::<TrainConfig>(&text).is_err());
+}
+
+#[test]
+fn held_out_sequences_leave_training_and_become_the_validation_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path();
+    let mut triplets = String::new();
+    for seq in ["a", "b"] {
+        std::fs::create_dir_all(root.join(seq)).unwrap();
+        std::fs::write(root.join(seq).join("K.txt"), "100 0 32\n0 100 24\n0 0 1\n").unwrap();
+        for t in 1..4 {
+            triplets += &format!("{seq}/{:02} {seq}/{:02} {seq}/{:02}\n", t - 1, t, t + 1);
+        }
+    }
+    std::fs::write(root.join("train_triplets.txt"), triplets).unwrap();
+    std::fs::write(root.join("test_frames.txt"), "a/09\n").unwrap();
+    let mut data = structmdc_train::data::PreparedData::open(root).unwrap();
+    data.hold_out(&["b".to_string()]).unwrap();
+    assert!(data.triplets.iter().all(|t| t.target.sequence == "a"));
+    assert_eq!(data.triplets.len(), 3);
+    let val: Vec<String> = data.test_frames.iter().map(|f| f.to_string()).collect();
+    assert_eq!(val, ["b/01", "b/02", "b/03"]);
+    let e = data.hold_out(&["c".to_string()]).unwrap_err().to_string();
+    assert!(e.contains("\"c\""), "{e}");
 }
