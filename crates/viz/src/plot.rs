@@ -268,6 +268,39 @@ pub fn write_loss_curve(path: &Path, train: &[Series], val: &[Series]) -> Result
     Ok(())
 }
 
+/// One panel of [`render_panels`]: its curves, the title of its y axis and whether that axis is
+/// logarithmic (base 10). A horizontal reference line (a floor, a baseline) is a series of two
+/// points with the same value at the first and last step.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    /// The curves, each in the legend above the panel.
+    pub series: Vec<Series>,
+    /// The y axis' title (say the unit; about 18 characters fit).
+    pub y_title: String,
+    /// A log10 y axis instead of a linear one.
+    pub log_y: bool,
+}
+
+/// Renders panels stacked top to bottom (each [`W`]-wide and [`PANEL_H`] tall) over one shared
+/// step axis: each with its legend, axes, ticks, y title and the x title [`X_TITLE`]. Curves are
+/// drawn raw (no moving average), with dots at the points when there are few.
+pub fn render_panels(panels: &[Panel]) -> RgbImage {
+    let n = panels.len().max(1) as u32;
+    let mut cv = Canvas { img: RgbImage::from_pixel(W, n * PANEL_H, Rgb([255, 255, 255])) };
+    let xs = panels.iter().flat_map(|p| p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)));
+    let (lo, hi) = xs.filter(|x| x.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+    let range = if lo.is_finite() { (lo.min(0.0), hi.max(lo + 1.0)) } else { (0.0, 1.0) };
+    for (i, p) in panels.iter().enumerate() {
+        panel(&mut cv, i as i64 * PANEL_H as i64, &p.series, range, p.log_y, false, &p.y_title);
+    }
+    cv.img
+}
+
+/// Width of every panel [`render_panels`] draws, pixels.
+pub const PANEL_WIDTH: u32 = W;
+/// Height of every panel [`render_panels`] draws, pixels.
+pub const PANEL_HEIGHT: u32 = PANEL_H;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -382,5 +415,53 @@ mod tests {
         }
         // The titles say what each panel is in and the legend names the unit of the validation MAE.
         assert!(TRAIN_Y_TITLE.contains("loss") && VAL_Y_TITLE.contains("(mm)") && X_TITLE == "step");
+    }
+
+    #[test]
+    fn stacked_panels_keep_their_curves_titles_and_reference_lines() {
+        let red = [200, 0, 0];
+        let blue = [0, 0, 200];
+        let grey = [120, 120, 120];
+        let panels = vec![
+            Panel {
+                series: vec![Series {
+                    name: "rotation".into(),
+                    points: (0..5).map(|i| (i as f64 * 100.0, 5.0 - i as f64)).collect(),
+                    color: red,
+                }],
+                y_title: "error (deg)".into(),
+                log_y: false,
+            },
+            Panel {
+                series: vec![
+                    Series { name: "loss".into(), points: vec![(0.0, 0.5), (400.0, 0.2)], color: blue },
+                    Series { name: "floor".into(), points: vec![(0.0, 0.15), (400.0, 0.15)], color: grey },
+                ],
+                y_title: "photometric".into(),
+                log_y: true,
+            },
+            Panel { series: Vec::new(), y_title: "empty".into(), log_y: false },
+        ];
+        let img = render_panels(&panels);
+        assert_eq!(img.dimensions(), (PANEL_WIDTH, 3 * PANEL_HEIGHT));
+        let count = |c: [u8; 3], y0: u32, y1: u32| {
+            (y0..y1).flat_map(|y| (0..W).map(move |x| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 == c).count()
+        };
+        assert!(count(red, 0, PANEL_H) > 100);
+        assert_eq!(count(red, PANEL_H, 3 * PANEL_H), 0);
+        assert!(count(blue, PANEL_H, 2 * PANEL_H) > 100);
+        assert_eq!(count(blue, 0, PANEL_H) + count(blue, 2 * PANEL_H, 3 * PANEL_H), 0);
+        // The floor is one horizontal row inside the plot area (besides its legend swatch).
+        let plot_rows: Vec<u32> = (PANEL_H + MARGIN_T as u32..2 * PANEL_H - MARGIN_B as u32)
+            .filter(|&y| (MARGIN_L as u32 + 1..W - MARGIN_R as u32).any(|x| img.get_pixel(x, y).0 == grey))
+            .collect();
+        assert!(!plot_rows.is_empty() && plot_rows.len() <= 3, "floor rows {plot_rows:?}");
+        for (i, p) in panels.iter().enumerate() {
+            let y0 = i as i64 * PANEL_H as i64;
+            let (py0, py1) = (y0 + MARGIN_T, y0 + PANEL_H as i64 - MARGIN_B);
+            assert!(shows_text(&img, Y_TITLE_X, (py0 + py1 - text_width(&p.y_title)) / 2, &p.y_title, true), "y title {i}");
+            assert!(shows_text(&img, (MARGIN_L + W as i64 - MARGIN_R - text_width(X_TITLE)) / 2, py1 + X_TITLE_DY, X_TITLE, false));
+        }
+        assert_eq!(render_panels(&[]).dimensions(), (W, PANEL_H));
     }
 }
