@@ -27,6 +27,9 @@ pub enum Coverage {
     Covered,
     /// All pixels, with depth 0 outside the mesh (an error there).
     All,
+    /// All pixels, the mesh inside its hull and the nearest covered pixel's depth outside it
+    /// (`structmdc_raster::fill_nearest`): the fair classical dense row networks are judged against.
+    Filled,
 }
 
 /// What a row is.

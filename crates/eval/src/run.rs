@@ -12,7 +12,7 @@ use structmdc_infer::InputSpec;
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
-use structmdc_raster::{rasterize, FillMode};
+use structmdc_raster::{fill_nearest, rasterize, FillMode};
 use structmdc_train::data::{load_val_frame, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
 use tch::Device;
@@ -150,6 +150,7 @@ pub fn classical_name(base: &str, coverage: Coverage) -> String {
     match coverage {
         Coverage::Covered => format!("{base} [covered pixels]"),
         Coverage::All => format!("{base} [all pixels, 0 outside]"),
+        Coverage::Filled => format!("{base} + nearest fill [all pixels]"),
     }
 }
 
@@ -170,7 +171,7 @@ fn classical_rows(
     bar.set_message("classical rows");
     let mut rows: Vec<Row> = Vec::new();
     for (scaffold, fill_mode, base) in CLASSICAL {
-        for coverage in [Coverage::Covered, Coverage::All] {
+        for coverage in [Coverage::Covered, Coverage::All, Coverage::Filled] {
             rows.push(Row {
                 name: classical_name(base, coverage),
                 kind: MethodKind::Classical { scaffold, fill_mode, coverage },
@@ -191,8 +192,9 @@ fn classical_rows(
             let ms = start.elapsed().as_secs_f64() * 1e3;
             let covered = score(&md.depth.data, &gt, Some(&md.mask.data), m, &gp)?;
             let all = score(&md.depth.data, &gt, None, m, &gp)?;
+            let filled = score(&fill_nearest(&md.depth, &md.mask).data, &gt, None, m, &gp)?;
             let pct = (all.valid_pixels > 0).then(|| 100.0 * covered.valid_pixels as f64 / all.valid_pixels as f64);
-            for (r, im) in [(2 * k, covered), (2 * k + 1, all)] {
+            for (r, im) in [(3 * k, covered), (3 * k + 1, all), (3 * k + 2, filled)] {
                 rows[r].per_frame.push(FrameResult {
                     frame: f.to_string(),
                     valid_pixels: im.valid_pixels,

@@ -78,7 +78,7 @@ fn classical_rows_match_a_hand_computed_frame() {
     let report = run_eval(&cfg).unwrap();
     assert_eq!(report.frames, ["s0/000", "s0/001", "s0/002"]);
     assert_eq!(report.image_size, [W, H]);
-    assert_eq!(report.methods.len(), 6);
+    assert_eq!(report.methods.len(), 9, "3 scaffolds x covered, all with 0 outside, all with the nearest fill");
 
     // Hand check of s0/001, CDT plane: explicit loops over the pixels.
     let gt = read_depth_png(data.join("s0/ground_truth/001.png")).unwrap();
@@ -133,6 +133,12 @@ fn classical_rows_match_a_hand_computed_frame() {
     assert!(mae("Delaunay of points, plane", Coverage::Covered) < 2.5);
     assert!(mae("CDT, image-linear", Coverage::Covered) > 2.0 * mae("CDT, plane", Coverage::Covered));
     assert!(mae("CDT, plane", Coverage::All) > 10.0 * mae("CDT, plane", Coverage::Covered));
+    // The dense classical row: scored on every pixel, far better than 0 outside the hull, and no
+    // better than the mesh on the pixels it covers (outside the hull it only extrapolates).
+    let filled = report.method(&classical_name("CDT, plane", Coverage::Filled)).unwrap();
+    assert_eq!(filled.metrics.total_valid_pixels, all.metrics.total_valid_pixels);
+    assert!(mae("CDT, plane", Coverage::Filled) < 0.5 * mae("CDT, plane", Coverage::All));
+    assert!(mae("CDT, plane", Coverage::Filled) > mae("CDT, plane", Coverage::Covered));
     assert!(cov.mean_covered_percent.unwrap() > 50.0 && cov.mean_covered_percent.unwrap() < 100.0);
     for m in &report.methods {
         assert!(m.ms_per_frame > 0.0, "{}", m.name);
@@ -146,7 +152,7 @@ fn classical_rows_match_a_hand_computed_frame() {
         assert!(tex.contains(&m.name), "{tex}");
     }
     assert!(md_table.starts_with("| Method | MAE [mm] | RMSE [mm] | δ<1.05 [%] | δ<1.10 [%] | δ<1.25³ [%] | iMAE"));
-    assert_eq!(md_table.lines().filter(|l| l.starts_with('|')).count(), 2 + 6);
+    assert_eq!(md_table.lines().filter(|l| l.starts_with('|')).count(), 2 + 9);
     assert!(tex.contains("\\begin{tabular}{lcccccccc}") && tex.contains("\\end{tabular}"));
     assert!(tex.matches("\\textbf{").count() >= 7);
     assert!(render_ablation_table(&report, TableFormat::Md).is_none());
@@ -194,7 +200,7 @@ fn two_variants_tables_figures_and_point_clouds() {
         ..EvalConfig::default()
     };
     let report = run_eval(&cfg).unwrap();
-    assert_eq!(report.methods.len(), 8);
+    assert_eq!(report.methods.len(), 11);
     let names: Vec<&str> = report.methods.iter().map(|m| m.name.as_str()).collect();
     assert_eq!(names[0], "P+L+M+R (Struct-MDC) [run_plmr/step-0]");
     assert_eq!(names[1], "P (KBNet) [p]");

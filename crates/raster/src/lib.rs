@@ -30,6 +30,7 @@
 mod bench_frame;
 mod draw;
 mod error;
+mod fill;
 mod raster;
 mod sketch;
 mod sparse;
@@ -37,6 +38,7 @@ mod sparse;
 pub use bench_frame::bench_frame;
 pub use draw::draw_preview;
 pub use error::RasterError;
+pub use fill::fill_nearest;
 pub use raster::{rasterize, rasterize_by_locate, rasterize_with, FillMode, MeshDepth, RasterOptions};
 pub use sketch::{run_sketch, SketchJob, SketchReport, SKETCH_OUTPUT_NAMES};
 pub use sparse::{draw_line_pixels, sparse_depth, SparseOptions};
