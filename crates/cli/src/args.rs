@@ -212,3 +212,21 @@ mod tests {
         assert!(parse_size("640").unwrap_err().contains("WxH"));
     }
 }
+
+/// `--supervision` of `structmdc train`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SupervisionArg {
+    /// The paper's photometric, sparse-depth and smoothness losses with the pose network.
+    Unsupervised,
+    /// L1 to the ground-truth depth (an upper bound; the pose network is not run).
+    GroundTruth,
+}
+
+impl From<SupervisionArg> for structmdc_train::Supervision {
+    fn from(s: SupervisionArg) -> Self {
+        match s {
+            SupervisionArg::Unsupervised => structmdc_train::Supervision::Unsupervised,
+            SupervisionArg::GroundTruth => structmdc_train::Supervision::GroundTruth,
+        }
+    }
+}

@@ -3,7 +3,7 @@
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
-use crate::args::{DeviceParser, VariantArg};
+use crate::args::{DeviceParser, SupervisionArg, VariantArg};
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
@@ -38,6 +38,10 @@ pub struct TrainArgs {
     /// Replaces the configuration's seed (initialisation, batches, crops, augmentation).
     #[arg(long)]
     pub seed: Option<u64>,
+    /// What the depth network learns from (overrides the configuration's supervision): the paper's
+    /// unsupervised losses, or L1 to the ground truth (a supervised upper bound).
+    #[arg(long, value_enum)]
+    pub supervision: Option<SupervisionArg>,
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {
@@ -52,6 +56,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         device: a.device,
         resume: a.resume,
         seed: a.seed,
+        supervision: a.supervision.map(Into::into),
     };
     let report = structmdc_train::run_training(&cfg, &overrides).context("train")?;
     eprintln!(

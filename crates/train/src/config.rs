@@ -90,6 +90,20 @@ impl Default for AugmentConfig {
     }
 }
 
+/// What the depth network is trained against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Supervision {
+    /// The paper's unsupervised objective: photometric consistency with the pose network's poses,
+    /// sparse feature depth and smoothness (`structmdc-losses`' `total_loss`).
+    #[default]
+    Unsupervised,
+    /// An upper bound: L1 to the target frame's ground-truth depth (`ground_truth/<ts>.png`, 0 = no
+    /// depth), averaged over the pixels that have it (per image, then over the batch); the pose
+    /// network is not run. Network, crops, augmentation, steps and learning rates stay the same.
+    GroundTruth,
+}
+
 /// Everything a training run needs. Serialised verbatim into every checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -131,6 +145,9 @@ pub struct TrainConfig {
     /// Loss weights and outlier removal (paper weights by default).
     #[serde(default)]
     pub loss: LossConfig,
+    /// Unsupervised (the paper's losses, default) or supervised by ground truth (`"ground-truth"`).
+    #[serde(default)]
+    pub supervision: Supervision,
     #[serde(default)]
     pub augment: AugmentConfig,
     /// Which of a frame's ranked features the variant gets (the paper: 150; P takes points only).
@@ -220,6 +237,9 @@ pub struct TrainOverrides {
     /// Replaces the configuration's `seed` (network initialisation, batches, crops, augmentation).
     #[serde(default)]
     pub seed: Option<u64>,
+    /// Replaces the configuration's `supervision` (see [`Supervision`]).
+    #[serde(default)]
+    pub supervision: Option<Supervision>,
 }
 
 impl TrainConfig {
@@ -260,6 +280,9 @@ impl TrainConfig {
         }
         if let Some(i) = &o.init {
             c.init = Some(i.clone());
+        }
+        if let Some(s) = o.supervision {
+            c.supervision = s;
         }
         if let Some(s) = o.seed {
             c.seed = s;

@@ -336,6 +336,19 @@ pub fn load_sample(
     Ok(s)
 }
 
+/// The ground-truth depth of `frame` (`ground_truth/<ts>.png`, metres, 0 = none) inside `crop`,
+/// `[1, h, w]` row-major; the map must be `width x height` (the image's size).
+pub fn load_ground_truth_crop(data: &PreparedData, frame: &PreparedFrame, crop: &Crop, width: u32, height: u32) -> Result<Vec<f32>> {
+    let path = frame.path(&data.root, FileKind::GroundTruth);
+    let gt = read_depth_png(&path)?;
+    if (gt.width, gt.height) != (width, height) {
+        return Err(TrainError::data(&path, format!("ground truth is {}x{}, the image {width}x{height}", gt.width, gt.height)));
+    }
+    let mut out = Vec::with_capacity(crop.width as usize * crop.height as usize);
+    crop_map(&gt.data, width, crop, |v| v, &mut out);
+    Ok(out)
+}
+
 /// A test frame at full size: image `[3, H, W]`, network input, K, ground truth.
 #[derive(Debug, Clone)]
 pub struct ValFrame {

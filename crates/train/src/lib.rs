@@ -37,7 +37,7 @@ mod train;
 
 pub use adam::Adam;
 pub use checkpoint::{latest_checkpoint, list_checkpoints, read_state, verify_checkpoint, TrainState};
-pub use config::{AdamConfig, AugmentConfig, CropType, ModelSize, ScheduleUnit, TrainConfig, TrainOverrides};
+pub use config::{AdamConfig, AugmentConfig, CropType, ModelSize, ScheduleUnit, Supervision, TrainConfig, TrainOverrides};
 pub use error::{Result, TrainError};
 pub use train::{
     read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord, TrainReport, Trainer, ValRecord,

@@ -21,8 +21,9 @@ use rand::seq::SliceRandom;
 use tch::{Device, Tensor};
 
 use crate::config::AugmentConfig;
-use crate::data::{load_sample, PreparedData, Sample};
+use crate::data::{load_ground_truth_crop, load_sample, PreparedData, Sample};
 use crate::error::{Result, TrainError};
+use structmdc_features::layout::FileKind;
 use structmdc_features::rng_for;
 use structmdc_infer::InputSpec;
 
@@ -44,6 +45,9 @@ pub struct Batch {
     pub sparse_depth: Vec<f32>,
     pub sparse_validity: Vec<f32>,
     pub k: Vec<f32>,
+    /// `[B, 1, h, w]` ground-truth depth of the target frames (metres, 0 = none); empty unless
+    /// [`LoaderSpec::ground_truth`].
+    pub ground_truth: Vec<f32>,
     /// Features the network saw, summed over the batch, and those removed by augmentation.
     pub features_kept: usize,
     pub features_removed: usize,
@@ -62,6 +66,8 @@ pub struct BatchTensors {
     pub sparse_depth: Tensor,
     pub sparse_validity: Tensor,
     pub k: Tensor,
+    /// Present when the batch carries ground truth.
+    pub ground_truth: Option<Tensor>,
 }
 
 impl Batch {
@@ -77,6 +83,7 @@ impl Batch {
             sparse_depth: t(&self.sparse_depth, 1),
             sparse_validity: t(&self.sparse_validity, 1),
             k: Tensor::from_slice(&self.k).view([b, 3, 3]).to_device(device),
+            ground_truth: (!self.ground_truth.is_empty()).then(|| t(&self.ground_truth, 1)),
         }
     }
 }
@@ -91,6 +98,9 @@ pub struct LoaderSpec {
     pub input: InputSpec,
     pub augment: AugmentConfig,
     pub seed: u64,
+    /// Also deliver the target frames' cropped ground truth (ground-truth supervision). Reading it
+    /// draws no random numbers: crops and augmentation are those of a run without it.
+    pub ground_truth: bool,
 }
 
 /// Triplet index of stream sample `j`, with a one-epoch permutation cache.
@@ -141,6 +151,7 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
         sparse_depth: Vec::new(),
         sparse_validity: Vec::new(),
         k: Vec::new(),
+        ground_truth: Vec::new(),
         features_kept: 0,
         features_removed: 0,
         build_seconds: 0.0,
@@ -158,6 +169,11 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
         batch.sparse_depth.extend_from_slice(&s.sparse_depth);
         batch.sparse_validity.extend_from_slice(&s.sparse_validity);
         batch.k.extend_from_slice(&s.k);
+        if spec.ground_truth {
+            let path = t.target.path(&spec.data.root, FileKind::Image);
+            let (w, h) = image::image_dimensions(&path).map_err(|e| TrainError::data(&path, e.to_string()))?;
+            batch.ground_truth.extend(load_ground_truth_crop(&spec.data, &t.target, &s.crop, w, h)?);
+        }
         batch.features_kept += s.features_kept;
         batch.features_removed += s.features_removed;
     }
@@ -299,6 +315,7 @@ mod tests {
             sparse_depth: vec![],
             sparse_validity: vec![],
             k: vec![],
+            ground_truth: vec![],
             features_kept: 0,
             features_removed: 0,
             build_seconds: 0.0,

@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
-use structmdc_losses::{total_loss, LossInputs, Neighbour};
+use structmdc_losses::{sparse_depth_loss, total_loss, LossInputs, Neighbour};
 use structmdc_metrics::{evaluate_image, DepthErrors, MetricsAccumulator};
 use structmdc_models::{parse_device, DepthCompletionModel, PoseNet};
 use tch::nn::VarStore;
@@ -15,7 +15,7 @@ use tch::Device;
 
 use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
-use crate::config::{TrainConfig, TrainOverrides};
+use crate::config::{Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
@@ -83,6 +83,11 @@ pub struct TrainRecord {
     pub valid_fraction: f64,
     pub features_kept: usize,
     pub features_removed: usize,
+    /// Ground-truth supervision's term: mean |depth - ground truth| (metres) over the pixels with
+    /// ground truth, per image then over the batch (`None` in unsupervised runs and old logs; the
+    /// unsupervised terms then read 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_truth_l1: Option<f64>,
     pub time: StepTimes,
 }
 
@@ -173,12 +178,19 @@ pub fn redraw_loss_curve(out: &Path) -> Result<()> {
         points: train.iter().map(|r| (r.step as f64, f(r))).collect(),
         color,
     };
-    let t = vec![
-        series("total", |r| r.loss, TOTAL_COLOR),
-        series("photometric", |r| r.photometric, PHOTOMETRIC_COLOR),
-        series("sparse", |r| r.sparse, SPARSE_COLOR),
-        series("smoothness", |r| r.smoothness, SMOOTHNESS_COLOR),
-    ];
+    // A ground-truth-supervised run has one term (the total): its curve, without the empty
+    // unsupervised ones.
+    let supervised = !train.is_empty() && train.iter().all(|r| r.ground_truth_l1.is_some());
+    let t = if supervised {
+        vec![series("ground-truth L1 (m)", |r| r.loss, TOTAL_COLOR)]
+    } else {
+        vec![
+            series("total", |r| r.loss, TOTAL_COLOR),
+            series("photometric", |r| r.photometric, PHOTOMETRIC_COLOR),
+            series("sparse", |r| r.sparse, SPARSE_COLOR),
+            series("smoothness", |r| r.smoothness, SMOOTHNESS_COLOR),
+        ]
+    };
     let v = vec![Series {
         name: "val MAE (mm)".into(),
         points: val.iter().filter_map(|r| r.mae_mm().map(|m| (r.step as f64, m))).collect(),
@@ -300,6 +312,7 @@ impl Trainer {
             input: self.input,
             augment: self.cfg.augment.clone(),
             seed: self.cfg.seed,
+            ground_truth: self.cfg.supervision == Supervision::GroundTruth,
         }
     }
 
@@ -322,6 +335,9 @@ impl Trainer {
         let t0 = Instant::now();
         let validity = structmdc_infer::network_validity(&self.input, &t.input_depth, &t.input_validity)?;
         let depth = self.model.try_forward(&t.image, &t.input_depth, &validity, &t.k)?;
+        if self.cfg.supervision == Supervision::GroundTruth {
+            return self.ground_truth_step(batch, &t, &depth, lr, loading_s, t0);
+        }
         let pose_prev = self.pose.forward_t(&t.image, &t.image_prev, true);
         let pose_next = self.pose.forward_t(&t.image, &t.image_next, true);
         let neighbours = [
@@ -365,6 +381,57 @@ impl Trainer {
             valid_fraction: terms.valid_fraction,
             features_kept: batch.features_kept,
             features_removed: batch.features_removed,
+            ground_truth_l1: None,
+            time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
+        })
+    }
+
+    /// The rest of [`Self::train_step`] under [`Supervision::GroundTruth`]: L1 to the ground truth
+    /// over the pixels that have it, no pose network.
+    fn ground_truth_step(
+        &mut self,
+        batch: &crate::loader::Batch,
+        t: &crate::loader::BatchTensors,
+        depth: &tch::Tensor,
+        lr: f64,
+        loading_s: f64,
+        t0: Instant,
+    ) -> Result<TrainRecord> {
+        let gt = t
+            .ground_truth
+            .as_ref()
+            .ok_or_else(|| TrainError::Loader("ground-truth supervision, but the batch has no ground truth".into()))?;
+        let has_gt = gt.gt(0.0).to_kind(depth.kind());
+        let total = sparse_depth_loss(depth, gt, &has_gt)?;
+        let loss = total.double_value(&[]);
+        let forward_s = t0.elapsed().as_secs_f64();
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged { step: self.step, loss });
+        }
+        let t1 = Instant::now();
+        self.adam.zero_grad();
+        total.backward();
+        let backward_s = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        self.adam.step(lr);
+        let optimizer_s = t2.elapsed().as_secs_f64();
+        self.step += 1;
+        Ok(TrainRecord {
+            step: self.step,
+            epoch: self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64,
+            lr,
+            loss,
+            photometric: 0.0,
+            color: 0.0,
+            structure: 0.0,
+            sparse: 0.0,
+            smoothness: 0.0,
+            feature_pixels: 0,
+            outliers_removed: 0,
+            valid_fraction: has_gt.mean(tch::Kind::Float).double_value(&[]),
+            features_kept: batch.features_kept,
+            features_removed: batch.features_removed,
+            ground_truth_l1: Some(loss),
             time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
         })
     }

@@ -97,6 +97,7 @@ fn synth_tiny_is_small_and_overrides_apply() {
         init: None,
         force: false,
         seed: Some(11),
+        supervision: None,
     };
     let d = c.with_overrides(&o).unwrap();
     assert_eq!((d.variant, d.steps, d.epochs), (Variant::P, Some(7), None));
