@@ -159,7 +159,7 @@ fn classical_rows_match_a_hand_computed_frame() {
     assert_eq!(std::fs::read_to_string(out.join("table.md")).unwrap(), md_table);
     assert!(!out.join("ablation.md").exists());
     let summary: EvalReport = serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(summary.methods.len(), 6);
+    assert_eq!(summary.methods.len(), 9);
     assert_eq!(summary.methods[2].metrics, report.methods[2].metrics);
     for f in &report.files {
         assert!(f.exists(), "{}", f.display());
@@ -168,7 +168,7 @@ fn classical_rows_match_a_hand_computed_frame() {
     // Train split = middle frames of the triplets; limit picks evenly spaced frames.
     let r = run_eval(&EvalConfig { data: data.clone(), split: EvalSplit::Train, ..EvalConfig::default() }).unwrap();
     assert_eq!(r.frames, ["s0/001"]);
-    assert!(rel_close(r.methods[2].metrics.mean.unwrap().mae_mm, mae_cov, 1e-12));
+    assert!(rel_close(r.method(&classical_name("CDT, plane", Coverage::Covered)).unwrap().metrics.mean.unwrap().mae_mm, mae_cov, 1e-12));
     let r = run_eval(&EvalConfig { data, limit: Some(2), ..EvalConfig::default() }).unwrap();
     assert_eq!(r.frames, ["s0/000", "s0/001"]);
 }
