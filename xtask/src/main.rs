@@ -2,11 +2,13 @@
 //!
 //! structmdc's project automation, in the style of rust-analyzer's xtask: `cargo xtask <command>`.
 //! It keeps only what is about the project, not the method: `setup` (libtorch), `test` (the tidy
-//! gate and the whole suite), `demo` (the quick start) and `bench sketch` (criterion). Every other
+//! gate and the whole suite), `demo` (the quick start), `ablation` (the paper's ablation at CPU
+//! scale, orchestrating the binary's commands) and `bench sketch` (criterion). Every other
 //! command is the `structmdc` binary's (crates/cli): xtask provisions libtorch and forwards the
 //! command line to it unchanged, so the flags are declared once. It never depends on tch or on the
 //! project's library crates, so it builds in seconds before libtorch exists.
 
+mod ablation;
 mod demo;
 mod setup;
 mod test;
@@ -46,6 +48,9 @@ enum Cmd {
     },
     /// The quick start: synthetic data -> preparation -> training of Struct-MDC and KBNet -> evaluation tables and figures.
     Demo(demo::DemoArgs),
+    /// The paper's ablation at CPU scale: synthetic benchmark -> preparation -> P, P+L, P+L+M, P+L+M+R (and a
+    /// supervised bound) over seeds -> diagnostics -> evaluation -> the table with spreads.
+    Ablation(ablation::AblationArgs),
     /// `bench sketch`: criterion, structural sketch vs a locate-every-pixel rasteriser; `bench models ...`: the
     /// structmdc binary's network benchmark.
     #[command(disable_help_flag = true)]
@@ -63,6 +68,7 @@ fn main() -> Result<()> {
         Cmd::Setup => setup::run().map(|_| ()),
         Cmd::Test { no_tidy, args } => test::run(&args, !no_tidy),
         Cmd::Demo(a) => demo::run(a),
+        Cmd::Ablation(a) => ablation::run(a),
         Cmd::Bench { args } if args.first().map(String::as_str) == Some("sketch") => bench_sketch(&args[1..]),
         Cmd::Bench { args } => torch::structmdc(std::iter::once("bench".to_string()).chain(args)),
         Cmd::Structmdc(args) => torch::structmdc(args),

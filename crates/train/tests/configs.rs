@@ -20,10 +20,23 @@ fn every_config_file_parses_and_validates() {
     let mut n = 0;
     for entry in std::fs::read_dir(configs_dir()).unwrap() {
         let path = entry.unwrap().path();
-        if path.extension().and_then(|e| e.to_str()) == Some("json") {
-            TrainConfig::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            n += 1;
+        if path.extension().and_then(|e| e.to_str()) != Some("json") {
+            continue;
         }
+        let value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        if let Some(train) = value.get("train") {
+            // An ablation configuration (cargo xtask ablation): its shared training configuration,
+            // with the data folder the ablation sets.
+            let mut train = train.clone();
+            train["data"] = serde_json::json!("prepared");
+            let dir = tempfile::tempdir().unwrap();
+            let file = dir.path().join("train.json");
+            std::fs::write(&file, train.to_string()).unwrap();
+            TrainConfig::from_file(&file).unwrap_or_else(|e| panic!("{} (its \"train\"): {e}", path.display()));
+        } else {
+            TrainConfig::from_file(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        }
+        n += 1;
     }
     assert!(n >= 7, "expected at least 7 configs, found {n}");
 }

@@ -1,0 +1,331 @@
+//! `cargo xtask ablation`: the paper's ablation (Table IV: P, P+L, P+L+M, P+L+M+R) at a scale two
+//! CPU cores can train. It renders a fixed synthetic benchmark, prepares it, trains every variant
+//! with the same budget for each seed (and, as an upper bound, Struct-MDC supervised by ground
+//! truth), runs the training diagnostics, evaluates each seed on the held-out test sequences and
+//! prints the table with the mean and spread over seeds. Every stage is resumable: a second run
+//! reuses what is finished (each stage's own resume, or a stamp written after it succeeded).
+
+use anyhow::{bail, Context, Result};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::{setup, torch};
+
+#[derive(clap::Args, Debug)]
+pub struct AblationArgs {
+    /// The ablation's configuration (benchmark, training, seeds).
+    #[arg(long, default_value = "configs/synth-small.json")]
+    pub config: PathBuf,
+    /// Seeds to train each variant with (default: the configuration's).
+    #[arg(long)]
+    pub seeds: Option<u64>,
+    /// Where everything goes.
+    #[arg(long, default_value = "data/ablation")]
+    pub out: PathBuf,
+}
+
+/// One trained model of the table.
+struct Run {
+    /// The row's name in the ablation table.
+    label: String,
+    variant: String,
+    supervised: bool,
+}
+
+fn field<'a>(v: &'a Value, path: &str, key: &str) -> Result<&'a Value> {
+    v.get(key).with_context(|| format!("{path}: no \"{key}\""))
+}
+
+fn as_arg(v: &Value) -> String {
+    match v {
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+/// Writes `text` to `path` through a temporary file in its folder.
+fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Runs `args` unless `stamp` holds exactly `wanted` (the stamp is removed first and written after
+/// success, so an interrupted stage is never taken for a finished one).
+fn stamped(stamp: &Path, wanted: &str, what: &str, run: impl FnOnce() -> Result<()>) -> Result<()> {
+    if std::fs::read_to_string(stamp).ok().as_deref() == Some(wanted) {
+        eprintln!("    already done: {what}");
+        return Ok(());
+    }
+    let _ = std::fs::remove_file(stamp);
+    run()?;
+    write_atomic(stamp, wanted)
+}
+
+fn slug(s: &str) -> String {
+    s.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect()
+}
+
+/// Mean and sample standard deviation (0 for one value).
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    (mean, var.sqrt())
+}
+
+pub fn run(a: AblationArgs) -> Result<()> {
+    let t_all = Instant::now();
+    let root = setup::project_root();
+    let abs = |p: &Path| if p.is_absolute() { p.to_path_buf() } else { root.join(p) };
+    let (cfg_path, out) = (abs(&a.config), abs(&a.out));
+    let text = std::fs::read_to_string(&cfg_path).with_context(|| format!("reading {}", cfg_path.display()))?;
+    let cfg: Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", cfg_path.display()))?;
+    let p = cfg_path.display().to_string();
+    let synth = field(&cfg, &p, "synth")?;
+    let offset = as_arg(field(field(&cfg, &p, "prepare")?, &p, "offset")?);
+    let seeds = a.seeds.unwrap_or(field(&cfg, &p, "seeds")?.as_u64().context("seeds: a number")?);
+    if seeds == 0 {
+        bail!("--seeds must be at least 1");
+    }
+    let variants: Vec<String> = field(&cfg, &p, "variants")?
+        .as_array()
+        .context("variants: a list")?
+        .iter()
+        .map(|v| v.as_str().map(String::from).context("variants: names such as \"P+L\""))
+        .collect::<Result<_>>()?;
+    let supervised_bound = cfg.get("supervised_bound").and_then(Value::as_bool).unwrap_or(false);
+    let crop_margin = as_arg(cfg.get("eval").and_then(|e| e.get("crop_margin")).unwrap_or(&json!(0)));
+    let mut train = field(&cfg, &p, "train")?.clone();
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut times: Vec<(String, f64)> = Vec::new();
+    let stage = |n: usize, what: &str| {
+        eprintln!("\n==> ablation [{n}/5] {what}");
+        Instant::now()
+    };
+
+    let t = stage(1, "rendering the synthetic benchmark in VOID's layout (structmdc synth-void)");
+    let void = out.join("void");
+    let mut synth_args = vec!["synth-void".to_string(), "--out".into(), void.display().to_string()];
+    for key in ["sequences", "frames", "size", "seed", "density", "noise"] {
+        synth_args.extend([format!("--{key}"), as_arg(field(synth, &p, key)?)]);
+    }
+    let wanted = serde_json::to_string(&synth_args)?;
+    std::fs::create_dir_all(&void)?;
+    stamped(&void.join(".ablation-synth.json"), &wanted, "the benchmark is rendered", || {
+        torch::structmdc(synth_args.iter().map(String::as_str).chain(["--force"]))
+    })?;
+    times.push(("synth-void".into(), t.elapsed().as_secs_f64()));
+
+    let t = stage(2, "preparing it: features, structural sketches, triplets (structmdc prepare-void)");
+    let prepared = out.join("prepared");
+    let (void_arg, prepared_arg) = (void.display().to_string(), prepared.display().to_string());
+    torch::structmdc(["prepare-void", "--root", &void_arg, "--density", "150", "--out", &prepared_arg, "--offset", &offset])?;
+    times.push(("prepare-void".into(), t.elapsed().as_secs_f64()));
+
+    // The training configuration every run shares, written once beside the runs.
+    train["data"] = json!(prepared);
+    let train_cfg = out.join("train_config.json");
+    write_atomic(&train_cfg, &(serde_json::to_string_pretty(&train)? + "\n"))?;
+    let mut runs: Vec<Run> = variants.iter().map(|v| Run { label: v.clone(), variant: v.clone(), supervised: false }).collect();
+    if supervised_bound {
+        runs.push(Run { label: "P+L+M+R, supervised by ground truth (upper bound)".into(), variant: "P+L+M+R".into(), supervised: true });
+    }
+    let run_dir = |seed: u64, r: &Run| {
+        out.join("runs").join(format!("seed-{seed}")).join(if r.supervised {
+            format!("{}-supervised", slug(&r.variant))
+        } else {
+            slug(&r.variant)
+        })
+    };
+
+    let t = stage(3, &format!("training {} model(s) x {seeds} seed(s) with one budget (structmdc train)", runs.len()));
+    let train_arg = train_cfg.display().to_string();
+    for seed in 0..seeds {
+        for r in &runs {
+            let dir = run_dir(seed, r);
+            eprintln!("    seed {seed}: {} -> {}", r.label, dir.display());
+            let mut args: Vec<String> =
+                ["train", "--config", &train_arg, "--variant", &r.variant, "--seed", &seed.to_string()].map(String::from).to_vec();
+            args.extend(["--out".into(), dir.display().to_string()]);
+            if r.supervised {
+                args.extend(["--supervision".into(), "ground-truth".into()]);
+            }
+            if dir.join("checkpoints").join("latest").exists() {
+                args.push("--resume".into());
+            } else if dir.exists() {
+                // Interrupted before its first checkpoint: nothing to resume.
+                args.push("--force".into());
+            }
+            torch::structmdc(&args)?;
+        }
+    }
+    times.push(("train".into(), t.elapsed().as_secs_f64()));
+
+    let t = stage(4, "diagnostics of every unsupervised run: pose error, photometric floor (structmdc diagnose)");
+    let mut diagnostics = Vec::new();
+    for seed in 0..seeds {
+        for r in runs.iter().filter(|r| !r.supervised) {
+            let dir = run_dir(seed, r);
+            let latest = std::fs::read_to_string(dir.join("checkpoints").join("latest")).unwrap_or_default();
+            let ddir = dir.join("diagnostics");
+            std::fs::create_dir_all(&ddir)?;
+            let (d, r_arg) = (prepared_arg.clone(), dir.display().to_string());
+            stamped(&ddir.join(".ablation-stamp"), latest.trim(), &format!("diagnostics of {}", dir.display()), || {
+                torch::structmdc(["diagnose", "--data", &d, "--run", &r_arg])
+            })?;
+            diagnostics.push(ddir.join("diagnostics.png"));
+        }
+    }
+    times.push(("diagnose".into(), t.elapsed().as_secs_f64()));
+
+    let t = stage(5, "evaluating every seed on the held-out test sequences (structmdc eval)");
+    let mut summaries = Vec::new();
+    for seed in 0..seeds {
+        let eval_dir = out.join("eval").join(format!("seed-{seed}"));
+        std::fs::create_dir_all(&eval_dir)?;
+        let dirs: Vec<PathBuf> = runs.iter().map(|r| run_dir(seed, r)).collect();
+        // What this evaluation saw: each run's newest checkpoint.
+        let latest: Vec<String> = dirs
+            .iter()
+            .map(|d| std::fs::read_to_string(d.join("checkpoints").join("latest")).map(|s| format!("{}:{}", d.display(), s.trim())))
+            .collect::<std::io::Result<_>>()
+            .context("a run without checkpoints/latest")?;
+        let mut args: Vec<String> = ["eval", "--data", &prepared_arg, "--table", "--crop-margin", &crop_margin].map(String::from).to_vec();
+        args.extend(["--out".into(), eval_dir.display().to_string(), "--checkpoints".into()]);
+        args.extend(dirs.iter().map(|d| d.display().to_string()));
+        stamped(&eval_dir.join(".ablation-stamp"), &latest.join("\n"), &format!("evaluation of seed {seed}"), || torch::structmdc(&args))?;
+        let path = eval_dir.join("summary.json");
+        let summary: Value = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
+            .with_context(|| format!("{}: not JSON", path.display()))?;
+        summaries.push(summary);
+    }
+    times.push(("eval".into(), t.elapsed().as_secs_f64()));
+
+    let table = aggregate(&runs, &summaries)?;
+    let wall = t_all.elapsed().as_secs_f64();
+    let md = render(&table, seeds, wall, &times);
+    write_atomic(&out.join("ablation.md"), &md)?;
+    let report = json!({
+        "config": cfg_path, "seeds": seeds, "wall_s": wall,
+        "stages": times.iter().map(|(n, s)| json!({"stage": n, "seconds": s})).collect::<Vec<_>>(),
+        "rows": table.iter().map(|r| json!({"method": r.name, "mae_mm": r.mae, "rmse_mm": r.rmse, "imae_per_km": r.imae, "irmse_per_km": r.irmse})).collect::<Vec<_>>(),
+        "diagnostics": diagnostics,
+    });
+    write_atomic(&out.join("ablation.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
+    println!("{md}");
+    eprintln!(
+        "==> ablation finished in {wall:.0} s: {} (table), runs/seed-*/*/loss_curve.png, runs/seed-*/*/diagnostics/diagnostics.png",
+        out.join("ablation.md").display()
+    );
+    Ok(())
+}
+
+/// A row of the ablation table: per-seed values of each metric.
+struct Row {
+    name: String,
+    mae: Vec<f64>,
+    rmse: Vec<f64>,
+    imae: Vec<f64>,
+    irmse: Vec<f64>,
+}
+
+/// Rows by method over the seeds' summaries: the models by the runs' order (their names in each
+/// summary carry the seed's run folder), the classical rows by name.
+fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
+    let mut rows: Vec<Row> = Vec::new();
+    for s in summaries {
+        let methods = s["methods"].as_array().context("summary.json: no methods")?;
+        for (i, m) in methods.iter().enumerate() {
+            let name = if i < runs.len() { runs[i].label.clone() } else { m["name"].as_str().unwrap_or("?").to_string() };
+            let e = &m["metrics"]["mean"];
+            let get = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
+            let row = match rows.iter_mut().position(|r| r.name == name) {
+                Some(j) => &mut rows[j],
+                None => {
+                    rows.push(Row { name, mae: vec![], rmse: vec![], imae: vec![], irmse: vec![] });
+                    rows.last_mut().unwrap()
+                }
+            };
+            row.mae.push(get("mae_mm"));
+            row.rmse.push(get("rmse_mm"));
+            row.imae.push(get("imae_per_km"));
+            row.irmse.push(get("irmse_per_km"));
+        }
+    }
+    Ok(rows)
+}
+
+fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)]) -> String {
+    let cell = |v: &[f64]| {
+        let (m, sd) = mean_sd(v);
+        format!("{m:.1} ± {sd:.1}")
+    };
+    let mut s = String::from("| Method | MAE [mm] | RMSE [mm] | iMAE [1/km] | iRMSE [1/km] |\n|:---|---:|---:|---:|---:|\n");
+    for r in rows {
+        s += &format!("| {} | {} | {} | {} | {} |\n", r.name, cell(&r.mae), cell(&r.rmse), cell(&r.imae), cell(&r.irmse));
+    }
+    s += &format!("\nMean ± sample standard deviation over {seeds} seed(s), held-out test sequences.\n");
+    let mae = |name: &str| rows.iter().find(|r| r.name == name).map(|r| mean_sd(&r.mae).0);
+    let dense = mae("CDT, plane + nearest fill [all pixels]");
+    if let (Some(smdc), Some(kbnet)) = (mae("P+L+M+R"), mae("P")) {
+        s += &format!("\nStruct-MDC / KBNet MAE: {:.3} (target <= 0.80; the paper 0.774).\n", smdc / kbnet);
+        if let Some(d) = dense {
+            s += &format!(
+                "Struct-MDC {} the classical dense row (CDT, plane + nearest fill): {smdc:.1} vs {d:.1} mm.\n",
+                if smdc < d { "beats" } else { "does not beat" }
+            );
+        }
+    }
+    let order: Vec<(String, f64)> = ["P", "P+L", "P+L+M", "P+L+M+R"].iter().filter_map(|v| mae(v).map(|m| (v.to_string(), m))).collect();
+    if order.len() == 4 {
+        let holds = order.windows(2).all(|w| w[1].1 < w[0].1);
+        let seq: Vec<String> = order.iter().map(|(v, m)| format!("{v} {m:.1}")).collect();
+        s += &format!(
+            "Ordering P > P+L > P+L+M > P+L+M+R in MAE: {} ({}).\n",
+            if holds { "holds" } else { "does not hold" },
+            seq.join(", ")
+        );
+    }
+    let stages: Vec<String> = times.iter().map(|(n, t)| format!("{n} {t:.0} s")).collect();
+    s += &format!("Wall time {wall:.0} s ({}).\n", stages.join(", "));
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_is_the_sample_standard_deviation() {
+        assert_eq!(mean_sd(&[2.0]), (2.0, 0.0));
+        let (m, sd) = mean_sd(&[1.0, 3.0]);
+        assert_eq!(m, 2.0);
+        assert!((sd - 2f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rows_follow_the_runs_then_the_classical_names_and_targets_are_judged() {
+        let runs: Vec<Run> = ["P", "P+L", "P+L+M", "P+L+M+R"]
+            .iter()
+            .map(|v| Run { label: v.to_string(), variant: v.to_string(), supervised: false })
+            .collect();
+        let summary = |maes: [f64; 5]| {
+            let names = ["P (KBNet) [seed-x]", "P+L", "P+L+M", "P+L+M+R (Struct-MDC) [seed-x]", "CDT, plane + nearest fill [all pixels]"];
+            json!({"methods": names.iter().zip(maes).map(|(n, m)| json!({"name": n, "metrics": {"mean": {"mae_mm": m, "rmse_mm": 2.0 * m, "imae_per_km": 1.0, "irmse_per_km": 1.0}}})).collect::<Vec<_>>()})
+        };
+        let rows = aggregate(&runs, &[summary([400.0, 380.0, 350.0, 300.0, 320.0]), summary([420.0, 390.0, 360.0, 310.0, 330.0])]).unwrap();
+        assert_eq!(rows.len(), 5);
+        assert_eq!(rows[0].name, "P");
+        assert_eq!(rows[0].mae, [400.0, 420.0]);
+        let md = render(&rows, 2, 1.0, &[]);
+        assert!(md.contains("| P | 410.0 ± 14.1 |"), "{md}");
+        assert!(md.contains("Struct-MDC / KBNet MAE: 0.744"), "{md}");
+        assert!(md.contains("beats the classical dense row"), "{md}");
+        assert!(md.contains("Ordering P > P+L > P+L+M > P+L+M+R in MAE: holds"), "{md}");
+        let rows = aggregate(&runs, &[summary([400.0, 420.0, 350.0, 330.0, 320.0])]).unwrap();
+        let md = render(&rows, 1, 1.0, &[]);
+        assert!(md.contains("does not beat") && md.contains("does not hold"), "{md}");
+    }
+}
