@@ -7,11 +7,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use crate::setup;
-
-/// Whether libhdf5 (with its headers) can be linked: `pkg-config hdf5`.
-fn hdf5_available() -> bool {
-    Command::new("pkg-config").args(["--exists", "hdf5"]).status().is_ok_and(|s| s.success())
-}
+use crate::torch::hdf5_available;
 
 /// `cargo fmt` and `cargo clippy` are rustup components: add them when missing.
 fn ensure_component(cargo_subcommand: &str, component: &str) -> Result<()> {

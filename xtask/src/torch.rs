@@ -7,7 +7,14 @@ use std::process::Command;
 
 use crate::setup;
 
-/// `cargo run -p structmdc-cli --bin structmdc -- <args>` in the workspace root, after setup.
+/// Whether libhdf5 (with its headers) can be linked: `pkg-config hdf5`. Then the NYUv2 HDF5
+/// reader is built in (`prepare-nyu`), and `cargo xtask test` compiles and tests it.
+pub fn hdf5_available() -> bool {
+    Command::new("pkg-config").args(["--exists", "hdf5"]).status().is_ok_and(|s| s.success())
+}
+
+/// `cargo run -p structmdc-cli --bin structmdc -- <args>` in the workspace root, after setup (with
+/// the `hdf5` feature where libhdf5 is installed).
 pub fn structmdc<I, S>(args: I) -> Result<()>
 where
     I: IntoIterator<Item = S>,
@@ -19,7 +26,11 @@ where
         // A user libtorch lies outside target/, where the committed $ORIGIN rpath points.
         cmd.arg("--config").arg(format!("build.rustflags=[\"-C\", \"link-arg=-Wl,-rpath,{}\"]", lt.dir.join("lib").display()));
     }
-    cmd.args(["run", "--quiet", "-p", "structmdc-cli", "--bin", "structmdc", "--"]).args(args);
+    cmd.args(["run", "--quiet", "-p", "structmdc-cli", "--bin", "structmdc"]);
+    if hdf5_available() {
+        cmd.args(["--features", "hdf5"]);
+    }
+    cmd.arg("--").args(args);
     cmd.current_dir(setup::project_root());
     let status = cmd.status().context("running cargo")?;
     if !status.success() {
