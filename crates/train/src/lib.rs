@@ -31,6 +31,7 @@ pub mod adam;
 pub mod checkpoint;
 pub mod config;
 pub mod data;
+pub mod diagnostics;
 pub mod error;
 pub mod loader;
 mod train;
@@ -38,6 +39,7 @@ mod train;
 pub use adam::Adam;
 pub use checkpoint::{latest_checkpoint, list_checkpoints, read_state, verify_checkpoint, TrainState};
 pub use config::{AdamConfig, AugmentConfig, CropType, ModelSize, ScheduleUnit, Supervision, TrainConfig, TrainOverrides};
+pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, DiagnosticsReport};
 pub use error::{Result, TrainError};
 pub use train::{
     read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord, TrainReport, Trainer, ValRecord,

@@ -281,7 +281,7 @@ pub struct Panel {
     pub log_y: bool,
 }
 
-/// Renders panels stacked top to bottom (each [`W`]-wide and [`PANEL_H`] tall) over one shared
+/// Renders panels stacked top to bottom (each [`PANEL_WIDTH`] wide and [`PANEL_HEIGHT`] tall) over one shared
 /// step axis: each with its legend, axes, ticks, y title and the x title [`X_TITLE`]. Curves are
 /// drawn raw (no moving average), with dots at the points when there are few.
 pub fn render_panels(panels: &[Panel]) -> RgbImage {
