@@ -11,6 +11,7 @@ mod args;
 mod bench;
 mod complete;
 mod data;
+mod diagnose;
 mod eval;
 mod import;
 mod train;
@@ -45,6 +46,8 @@ enum Cmd {
     Train(train::TrainArgs),
     /// Evaluate checkpoints and the classical rows on a prepared split; print the paper's tables.
     Eval(eval::EvalArgs),
+    /// Synthetic data only: pose-net error against the true poses, photometric loss with true vs predicted depth and poses, per checkpoint.
+    Diagnose(diagnose::DiagnoseArgs),
     /// Benchmarks of the networks.
     Bench {
         #[command(subcommand)]
@@ -72,6 +75,7 @@ fn main() -> Result<()> {
         Cmd::PreparePlad(a) => data::prepare_plad(a),
         Cmd::Train(a) => train::run(a),
         Cmd::Eval(a) => eval::run(a),
+        Cmd::Diagnose(a) => diagnose::run(a),
         Cmd::Bench { what: Bench::Models(a) } | Cmd::BenchModels(a) => bench::run(a),
     }
 }
