@@ -101,18 +101,6 @@ mod tests {
     use structmdc_raster::FillMode;
     use tch::Device;
 
-    fn frame(n_points: usize, n_lines: usize) -> FrameFeatures {
-        let mut ff = FrameFeatures::new(64, 48, Intrinsics { fx: 50.0, fy: 50.0, cx: 32.0, cy: 24.0 });
-        for i in 0..n_points {
-            ff.points.push(PointFeature::new(1.0 + i as f64, 2.0, 1.0 + i as f64 * 0.01));
-        }
-        for i in 0..n_lines {
-            let y = 5.0 + i as f64;
-            ff.lines.push(LineFeature::new(PointFeature::new(3.0, y, 2.0), PointFeature::new(40.0, y, 2.5)));
-        }
-        ff
-    }
-
     /// A 640x480 frame holding 150 ranked points (25 px apart) and 60 ranked lines, as prepare writes.
     fn ranked_frame() -> FrameFeatures {
         let mut ff = FrameFeatures::new(640, 480, Intrinsics::VOID);
@@ -144,6 +132,31 @@ mod tests {
     }
 
     #[test]
+    fn the_sparse_target_keeps_the_features_augmentation_removed() {
+        let ff = ranked_frame();
+        for v in [Variant::P, Variant::PL, Variant::PLMR] {
+            let spec = InputSpec::for_variant(v);
+            let target = spec.budgeted(&ff);
+            // The input loses every other feature, as the training augmentation removes some.
+            let mut input = target.clone();
+            input.points = target.points.iter().step_by(2).cloned().collect();
+            input.lines = target.lines.iter().step_by(2).cloned().collect();
+            let with_removal = frame_inputs(&target, &input, &spec).unwrap();
+            let without = frame_inputs(&target, &target, &spec).unwrap();
+            assert_eq!(with_removal.sparse_depth, without.sparse_depth, "{v}: the loss target changed");
+            assert_eq!(with_removal.sparse_validity, without.sparse_validity, "{v}");
+            let count = |m: &Mask| m.data.iter().filter(|&&b| b).count();
+            assert!(count(&with_removal.input_validity) < count(&without.input_validity), "{v}: the input kept everything");
+            if v == Variant::P {
+                // KBNet supervises its own input: points only, no line pixels.
+                assert_eq!(count(&without.sparse_validity), 150);
+            } else {
+                assert!(count(&without.sparse_validity) > 150 + 60 * 100);
+            }
+        }
+    }
+
+    #[test]
     fn pool_variants_take_the_outlier_filtered_validity() {
         // A far point (5 m) beside a near one (1 m): KBNet's filter drops the far one from the validity.
         let depth = Tensor::zeros([1, 1, 9, 9], (tch::Kind::Float, Device::Cpu));
@@ -161,16 +174,16 @@ mod tests {
 
     #[test]
     fn inputs_per_variant() {
-        let ff = frame(6, 2);
+        let ff = ranked_frame();
         let mk = |variant| InputSpec { fill_mode: FillMode::Plane, ..InputSpec::for_variant(variant) };
         let p = frame_inputs(&ff, &ff, &mk(Variant::P)).unwrap();
         let pl = frame_inputs(&ff, &ff, &mk(Variant::PL)).unwrap();
         let m = frame_inputs(&ff, &ff, &mk(Variant::PLMR)).unwrap();
         let count = |m: &Mask| m.data.iter().filter(|&&b| b).count();
-        // Points only: at most one pixel each (two points may share none here: x differs).
-        assert_eq!(count(&p.input_validity), 6);
-        // Lines add their pixels (38 px long each).
-        assert!(count(&pl.input_validity) > 6 + 2 * 30);
+        // Points only: one pixel each (they are 25 px apart).
+        assert_eq!(count(&p.input_validity), 150);
+        // Lines add their pixels (330 to 390 px long each, 4 px apart, above the points).
+        assert!(count(&pl.input_validity) > 150 + 60 * 300);
         // P supervises its own points; the others points and line pixels.
         assert_eq!(p.sparse_validity, p.input_validity);
         assert_eq!(pl.sparse_validity, pl.input_validity);

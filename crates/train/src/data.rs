@@ -402,45 +402,6 @@ mod tests {
         ff
     }
 
-    /// A 640x480 frame holding 150 ranked points (25 px apart) and 60 ranked lines, as prepare writes.
-    fn ranked_frame() -> FrameFeatures {
-        let mut ff = FrameFeatures::new(640, 480, Intrinsics::VOID);
-        ff.points = (0..150).map(|i| PointFeature::new(10.0 + (i % 25) as f64 * 25.0, 300.0 + (i / 25) as f64 * 25.0, 2.0)).collect();
-        ff.lines = (0..60)
-            .map(|i| {
-                LineFeature::new(
-                    PointFeature::new(10.0, 10.0 + i as f64 * 4.0, 2.0),
-                    PointFeature::new(400.0 - i as f64, 10.0 + i as f64 * 4.0, 2.0),
-                )
-            })
-            .collect();
-        ff
-    }
-
-    #[test]
-    fn the_sparse_target_keeps_the_features_augmentation_removed() {
-        let ff = ranked_frame();
-        for v in [Variant::P, Variant::PL, Variant::PLMR] {
-            let spec = InputSpec::for_variant(v);
-            let target = spec.budgeted(&ff);
-            let mut input = target.clone();
-            let removed = remove_features(&mut input, 0.5, &mut rng_for(&[1, 2, 3]));
-            assert!(removed > 0);
-            let with_removal = frame_inputs(&target, &input, &spec).unwrap();
-            let without = frame_inputs(&target, &target, &spec).unwrap();
-            assert_eq!(with_removal.sparse_depth, without.sparse_depth, "{v}: the loss target changed");
-            assert_eq!(with_removal.sparse_validity, without.sparse_validity, "{v}");
-            let count = |m: &Mask| m.data.iter().filter(|&&b| b).count();
-            assert!(count(&with_removal.input_validity) < count(&without.input_validity), "{v}: the input kept everything");
-            if v == Variant::P {
-                // KBNet supervises its own input: points only, no line pixels.
-                assert_eq!(count(&without.sparse_validity), 150);
-            } else {
-                assert!(count(&without.sparse_validity) > 150 + 60 * 100);
-            }
-        }
-    }
-
     #[test]
     fn crops_fall_where_the_authors_crops_fall() {
         let aug = AugmentConfig::default();

@@ -353,22 +353,11 @@ impl Trainer {
             neighbours: &neighbours,
         };
         let terms = total_loss(&inputs, &self.cfg.loss)?;
-        let loss = terms.total.double_value(&[]);
         let forward_s = t0.elapsed().as_secs_f64();
-        if !loss.is_finite() {
-            return Err(TrainError::Diverged { step: self.step, loss });
-        }
-        let t1 = Instant::now();
-        self.adam.zero_grad();
-        terms.total.backward();
-        let backward_s = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        self.adam.step(lr);
-        let optimizer_s = t2.elapsed().as_secs_f64();
-        self.step += 1;
+        let (loss, backward_s, optimizer_s) = self.descend(&terms.total, lr)?;
         Ok(TrainRecord {
             step: self.step,
-            epoch: self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64,
+            epoch: self.epoch(),
             lr,
             loss,
             photometric: terms.photometric,
@@ -384,6 +373,28 @@ impl Trainer {
             ground_truth_l1: None,
             time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
         })
+    }
+
+    /// Refuses a non-finite loss, backpropagates it and steps Adam: `(loss, backward_s, optimizer_s)`.
+    fn descend(&mut self, total: &tch::Tensor, lr: f64) -> Result<(f64, f64, f64)> {
+        let loss = total.double_value(&[]);
+        if !loss.is_finite() {
+            return Err(TrainError::Diverged { step: self.step, loss });
+        }
+        let t1 = Instant::now();
+        self.adam.zero_grad();
+        total.backward();
+        let backward_s = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        self.adam.step(lr);
+        let optimizer_s = t2.elapsed().as_secs_f64();
+        self.step += 1;
+        Ok((loss, backward_s, optimizer_s))
+    }
+
+    /// Epochs done after `self.step` steps.
+    fn epoch(&self) -> f64 {
+        self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64
     }
 
     /// The rest of [`Self::train_step`] under [`Supervision::GroundTruth`]: L1 to the ground truth
@@ -403,22 +414,11 @@ impl Trainer {
             .ok_or_else(|| TrainError::Loader("ground-truth supervision, but the batch has no ground truth".into()))?;
         let has_gt = gt.gt(0.0).to_kind(depth.kind());
         let total = sparse_depth_loss(depth, gt, &has_gt)?;
-        let loss = total.double_value(&[]);
         let forward_s = t0.elapsed().as_secs_f64();
-        if !loss.is_finite() {
-            return Err(TrainError::Diverged { step: self.step, loss });
-        }
-        let t1 = Instant::now();
-        self.adam.zero_grad();
-        total.backward();
-        let backward_s = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        self.adam.step(lr);
-        let optimizer_s = t2.elapsed().as_secs_f64();
-        self.step += 1;
+        let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
         Ok(TrainRecord {
             step: self.step,
-            epoch: self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64,
+            epoch: self.epoch(),
             lr,
             loss,
             photometric: 0.0,
