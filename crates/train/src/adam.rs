@@ -27,6 +27,8 @@ struct Slot {
     param: Tensor,
     m: Tensor,
     v: Tensor,
+    /// This variable's learning rate is `lr * lr_scale` ([`Adam::scale_lr`]).
+    lr_scale: f64,
 }
 
 /// Adam over the trainable variables of one or more var stores (each given a name prefix).
@@ -50,10 +52,18 @@ impl Adam {
                 }
                 let m = tch::no_grad(|| param.zeros_like());
                 let v = tch::no_grad(|| param.zeros_like());
-                slots.push(Slot { name: format!("{prefix}{name}"), param, m, v });
+                slots.push(Slot { name: format!("{prefix}{name}"), param, m, v, lr_scale: 1.0 });
             }
         }
         Adam { cfg, slots, step: 0 }
+    }
+
+    /// Scales the learning rate of the variables whose name starts with `prefix` (e.g. the pose
+    /// network's, whose outputs are scaled by 0.01 and learn slowly at the depth network's rate).
+    pub fn scale_lr(&mut self, prefix: &str, scale: f64) {
+        for s in self.slots.iter_mut().filter(|s| s.name.starts_with(prefix)) {
+            s.lr_scale = scale;
+        }
     }
 
     /// Optimiser steps taken so far (the `t` of bias correction).
@@ -90,7 +100,7 @@ impl Adam {
                 let _ = s.m.g_mul_scalar_(beta1).g_add_(&(&g * (1.0 - beta1)));
                 let _ = s.v.g_mul_scalar_(beta2).g_add_(&(&g * &g * (1.0 - beta2)));
                 let denom = (&s.v / bias2).sqrt() + eps;
-                let update = (&s.m / &denom) * (lr / bias1);
+                let update = (&s.m / &denom) * (lr * s.lr_scale / bias1);
                 let _ = s.param.g_sub_(&update);
             }
         });
@@ -197,6 +207,32 @@ mod tests {
         }
         // And it actually optimised.
         assert!(loss(&lin_a, &x, &y).double_value(&[]) < 0.8 * before);
+    }
+
+    /// A scaled group moves exactly `scale` times as far per step as with the plain rate (Adam's
+    /// update is linear in the rate), the others exactly as before.
+    #[test]
+    fn scaled_learning_rate_applies_to_its_prefix_only() {
+        let (vs_a, lin_a, x, y) = problem(5);
+        let (mut vs_b, lin_b, _, _) = problem(6);
+        vs_b.copy(&vs_a).unwrap();
+        let start: Vec<(String, Tensor)> = vs_a.variables().into_iter().map(|(n, t)| (n, t.detach().copy())).collect();
+        let mut plain = Adam::new(&[("a.", &vs_a)], AdamConfig::default());
+        let mut scaled = Adam::new(&[("b.", &vs_b)], AdamConfig::default());
+        scaled.scale_lr("b.", 3.0);
+        scaled.scale_lr("nothing.", 100.0);
+        for (opt, lin) in [(&mut plain, &lin_a), (&mut scaled, &lin_b)] {
+            opt.zero_grad();
+            loss(lin, &x, &y).backward();
+            opt.step(1e-3);
+        }
+        for (name, t0) in &start {
+            let da = &vs_a.variables()[name] - t0;
+            let db = &vs_b.variables()[name] - t0;
+            let diff = (&db - &da * 3.0).abs().max().double_value(&[]);
+            assert!(diff < 1e-6, "{name}: {diff}"); // f32 rounding of steps of ~1e-3
+            assert!(da.abs().max().double_value(&[]) > 1e-4, "{name} moved");
+        }
     }
 
     /// Saving after k steps and loading into a fresh optimiser continues the same trajectory.

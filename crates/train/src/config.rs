@@ -153,6 +153,10 @@ pub struct TrainConfig {
     /// Which of a frame's ranked features the variant gets (the paper: 150; P takes points only).
     #[serde(default)]
     pub budget: FeatureBudget,
+    /// The pose network's learning rate relative to the depth network's (1: one rate for both, as
+    /// the authors train).
+    #[serde(default = "one")]
+    pub pose_lr_scale: f64,
     /// Sequences held out of training for validation: their triplets are not trained on and
     /// validation scores their frames instead of `test_frames.txt`, so choices (steps, learning
     /// rates) are made without looking at the test split. Empty: validate on `test_frames.txt`.
@@ -198,6 +202,10 @@ pub struct TrainConfig {
     /// network. Fine-tuning the authors' released weights on one's own data.
     #[serde(default)]
     pub init: Option<PathBuf>,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 fn default_out() -> PathBuf {
@@ -367,6 +375,9 @@ impl TrainConfig {
         let min = structmdc_models::MIN_INPUT_SIZE as u32;
         if self.crop[0] < min || self.crop[1] < min {
             return bad(format!("crop {:?} must be at least {min}x{min}", self.crop));
+        }
+        if !(self.pose_lr_scale.is_finite() && self.pose_lr_scale > 0.0) {
+            return bad(format!("pose_lr_scale must be finite and > 0, got {}", self.pose_lr_scale));
         }
         if self.lr_schedule.is_empty() || self.lr_schedule[0][0] != 0.0 {
             return bad("lr_schedule must start with a [0, lr] entry".into());

@@ -289,7 +289,8 @@ impl Trainer {
         if let Some(dir) = &cfg.init {
             crate::checkpoint::load_init_weights(dir, &mut model_vs, &mut pose_vs, &model_cfg)?;
         }
-        let adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
+        let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
+        adam.scale_lr("pose_net.", cfg.pose_lr_scale);
         Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: cfg.input_spec(), step: 0 })
     }
 
