@@ -104,6 +104,19 @@ pub enum Supervision {
     GroundTruth,
 }
 
+/// Where the photometric loss's relative poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseSource {
+    /// The pose network, trained with the depth network (the paper).
+    #[default]
+    Network,
+    /// A diagnostic: the true relative poses of the prepared layout's `absolute_pose/` (synthetic
+    /// data has them); the pose network is not run. Tells whether the depth network learns from the
+    /// photometric loss when the poses are right.
+    GroundTruth,
+}
+
 /// Everything a training run needs. Serialised verbatim into every checkpoint.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -153,6 +166,9 @@ pub struct TrainConfig {
     /// Which of a frame's ranked features the variant gets (the paper: 150; P takes points only).
     #[serde(default)]
     pub budget: FeatureBudget,
+    /// Where the photometric loss's poses come from (the pose network unless diagnosing).
+    #[serde(default)]
+    pub pose_source: PoseSource,
     /// The pose network's learning rate relative to the depth network's (1: one rate for both, as
     /// the authors train).
     #[serde(default = "one")]

@@ -48,6 +48,9 @@ pub struct Batch {
     /// `[B, 1, h, w]` ground-truth depth of the target frames (metres, 0 = none); empty unless
     /// [`LoaderSpec::ground_truth`].
     pub ground_truth: Vec<f32>,
+    /// `[B, 2, 4, 4]` true relative poses `T_{t-k <- t}`, `T_{t+k <- t}` (row-major); empty unless
+    /// [`LoaderSpec::true_poses`].
+    pub true_poses: Vec<f32>,
     /// Features the network saw, summed over the batch, and those removed by augmentation.
     pub features_kept: usize,
     pub features_removed: usize,
@@ -68,6 +71,8 @@ pub struct BatchTensors {
     pub k: Tensor,
     /// Present when the batch carries ground truth.
     pub ground_truth: Option<Tensor>,
+    /// `[B, 4, 4]` true relative poses to the previous and the next frame, when the batch carries them.
+    pub true_poses: Option<(Tensor, Tensor)>,
 }
 
 impl Batch {
@@ -84,6 +89,10 @@ impl Batch {
             sparse_validity: t(&self.sparse_validity, 1),
             k: Tensor::from_slice(&self.k).view([b, 3, 3]).to_device(device),
             ground_truth: (!self.ground_truth.is_empty()).then(|| t(&self.ground_truth, 1)),
+            true_poses: (!self.true_poses.is_empty()).then(|| {
+                let all = Tensor::from_slice(&self.true_poses).view([b, 2, 4, 4]).to_device(device);
+                (all.select(1, 0), all.select(1, 1))
+            }),
         }
     }
 }
@@ -101,6 +110,8 @@ pub struct LoaderSpec {
     /// Also deliver the target frames' cropped ground truth (ground-truth supervision). Reading it
     /// draws no random numbers: crops and augmentation are those of a run without it.
     pub ground_truth: bool,
+    /// Also deliver each triplet's true relative poses (`absolute_pose/`; [`crate::config::PoseSource`]).
+    pub true_poses: bool,
 }
 
 /// Triplet index of stream sample `j`, with a one-epoch permutation cache.
@@ -152,6 +163,7 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
         sparse_validity: Vec::new(),
         k: Vec::new(),
         ground_truth: Vec::new(),
+        true_poses: Vec::new(),
         features_kept: 0,
         features_removed: 0,
         build_seconds: 0.0,
@@ -173,6 +185,18 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
             let path = t.target.path(&spec.data.root, FileKind::Image);
             let (w, h) = image::image_dimensions(&path).map_err(|e| TrainError::data(&path, e.to_string()))?;
             batch.ground_truth.extend(load_ground_truth_crop(&spec.data, &t.target, &s.crop, w, h)?);
+        }
+        if spec.true_poses {
+            let pose = |f: &structmdc_features::PreparedFrame| {
+                let path = f.path(&spec.data.root, FileKind::AbsolutePose);
+                structmdc_features::read_pose(&path).map_err(TrainError::from)
+            };
+            let target = pose(&t.target)?;
+            for source in [&t.prev, &t.next] {
+                // Column-major glam matrix to row-major: T_{source <- target}.
+                let m = target.relative_to(&pose(source)?).transpose().to_cols_array();
+                batch.true_poses.extend(m.iter().map(|&v| v as f32));
+            }
         }
         batch.features_kept += s.features_kept;
         batch.features_removed += s.features_removed;
@@ -316,6 +340,7 @@ mod tests {
             sparse_validity: vec![],
             k: vec![],
             ground_truth: vec![],
+            true_poses: vec![],
             features_kept: 0,
             features_removed: 0,
             build_seconds: 0.0,

@@ -15,7 +15,7 @@ use tch::Device;
 
 use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
-use crate::config::{Supervision, TrainConfig, TrainOverrides};
+use crate::config::{PoseSource, Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
@@ -314,6 +314,7 @@ impl Trainer {
             augment: self.cfg.augment.clone(),
             seed: self.cfg.seed,
             ground_truth: self.cfg.supervision == Supervision::GroundTruth,
+            true_poses: self.cfg.pose_source == PoseSource::GroundTruth,
         }
     }
 
@@ -339,8 +340,10 @@ impl Trainer {
         if self.cfg.supervision == Supervision::GroundTruth {
             return self.ground_truth_step(batch, &t, &depth, lr, loading_s, t0);
         }
-        let pose_prev = self.pose.forward_t(&t.image, &t.image_prev, true);
-        let pose_next = self.pose.forward_t(&t.image, &t.image_next, true);
+        let (pose_prev, pose_next) = match &t.true_poses {
+            Some((prev, next)) => (prev.shallow_clone(), next.shallow_clone()),
+            None => (self.pose.forward_t(&t.image, &t.image_prev, true), self.pose.forward_t(&t.image, &t.image_next, true)),
+        };
         let neighbours = [
             Neighbour { image: &t.image_prev, pose_target_to_source: &pose_prev },
             Neighbour { image: &t.image_next, pose_target_to_source: &pose_next },
