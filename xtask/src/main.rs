@@ -18,7 +18,8 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 /// The `structmdc` commands xtask forwards (their flags: `cargo xtask <command> --help`).
-const FORWARDED: &str = "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, bench models";
+const FORWARDED: &str =
+    "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, diagnose, bench models";
 
 #[derive(Parser)]
 #[command(
