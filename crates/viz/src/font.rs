@@ -2,7 +2,9 @@
 //! scale, flat or turned up for y-axis titles. Written by hand: a text-rendering
 //! crate would bring a TrueType font and a rasteriser for a few dozen upper-case labels.
 
-use image::{Rgb, RgbImage};
+use image::RgbImage;
+
+use crate::draw::put_pixel_clipped;
 
 /// Rows of a glyph, 5 bits each (bit 4 = leftmost column).
 fn glyph(c: char) -> [u8; 7] {
@@ -88,10 +90,7 @@ pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, col
                 }
                 for dy in 0..s {
                     for dx in 0..s {
-                        let (px, py) = (gx + col * s + dx, y + row as i64 * s + dy);
-                        if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
-                            img.put_pixel(px as u32, py as u32, Rgb(color));
-                        }
+                        put_pixel_clipped(img, gx + col * s + dx, y + row as i64 * s + dy, color);
                     }
                 }
             }
@@ -112,10 +111,7 @@ pub fn draw_text_up(img: &mut RgbImage, x: i64, y: i64, text: &str, scale: u32, 
     draw_text(&mut flat, 0, 0, text, s, [255, 255, 255]);
     for (u, v, p) in flat.enumerate_pixels() {
         if p.0[0] != 0 {
-            let (px, py) = (x + v as i64, y + (w - 1 - u) as i64);
-            if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
-                img.put_pixel(px as u32, py as u32, Rgb(color));
-            }
+            put_pixel_clipped(img, x + v as i64, y + (w - 1 - u) as i64, color);
         }
     }
 }
