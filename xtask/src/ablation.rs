@@ -51,9 +51,9 @@ fn write_atomic(path: &Path, text: &str) -> Result<()> {
     std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Runs `args` unless `stamp` holds exactly `wanted` (the stamp is removed first and written after
+/// Runs `run` unless `stamp` holds exactly `wanted` (the stamp is removed first and written after
 /// success, so an interrupted stage is never taken for a finished one).
-fn stamped(stamp: &Path, wanted: &str, what: &str, run: impl FnOnce() -> Result<()>) -> Result<()> {
+pub(crate) fn stamped(stamp: &Path, wanted: &str, what: &str, run: impl FnOnce() -> Result<()>) -> Result<()> {
     if std::fs::read_to_string(stamp).ok().as_deref() == Some(wanted) {
         eprintln!("    already done: {what}");
         return Ok(());

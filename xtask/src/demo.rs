@@ -4,7 +4,7 @@
 //! (configs/synth-tiny.json), evaluates both with the classical rows, prints the table and writes
 //! the figures. A second run reuses every finished stage.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -54,20 +54,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
         ["--sequences", &sequences, "--frames", &frames, "--size", "160x120", "--seed", "0", "--density", "150", "--noise", "0.01"]
             .map(String::from),
     );
-    // The stamp records the command that made the data; it is removed before a new one runs, so an
-    // interrupted rendering is never taken for a finished one.
-    let stamp = void.join(".demo-synth.json");
+    // The demo's own data: regenerating over it (its stamp changed) is intended.
     let wanted = serde_json::to_string(&synth)?;
-    if std::fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) {
-        eprintln!("    already there: {}", void.display());
-    } else {
-        let _ = std::fs::remove_file(&stamp);
-        // The demo's own data (its stamp changed): regenerating over it is intended.
-        torch::structmdc(synth.iter().map(String::as_str).chain(["--force"]))?;
-        let tmp = void.join(".demo-synth.json.partial");
-        std::fs::write(&tmp, &wanted).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, &stamp).with_context(|| format!("writing {}", stamp.display()))?;
-    }
+    let what = format!("{} is rendered", void.display());
+    crate::ablation::stamped(&void.join(".demo-synth.json"), &wanted, &what, || {
+        torch::structmdc(synth.iter().map(String::as_str).chain(["--force"]))
+    })?;
     done(t, &mut times, "synth-void");
 
     let t = stage(3, "preparing it: detect corners and lines, sample depth, CDT mesh depth, triplets (structmdc prepare-void)");
