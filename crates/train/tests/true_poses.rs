@@ -38,10 +38,7 @@ fn true_poses_reach_the_loss_and_leave_the_pose_network_alone() {
                 // The crop is somewhere in the image: the crop's pixels appear in it at some offset.
                 let crop = tch::Tensor::from_slice(&batch.image).view([1, 3, h, w]);
                 let (ih, iw) = (f.image.size()[2], f.image.size()[3]);
-                (0..=ih - h).any(|y| {
-                    (0..=iw - w)
-                        .any(|x| f.image.narrow(2, y, h).narrow(3, x, w).allclose(&crop, 0.0, 1e-6, false))
-                })
+                (0..=ih - h).any(|y| (0..=iw - w).any(|x| f.image.narrow(2, y, h).narrow(3, x, w).allclose(&crop, 0.0, 1e-6, false)))
             })
             .expect("the batch's target is a listed triplet");
         let truth = load_triplet(&trainer.data, triplet, Device::Cpu).unwrap().true_poses;
@@ -66,9 +63,7 @@ fn true_poses_reach_the_loss_and_leave_the_pose_network_alone() {
     let batch = build_batch(&spec, 0).unwrap();
     let record = trainer.train_step(&batch, Instant::now()).unwrap();
     assert!(record.loss.is_finite() && record.photometric > 0.0, "{record:?}");
-    let changed = |before: &[tch::Tensor], vs: &tch::nn::VarStore| {
-        before.iter().zip(vs.trainable_variables()).any(|(a, b)| !a.equal(&b))
-    };
+    let changed = |before: &[tch::Tensor], vs: &tch::nn::VarStore| before.iter().zip(vs.trainable_variables()).any(|(a, b)| !a.equal(&b));
     assert!(changed(&depth_before, &trainer.model_vs), "the depth network did not learn");
     assert!(!changed(&pose_before, &trainer.pose_vs), "the pose network changed although it was not run");
 }
