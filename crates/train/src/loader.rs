@@ -193,9 +193,9 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
             };
             let target = pose(&t.target)?;
             for source in [&t.prev, &t.next] {
-                // Column-major glam matrix to row-major: T_{source <- target}.
-                let m = target.relative_to(&pose(source)?).transpose().to_cols_array();
-                batch.true_poses.extend(m.iter().map(|&v| v as f32));
+                // T_{source <- target}, row-major: the matrix the diagnostics score the pose net against.
+                let m = crate::diagnostics::true_relative_pose(&target, &pose(source)?);
+                batch.true_poses.extend(m.iter().flatten().map(|&v| v as f32));
             }
         }
         batch.features_kept += s.features_kept;
