@@ -220,6 +220,8 @@ pub enum SupervisionArg {
     Unsupervised,
     /// L1 to the ground-truth depth (an upper bound; the pose network is not run).
     GroundTruth,
+    /// The pose network alone, photometric loss on the input mesh depth (a warm-up for `pose_init`).
+    PoseOnMesh,
 }
 
 impl From<SupervisionArg> for structmdc_train::Supervision {
@@ -227,6 +229,7 @@ impl From<SupervisionArg> for structmdc_train::Supervision {
         match s {
             SupervisionArg::Unsupervised => structmdc_train::Supervision::Unsupervised,
             SupervisionArg::GroundTruth => structmdc_train::Supervision::GroundTruth,
+            SupervisionArg::PoseOnMesh => structmdc_train::Supervision::PoseOnMesh,
         }
     }
 }

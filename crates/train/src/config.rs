@@ -102,6 +102,13 @@ pub enum Supervision {
     /// depth), averaged over the pixels that have it (per image, then over the batch); the pose
     /// network is not run. Network, crops, augmentation, steps and learning rates stay the same.
     GroundTruth,
+    /// A warm-up for the pose network alone: the photometric term with the input mesh depth
+    /// standing in for the predicted depth (pixels without mesh depth left out). The depth
+    /// network is neither run nor changed; needs a variant with mesh depth (P+L+M, P+L+M+R). Its
+    /// checkpoint starts another run's pose network through [`TrainConfig::pose_init`]: a pose
+    /// step costs a tenth of a depth step, and the pose network needs thousands of them
+    /// (docs/results/ablation-synth-small.md).
+    PoseOnMesh,
 }
 
 /// Where the photometric loss's relative poses come from.
@@ -115,6 +122,21 @@ pub enum PoseSource {
     /// data has them); the pose network is not run. Tells whether the depth network learns from the
     /// photometric loss when the poses are right.
     GroundTruth,
+}
+
+/// How the pose network's batch norm sees the two pairs (I_t, I_{t-k}) and (I_t, I_{t+k}) of a
+/// training batch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PosePairs {
+    /// Both pairs in one forward pass of 2B samples, so batch norm's statistics come from 2B
+    /// samples. At small crops the decoder's last maps are 1x1, and with B = 4 separate passes
+    /// normalise each channel over 4 numbers; on the CPU ablation that held the pose network at
+    /// the identity (docs/results/ablation-synth-small.md).
+    #[default]
+    Joint,
+    /// One pass per pair, as the authors' training does (statistics over B samples each).
+    Separate,
 }
 
 /// Everything a training run needs. Serialised verbatim into every checkpoint.
@@ -169,6 +191,9 @@ pub struct TrainConfig {
     /// Where the photometric loss's poses come from (the pose network unless diagnosing).
     #[serde(default)]
     pub pose_source: PoseSource,
+    /// One forward pass of the pose network for both neighbours (the default) or one per neighbour.
+    #[serde(default)]
+    pub pose_pairs: PosePairs,
     /// The pose network's learning rate relative to the depth network's (1: one rate for both, as
     /// the authors train).
     #[serde(default = "one")]
@@ -218,6 +243,10 @@ pub struct TrainConfig {
     /// network. Fine-tuning the authors' released weights on one's own data.
     #[serde(default)]
     pub init: Option<PathBuf>,
+    /// Start only the pose network from this checkpoint folder's `pose_net.safetensors` (e.g. a
+    /// [`Supervision::PoseOnMesh`] warm-up), the depth network from scratch (or from `init`).
+    #[serde(default)]
+    pub pose_init: Option<PathBuf>,
 }
 
 fn one() -> f64 {
@@ -391,6 +420,12 @@ impl TrainConfig {
         let min = structmdc_models::MIN_INPUT_SIZE as u32;
         if self.crop[0] < min || self.crop[1] < min {
             return bad(format!("crop {:?} must be at least {min}x{min}", self.crop));
+        }
+        if self.supervision == Supervision::PoseOnMesh && !self.model_config().variant.uses_mesh_depth() {
+            return bad(format!(
+                "supervision pose-on-mesh needs a variant with mesh depth (P+L+M or P+L+M+R), not {}",
+                self.model_config().variant.name()
+            ));
         }
         if !(self.pose_lr_scale.is_finite() && self.pose_lr_scale > 0.0) {
             return bad(format!("pose_lr_scale must be finite and > 0, got {}", self.pose_lr_scale));

@@ -38,7 +38,9 @@ mod train;
 
 pub use adam::Adam;
 pub use checkpoint::{latest_checkpoint, list_checkpoints, read_state, verify_checkpoint, TrainState};
-pub use config::{AdamConfig, AugmentConfig, CropType, ModelSize, PoseSource, ScheduleUnit, Supervision, TrainConfig, TrainOverrides};
+pub use config::{
+    AdamConfig, AugmentConfig, CropType, ModelSize, PosePairs, PoseSource, ScheduleUnit, Supervision, TrainConfig, TrainOverrides,
+};
 pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, DiagnosticsReport};
 pub use error::{Result, TrainError};
 pub use train::{

@@ -15,7 +15,7 @@ use tch::Device;
 
 use crate::adam::Adam;
 use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
-use crate::config::{PoseSource, Supervision, TrainConfig, TrainOverrides};
+use crate::config::{PosePairs, PoseSource, Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
@@ -289,6 +289,9 @@ impl Trainer {
         if let Some(dir) = &cfg.init {
             crate::checkpoint::load_init_weights(dir, &mut model_vs, &mut pose_vs, &model_cfg)?;
         }
+        if let Some(dir) = &cfg.pose_init {
+            structmdc_models::load_var_store_checked(&mut pose_vs, &dir.join(crate::checkpoint::POSE_NET_FILE), "pose net")?;
+        }
         let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
         adam.scale_lr("pose_net.", cfg.pose_lr_scale);
         Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: cfg.input_spec(), step: 0 })
@@ -335,6 +338,9 @@ impl Trainer {
         let loading_s = load_start.elapsed().as_secs_f64();
         let lr = self.cfg.lr_at(self.step, self.data.triplets.len());
         let t0 = Instant::now();
+        if self.cfg.supervision == Supervision::PoseOnMesh {
+            return self.pose_on_mesh_step(batch, &t, lr, loading_s, t0);
+        }
         let validity = structmdc_infer::network_validity(&self.input, &t.input_depth, &t.input_validity)?;
         let depth = self.model.try_forward(&t.image, &t.input_depth, &validity, &t.k)?;
         if self.cfg.supervision == Supervision::GroundTruth {
@@ -342,7 +348,7 @@ impl Trainer {
         }
         let (pose_prev, pose_next) = match &t.true_poses {
             Some((prev, next)) => (prev.shallow_clone(), next.shallow_clone()),
-            None => (self.pose.forward_t(&t.image, &t.image_prev, true), self.pose.forward_t(&t.image, &t.image_next, true)),
+            None => self.predicted_poses(&t),
         };
         let neighbours = [
             Neighbour { image: &t.image_prev, pose_target_to_source: &pose_prev },
@@ -379,6 +385,20 @@ impl Trainer {
         })
     }
 
+    /// The pose network's `(T_{t-k <- t}, T_{t+k <- t})` for a batch, in training mode.
+    fn predicted_poses(&self, t: &crate::loader::BatchTensors) -> (tch::Tensor, tch::Tensor) {
+        match self.cfg.pose_pairs {
+            PosePairs::Separate => (self.pose.forward_t(&t.image, &t.image_prev, true), self.pose.forward_t(&t.image, &t.image_next, true)),
+            PosePairs::Joint => {
+                let b = t.image.size()[0];
+                let targets = tch::Tensor::cat(&[&t.image, &t.image], 0);
+                let sources = tch::Tensor::cat(&[&t.image_prev, &t.image_next], 0);
+                let both = self.pose.forward_t(&targets, &sources, true);
+                (both.narrow(0, 0, b), both.narrow(0, b, b))
+            }
+        }
+    }
+
     /// Refuses a non-finite loss, backpropagates it and steps Adam: `(loss, backward_s, optimizer_s)`.
     fn descend(&mut self, total: &tch::Tensor, lr: f64) -> Result<(f64, f64, f64)> {
         let loss = total.double_value(&[]);
@@ -399,6 +419,53 @@ impl Trainer {
     /// Epochs done after `self.step` steps.
     fn epoch(&self) -> f64 {
         self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64
+    }
+
+    /// [`Self::train_step`] under [`Supervision::PoseOnMesh`]: the photometric term of the pose
+    /// network's poses with the input mesh depth as the target's depth, over the pixels that have
+    /// mesh depth (and reproject into the source, when `loss.mask_photometric`).
+    fn pose_on_mesh_step(
+        &mut self,
+        batch: &crate::loader::Batch,
+        t: &crate::loader::BatchTensors,
+        lr: f64,
+        loading_s: f64,
+        t0: Instant,
+    ) -> Result<TrainRecord> {
+        let (pose_prev, pose_next) = self.predicted_poses(t);
+        let depth = &t.input_depth;
+        let has_mesh = depth.gt(0.0).to_kind(depth.kind());
+        let w = &self.cfg.loss.weights;
+        let (mut color, mut structure) = (0.0, 0.0);
+        let mut total = tch::Tensor::zeros([], (depth.kind(), depth.device()));
+        for (source, pose) in [(&t.image_prev, &pose_prev), (&t.image_next, &pose_next)] {
+            let (warped, valid) = structmdc_losses::warp(source, depth, pose, &t.k)?;
+            let mask = if self.cfg.loss.mask_photometric { &has_mesh * valid } else { has_mesh.shallow_clone() };
+            let (c, s) = structmdc_losses::photometric_parts(&t.image, &warped, Some(&mask), self.cfg.loss.ssim_border)?;
+            color += c.double_value(&[]);
+            structure += s.double_value(&[]);
+            total += c * w.w_1 + s * w.w_2;
+        }
+        let forward_s = t0.elapsed().as_secs_f64();
+        let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
+        Ok(TrainRecord {
+            step: self.step,
+            epoch: self.epoch(),
+            lr,
+            loss,
+            photometric: loss,
+            color,
+            structure,
+            sparse: 0.0,
+            smoothness: 0.0,
+            feature_pixels: 0,
+            outliers_removed: 0,
+            valid_fraction: has_mesh.mean(tch::Kind::Float).double_value(&[]),
+            features_kept: batch.features_kept,
+            features_removed: batch.features_removed,
+            ground_truth_l1: None,
+            time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
+        })
     }
 
     /// The rest of [`Self::train_step`] under [`Supervision::GroundTruth`]: L1 to the ground truth
@@ -448,6 +515,9 @@ fn check_run_folder(cfg: &TrainConfig, o: &TrainOverrides) -> Result<()> {
     let mut inputs: Vec<(&str, &Path)> = vec![("prepared data", cfg.data.as_path())];
     if let Some(i) = &cfg.init {
         inputs.push(("--init checkpoint", i.as_path()));
+    }
+    if let Some(i) = &cfg.pose_init {
+        inputs.push(("pose_init checkpoint", i.as_path()));
     }
     structmdc_features::refuse_output_over_inputs(out, &inputs).map_err(|e| TrainError::Config(e.to_string()))?;
     let holds_run = [CHECKPOINTS_DIR, TRAIN_LOG, VAL_LOG].iter().any(|f| out.join(f).exists());
