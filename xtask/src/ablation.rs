@@ -142,23 +142,47 @@ pub fn run(a: AblationArgs) -> Result<()> {
 
     let t = stage(3, &format!("training {} model(s) x {seeds} seed(s) with one budget (structmdc train)", runs.len()));
     let train_arg = train_cfg.display().to_string();
+    let warmup = cfg.get("pose_warmup");
     for seed in 0..seeds {
+        let seed_dir = out.join("runs").join(format!("seed-{seed}"));
+        // The pose network's warm-up, shared by this seed's unsupervised runs (see PoseOnMesh).
+        let unsupervised_cfg = match warmup {
+            None => train_arg.clone(),
+            Some(w) => {
+                let dir = seed_dir.join("pose-warmup");
+                let variant = field(w, &p, "variant")?.as_str().context("pose_warmup.variant: a name such as \"P+L+M\"")?;
+                let steps = field(w, &p, "steps")?.as_u64().context("pose_warmup.steps: a number")?;
+                let mut warm = train.clone();
+                warm["steps"] = json!(steps);
+                warm["lr_schedule"] = field(w, &p, "lr_schedule")?.clone();
+                warm["checkpoint_every"] = json!(steps.div_ceil(4).max(1));
+                warm["validate_every"] = json!(0);
+                warm["validate_at_start"] = json!(false);
+                let warm_cfg = seed_dir.join("pose-warmup.json");
+                std::fs::create_dir_all(&seed_dir)?;
+                write_atomic(&warm_cfg, &(serde_json::to_string_pretty(&warm)? + "\n"))?;
+                eprintln!("    seed {seed}: pose network warm-up on the mesh depth, {steps} steps -> {}", dir.display());
+                let warm_arg = warm_cfg.display().to_string();
+                train_one(
+                    &dir,
+                    ["--config", &warm_arg, "--variant", variant, "--seed", &seed.to_string(), "--supervision", "pose-on-mesh"],
+                )?;
+                let latest =
+                    std::fs::read_to_string(dir.join("checkpoints").join("latest")).context("the warm-up left no checkpoints/latest")?;
+                let mut with_pose = train.clone();
+                with_pose["pose_init"] = json!(dir.join("checkpoints").join(latest.trim()));
+                let path = seed_dir.join("train_config.json");
+                write_atomic(&path, &(serde_json::to_string_pretty(&with_pose)? + "\n"))?;
+                path.display().to_string()
+            }
+        };
         for r in &runs {
             let dir = run_dir(seed, r);
             eprintln!("    seed {seed}: {} -> {}", r.label, dir.display());
-            let mut args: Vec<String> =
-                ["train", "--config", &train_arg, "--variant", &r.variant, "--seed", &seed.to_string()].map(String::from).to_vec();
-            args.extend(["--out".into(), dir.display().to_string()]);
-            if r.supervised {
-                args.extend(["--supervision".into(), "ground-truth".into()]);
-            }
-            if dir.join("checkpoints").join("latest").exists() {
-                args.push("--resume".into());
-            } else if dir.exists() {
-                // Interrupted before its first checkpoint: nothing to resume.
-                args.push("--force".into());
-            }
-            torch::structmdc(&args)?;
+            let config = if r.supervised { &train_arg } else { &unsupervised_cfg };
+            let seed_arg = seed.to_string();
+            let supervision = if r.supervised { "ground-truth" } else { "unsupervised" };
+            train_one(&dir, ["--config", config, "--variant", &r.variant, "--seed", &seed_arg, "--supervision", supervision])?;
         }
     }
     times.push(("train".into(), t.elapsed().as_secs_f64()));
@@ -166,8 +190,8 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let t = stage(4, "diagnostics of every unsupervised run: pose error, photometric floor (structmdc diagnose)");
     let mut diagnostics = Vec::new();
     for seed in 0..seeds {
-        for r in runs.iter().filter(|r| !r.supervised) {
-            let dir = run_dir(seed, r);
+        let warm = warmup.map(|_| out.join("runs").join(format!("seed-{seed}")).join("pose-warmup"));
+        for dir in warm.into_iter().chain(runs.iter().filter(|r| !r.supervised).map(|r| run_dir(seed, r))) {
             let latest = std::fs::read_to_string(dir.join("checkpoints").join("latest")).unwrap_or_default();
             let ddir = dir.join("diagnostics");
             std::fs::create_dir_all(&ddir)?;
@@ -220,6 +244,20 @@ pub fn run(a: AblationArgs) -> Result<()> {
         out.join("ablation.md").display()
     );
     Ok(())
+}
+
+/// `structmdc train ARGS --out DIR`, resuming DIR's run when it has a checkpoint and replacing it
+/// when it was interrupted before its first one.
+fn train_one<'a>(dir: &Path, args: impl IntoIterator<Item = &'a str>) -> Result<()> {
+    let mut all: Vec<String> = vec!["train".into()];
+    all.extend(args.into_iter().map(String::from));
+    all.extend(["--out".into(), dir.display().to_string()]);
+    if dir.join("checkpoints").join("latest").exists() {
+        all.push("--resume".into());
+    } else if dir.exists() {
+        all.push("--force".into());
+    }
+    torch::structmdc(&all)
 }
 
 /// A row of the ablation table: per-seed values of each metric.
