@@ -62,6 +62,8 @@ fn every_released_config_names_its_script() {
         let c = load(name);
         let script = format!("bash/{}/train_{}.sh", &name[..name.find('-').unwrap()], &name[..name.find('-').unwrap()]);
         assert!(c.comment.as_deref().is_some_and(|t| t.contains(&script)), "{name}: {:?}", c.comment);
+        // The authors run the pose network once per neighbour pair.
+        assert_eq!(c.pose_pairs, structmdc_train::PosePairs::Separate, "{name}");
     }
 }
 
