@@ -448,24 +448,37 @@ impl Trainer {
         }
         let forward_s = t0.elapsed().as_secs_f64();
         let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
+        let time = StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds };
         Ok(TrainRecord {
+            photometric: loss,
+            color,
+            structure,
+            valid_fraction: has_mesh.mean(tch::Kind::Float).double_value(&[]),
+            ..self.record_without_terms(batch, lr, loss, time)
+        })
+    }
+
+    /// A step's record with the unsupervised objective's terms at 0, for the steps that do not
+    /// compute them.
+    fn record_without_terms(&self, batch: &crate::loader::Batch, lr: f64, loss: f64, time: StepTimes) -> TrainRecord {
+        TrainRecord {
             step: self.step,
             epoch: self.epoch(),
             lr,
             loss,
-            photometric: loss,
-            color,
-            structure,
+            photometric: 0.0,
+            color: 0.0,
+            structure: 0.0,
             sparse: 0.0,
             smoothness: 0.0,
             feature_pixels: 0,
             outliers_removed: 0,
-            valid_fraction: has_mesh.mean(tch::Kind::Float).double_value(&[]),
+            valid_fraction: 0.0,
             features_kept: batch.features_kept,
             features_removed: batch.features_removed,
             ground_truth_l1: None,
-            time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
-        })
+            time,
+        }
     }
 
     /// The rest of [`Self::train_step`] under [`Supervision::GroundTruth`]: L1 to the ground truth
@@ -487,23 +500,11 @@ impl Trainer {
         let total = sparse_depth_loss(depth, gt, &has_gt)?;
         let forward_s = t0.elapsed().as_secs_f64();
         let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
+        let time = StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds };
         Ok(TrainRecord {
-            step: self.step,
-            epoch: self.epoch(),
-            lr,
-            loss,
-            photometric: 0.0,
-            color: 0.0,
-            structure: 0.0,
-            sparse: 0.0,
-            smoothness: 0.0,
-            feature_pixels: 0,
-            outliers_removed: 0,
             valid_fraction: has_gt.mean(tch::Kind::Float).double_value(&[]),
-            features_kept: batch.features_kept,
-            features_removed: batch.features_removed,
             ground_truth_l1: Some(loss),
-            time: StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds },
+            ..self.record_without_terms(batch, lr, loss, time)
         })
     }
 }
