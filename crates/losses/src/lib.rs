@@ -40,4 +40,4 @@ pub use error::{LossError, Result};
 pub use geometry::{backproject, pixel_grid, project, sample_bilinear, transform_points, warp, MIN_PROJECTION_DEPTH};
 pub use photometric::{dssim, photometric_loss, photometric_parts, smoothness_loss, ssim, SsimBorder, SSIM_C1, SSIM_C2};
 pub use sparse::{remove_outliers, sparse_depth_loss};
-pub use total::{total_loss, LossConfig, LossInputs, LossTerms, LossWeights, Neighbour};
+pub use total::{neighbour_photometric, total_loss, LossConfig, LossInputs, LossTerms, LossWeights, Neighbour, NeighbourPhotometric};

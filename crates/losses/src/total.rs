@@ -174,20 +174,7 @@ pub fn total_loss(inputs: &LossInputs<'_>, config: &LossConfig) -> Result<LossTe
     };
 
     // Photometric consistency, summed over the neighbour frames.
-    let zero = || Tensor::zeros([], (depth.kind(), depth.device()));
-    let (mut color, mut structure) = (zero(), zero());
-    let mut warped_images = Vec::with_capacity(inputs.neighbours.len());
-    let mut valid_sum = 0.0;
-    for n in inputs.neighbours {
-        let (warped, valid) = warp(n.image, depth, n.pose_target_to_source, inputs.intrinsics)?;
-        let mask = config.mask_photometric.then_some(&valid);
-        let (c, s) = photometric_parts(inputs.image, &warped, mask, config.ssim_border)?;
-        color += c;
-        structure += s;
-        valid_sum += valid.mean(valid.kind()).double_value(&[]);
-        warped_images.push(warped.detach());
-    }
-    let photometric = &color * w.w_1 + &structure * w.w_2;
+    let photometric = neighbour_photometric(inputs.image, depth, inputs.neighbours, inputs.intrinsics, None, config)?;
 
     // Sparse depth consistency after outlier removal.
     let (clean_sparse, clean_validity) =
@@ -198,17 +185,76 @@ pub fn total_loss(inputs: &LossInputs<'_>, config: &LossConfig) -> Result<LossTe
 
     let smoothness = smoothness_loss(depth, inputs.image)?;
 
-    let total = &photometric * w.w_p + &sparse * w.w_s + &smoothness * w.w_l;
-    let n = inputs.neighbours.len();
+    let total = &photometric.weighted * w.w_p + &sparse * w.w_s + &smoothness * w.w_l;
     Ok(LossTerms {
         total,
-        photometric: photometric.double_value(&[]),
-        color: color.double_value(&[]),
-        structure: structure.double_value(&[]),
+        photometric: photometric.weighted.double_value(&[]),
+        color: photometric.color.double_value(&[]),
+        structure: photometric.structure.double_value(&[]),
         sparse: sparse.double_value(&[]),
         smoothness: smoothness.double_value(&[]),
         feature_pixels: kept,
         outliers_removed: before - kept,
+        valid_fraction: photometric.valid_fraction,
+        warped: photometric.warped,
+    })
+}
+
+/// The photometric term `l_p` of [`neighbour_photometric`] and its parts.
+#[derive(Debug)]
+pub struct NeighbourPhotometric {
+    /// `w_1 color + w_2 structure`, a scalar tensor (gradients flow into depth and poses).
+    pub weighted: Tensor,
+    /// `sum over neighbours of mean sum_c |I - I'|`.
+    pub color: Tensor,
+    /// `sum over neighbours of mean sum_c (1 - SSIM) / 2`.
+    pub structure: Tensor,
+    /// Fraction of target pixels whose reprojection is valid, averaged over neighbours (1.0 when
+    /// there are none).
+    pub valid_fraction: f64,
+    /// The reconstructed target images `I_{t'->t}`, one per neighbour, detached.
+    pub warped: Vec<Tensor>,
+}
+
+/// The photometric term summed over the neighbour frames: each neighbour's image warped into the
+/// target with `depth` and its pose, compared with `image` by [`photometric_parts`]. The mean runs
+/// over `region` (`[B, 1, H, W]` 1 / 0, e.g. the pixels with mesh depth or with ground truth; `None`:
+/// all pixels), intersected with the valid reprojections when `config.mask_photometric`. The one
+/// place the sum over neighbours is written: the training loss, the pose warm-up and the
+/// diagnostics all call it.
+pub fn neighbour_photometric(
+    image: &Tensor,
+    depth: &Tensor,
+    neighbours: &[Neighbour<'_>],
+    intrinsics: &Tensor,
+    region: Option<&Tensor>,
+    config: &LossConfig,
+) -> Result<NeighbourPhotometric> {
+    let w = &config.weights;
+    let zero = || Tensor::zeros([], (depth.kind(), depth.device()));
+    let (mut color, mut structure) = (zero(), zero());
+    let mut warped_images = Vec::with_capacity(neighbours.len());
+    let mut valid_sum = 0.0;
+    for n in neighbours {
+        let (warped, valid) = warp(n.image, depth, n.pose_target_to_source, intrinsics)?;
+        valid_sum += valid.mean(valid.kind()).double_value(&[]);
+        let mask = match (region, config.mask_photometric) {
+            (Some(r), true) => Some(r * &valid),
+            (Some(r), false) => Some(r.shallow_clone()),
+            (None, true) => Some(valid),
+            (None, false) => None,
+        };
+        let (c, s) = photometric_parts(image, &warped, mask.as_ref(), config.ssim_border)?;
+        color += c;
+        structure += s;
+        warped_images.push(warped.detach());
+    }
+    let weighted = &color * w.w_1 + &structure * w.w_2;
+    let n = neighbours.len();
+    Ok(NeighbourPhotometric {
+        weighted,
+        color,
+        structure,
         valid_fraction: if n == 0 { 1.0 } else { valid_sum / n as f64 },
         warped: warped_images,
     })

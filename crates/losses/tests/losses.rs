@@ -479,6 +479,45 @@ fn total_loss_reports_every_term_and_combines_them_with_the_weights() {
     }
 }
 
+/// The region restricts the mean: corrupting the target outside it (beyond SSIM's 3x3 window)
+/// leaves the term bit-identical, while the same corruption moves the unrestricted term; with no
+/// region it is the training loss's photometric term exactly.
+#[test]
+fn neighbour_photometric_ignores_pixels_outside_its_region() {
+    one_thread();
+    let (h, w) = (16, 24);
+    let scene = plane_scene(h, w, 2.0);
+    let depth = Tensor::full([1, 1, h, w], 2.4, F); // a wrong depth: the term is not zero
+    let neighbours: Vec<Neighbour> = scene.neighbours.iter().map(|(i, p)| Neighbour { image: i, pose_target_to_source: p }).collect();
+    let columns = Tensor::arange(w, (Kind::Int64, Device::Cpu)).view([1, 1, 1, w]).expand([1, 1, h, w], false);
+    let region = columns.lt(12).to_kind(Kind::Float);
+    let corrupted = scene.image.where_self(&columns.lt(13), &(1.0 - &scene.image));
+    for config in [LossConfig::paper(), LossConfig { mask_photometric: true, ..LossConfig::paper() }] {
+        let term = |image: &Tensor, region: Option<&Tensor>| {
+            let p = neighbour_photometric(image, &depth, &neighbours, &scene.k, region, &config).unwrap();
+            (scalar(&p.weighted), scalar(&p.color), scalar(&p.structure))
+        };
+        let inside = term(&scene.image, Some(&region));
+        assert!(inside.0 > 0.01, "{inside:?}");
+        assert_eq!(inside, term(&corrupted, Some(&region)));
+        let everywhere = term(&scene.image, None);
+        assert!(term(&corrupted, None).0 > everywhere.0 + 0.05);
+        let wt = config.weights;
+        assert!((inside.0 - (wt.w_1 * inside.1 + wt.w_2 * inside.2)).abs() < 1e-6);
+
+        let sparse = Tensor::zeros([1, 1, h, w], F);
+        let inputs = LossInputs {
+            image: &scene.image,
+            depth: &depth,
+            sparse_depth: &sparse,
+            validity: None,
+            intrinsics: &scene.k,
+            neighbours: &neighbours,
+        };
+        assert_eq!(total_loss(&inputs, &config).unwrap().photometric, everywhere.0);
+    }
+}
+
 #[test]
 fn bad_input_is_a_typed_error_not_a_panic() {
     one_thread();

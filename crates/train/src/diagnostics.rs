@@ -8,8 +8,8 @@
 //! [`load_val_frame`] as validation builds it):
 //! - the pose error ([`pose_error`]) of the pose network's `T_{t-k <- t}` and `T_{t+k <- t}`
 //!   against the true ones from `absolute_pose/` ([`true_relative_pose`]);
-//! - the photometric term of the training loss ([`photometric_term`]: `structmdc-losses`' warp
-//!   and `photometric_loss`, the run's weights, SSIM border and masking) with
+//! - the photometric term of the training loss ([`photometric_term`]: `structmdc-losses`' `neighbour_photometric`
+//!   with the run's weights, SSIM border and masking) with
 //!   (a) predicted depth + predicted poses (what training minimises), (b) true depth + true poses
 //!   (the floor: occlusions, lighting, borders; computed once), (c) predicted depth + true poses,
 //!   (d) true depth + predicted poses;
@@ -36,7 +36,7 @@ use serde::{Deserialize, Serialize};
 use structmdc_features::layout::{FileKind, PreparedFrame};
 use structmdc_features::{read_pose, read_rgb, Pose};
 use structmdc_infer::{image_chw, k_row_major, Crop, InputSpec};
-use structmdc_losses::{photometric_loss, warp, LossConfig};
+use structmdc_losses::{neighbour_photometric, LossConfig, Neighbour};
 use structmdc_metrics::{evaluate_image, MetricsAccumulator};
 use structmdc_models::{load_checkpoint, load_var_store_checked, parse_device, PoseNet};
 use structmdc_viz::plot::{render_panels, Panel, Series};
@@ -340,7 +340,7 @@ pub fn load_triplet(data: &PreparedData, t: &Triplet, device: Device) -> Result<
 
 /// The photometric term of the training loss for one frame: the sum over the neighbours
 /// `(I_{t'}, T_{t' <- t})` of `w_1 color + w_2 structure` of `I_t` against `I_{t'}` warped with
-/// `depth` (`structmdc_losses::warp` and `photometric_loss`, `loss`'s weights and SSIM border).
+/// `depth` (`structmdc_losses::neighbour_photometric`, `loss`'s weights and SSIM border).
 /// The mean runs over `mask`'s pixels (`None`: all), and over the valid reprojections too when
 /// `loss.mask_photometric` is set, as training does.
 pub fn photometric_term(
@@ -352,19 +352,9 @@ pub fn photometric_term(
     loss: &LossConfig,
 ) -> Result<f64> {
     tch::no_grad(|| {
-        let mut sum = 0.0;
-        for (source, pose) in neighbours {
-            let (warped, valid) = warp(source, depth, pose, k)?;
-            let m = match (mask, loss.mask_photometric) {
-                (Some(m), true) => Some(m * &valid),
-                (Some(m), false) => Some(m.shallow_clone()),
-                (None, true) => Some(valid),
-                (None, false) => None,
-            };
-            let w = &loss.weights;
-            sum += photometric_loss(image, &warped, m.as_ref(), loss.ssim_border, w.w_1, w.w_2)?.double_value(&[]);
-        }
-        Ok(sum)
+        let neighbours: Vec<Neighbour<'_>> =
+            neighbours.iter().map(|&(image, pose_target_to_source)| Neighbour { image, pose_target_to_source }).collect();
+        Ok(neighbour_photometric(image, depth, &neighbours, k, mask, loss)?.weighted.double_value(&[]))
     })
 }
 
@@ -555,7 +545,7 @@ pub fn run_diagnostics(cfg: &DiagnoseConfig) -> Result<DiagnosticsReport> {
     let coverage = if pixels > 0.0 { covered / pixels } else { 0.0 };
     let notes = vec![
         "pose: the pose net (batch norm in inference mode) predicts T_{t'<-t}, camera-t points into camera t' (train.rs passes forward_t(I_t, I_t') as Neighbour::pose_target_to_source); the truth is inverse(C2W_t') * C2W_t from absolute_pose/; errors are means over triplets and both neighbours".into(),
-        "photometric: the sum over both neighbours of w_1 * colour L1 + w_2 * (1 - SSIM) / 2, the training loss's term (structmdc-losses warp and photometric_loss, the run's weights and SSIM border), mean over triplets of full frames".into(),
+        "photometric: the sum over both neighbours of w_1 * colour L1 + w_2 * (1 - SSIM) / 2, the training loss's term (structmdc-losses neighbour_photometric, the run's weights and SSIM border), mean over triplets of full frames".into(),
         "a = predicted depth + predicted poses, b = true depth + true poses (the floor), c = predicted depth + true poses, d = true depth + predicted poses".into(),
         format!(
             "pixels without ground truth (depth 0; {:.2}% of the target pixels here) are left out of the mean of b and d, and of everything in photometric_on_ground_truth; `photometric` gives a and c over all pixels as training averages them{}",

@@ -435,17 +435,12 @@ impl Trainer {
         let (pose_prev, pose_next) = self.predicted_poses(t);
         let depth = &t.input_depth;
         let has_mesh = depth.gt(0.0).to_kind(depth.kind());
-        let w = &self.cfg.loss.weights;
-        let (mut color, mut structure) = (0.0, 0.0);
-        let mut total = tch::Tensor::zeros([], (depth.kind(), depth.device()));
-        for (source, pose) in [(&t.image_prev, &pose_prev), (&t.image_next, &pose_next)] {
-            let (warped, valid) = structmdc_losses::warp(source, depth, pose, &t.k)?;
-            let mask = if self.cfg.loss.mask_photometric { &has_mesh * valid } else { has_mesh.shallow_clone() };
-            let (c, s) = structmdc_losses::photometric_parts(&t.image, &warped, Some(&mask), self.cfg.loss.ssim_border)?;
-            color += c.double_value(&[]);
-            structure += s.double_value(&[]);
-            total += c * w.w_1 + s * w.w_2;
-        }
+        let neighbours = [
+            Neighbour { image: &t.image_prev, pose_target_to_source: &pose_prev },
+            Neighbour { image: &t.image_next, pose_target_to_source: &pose_next },
+        ];
+        let p = structmdc_losses::neighbour_photometric(&t.image, depth, &neighbours, &t.k, Some(&has_mesh), &self.cfg.loss)?;
+        let (color, structure, total) = (p.color.double_value(&[]), p.structure.double_value(&[]), p.weighted);
         let forward_s = t0.elapsed().as_secs_f64();
         let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
         let time = StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds };
