@@ -70,6 +70,24 @@ impl From<SplitArg> for structmdc_eval::EvalSplit {
     }
 }
 
+/// Which checkpoint of a training run folder is scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RunCheckpointArg {
+    /// checkpoints/latest, the end of training.
+    Latest,
+    /// The saved step with the lowest validation MAE in the run's val_log.jsonl.
+    BestValidation,
+}
+
+impl From<RunCheckpointArg> for structmdc_eval::RunCheckpoint {
+    fn from(r: RunCheckpointArg) -> Self {
+        match r {
+            RunCheckpointArg::Latest => structmdc_eval::RunCheckpoint::Latest,
+            RunCheckpointArg::BestValidation => structmdc_eval::RunCheckpoint::BestValidation,
+        }
+    }
+}
+
 /// How tables are printed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum FormatArg {
@@ -201,6 +219,11 @@ mod tests {
         for f in FormatArg::value_variants() {
             let name = f.to_possible_value().unwrap().get_name().to_string();
             assert_eq!(name.parse::<structmdc_eval::TableFormat>().unwrap(), (*f).into());
+        }
+        for r in RunCheckpointArg::value_variants() {
+            let name = r.to_possible_value().unwrap().get_name().to_string();
+            let lib: structmdc_eval::RunCheckpoint = (*r).into();
+            assert_eq!(serde_json::to_value(lib).unwrap(), serde_json::Value::String(name));
         }
     }
 

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result};
 use std::path::PathBuf;
 
-use crate::args::{DeviceParser, FormatArg, SplitArg};
+use crate::args::{DeviceParser, FormatArg, RunCheckpointArg, SplitArg};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -14,9 +14,13 @@ pub struct EvalArgs {
     /// Which frames.
     #[arg(long, value_enum, default_value_t = SplitArg::Test)]
     pub split: SplitArg,
-    /// Checkpoint folders (each with config.json naming its variant).
+    /// Checkpoint folders (each with config.json naming its variant), or training run folders
+    /// (see --run-checkpoint).
     #[arg(long, num_args = 1..)]
     pub checkpoints: Vec<PathBuf>,
+    /// Which checkpoint of a training run folder is scored.
+    #[arg(long, value_enum, default_value_t = RunCheckpointArg::Latest)]
+    pub run_checkpoint: RunCheckpointArg,
     /// Print the results table (and the ablation table when P..P+L+M+R are all given).
     #[arg(long)]
     pub table: bool,
@@ -53,6 +57,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         data: a.data,
         split: a.split.into(),
         checkpoints: a.checkpoints,
+        run_checkpoint: a.run_checkpoint.into(),
         classical: !a.no_classical,
         limit: a.limit,
         device: a.device,

@@ -42,6 +42,19 @@ impl fmt::Display for EvalSplit {
     }
 }
 
+/// Which checkpoint of a training run folder (given to [`EvalConfig::checkpoints`]) is scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunCheckpoint {
+    /// `checkpoints/latest`, the end of training.
+    #[default]
+    Latest,
+    /// The saved step with the lowest validation MAE in the run's `val_log.jsonl`
+    /// (`structmdc_train::best_validation_checkpoint`): chosen on the validation sequences, never on
+    /// the split being scored.
+    BestValidation,
+}
+
 /// Frames to draw figures for: one frame `"<seq>/<ts>"`, or a count of frames evenly spaced over
 /// the evaluated list. On the command line a plain integer is a count, anything else a frame.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -103,9 +116,11 @@ pub struct EvalConfig {
     pub data: PathBuf,
     pub split: EvalSplit,
     /// Model checkpoints: a checkpoint folder (`model.safetensors` + `config.json`), a
-    /// `.safetensors` file with `config.json` beside it, or a training run folder (its
-    /// `checkpoints/latest` is used). The variant comes from each `config.json`.
+    /// `.safetensors` file with `config.json` beside it, or a training run folder (the
+    /// checkpoint [`Self::run_checkpoint`] picks is used). The variant comes from each `config.json`.
     pub checkpoints: Vec<PathBuf>,
+    /// Which checkpoint of a training run folder is scored.
+    pub run_checkpoint: RunCheckpoint,
     /// Also score the classical rows (points-only Delaunay, CDT in `plane` and `image-linear`
     /// mode), which need no network.
     pub classical: bool,
@@ -144,6 +159,7 @@ impl Default for EvalConfig {
             data: PathBuf::new(),
             split: EvalSplit::Test,
             checkpoints: Vec::new(),
+            run_checkpoint: RunCheckpoint::Latest,
             classical: true,
             limit: None,
             device: "cpu".into(),

@@ -33,7 +33,7 @@ pub mod report;
 pub mod run;
 pub mod table;
 
-pub use config::{EvalConfig, EvalSplit, FigureSelect, PlyFormat, TableFormat};
+pub use config::{EvalConfig, EvalSplit, FigureSelect, PlyFormat, RunCheckpoint, TableFormat};
 pub use error::{EvalError, Result};
 pub use figures::{read_ply, write_ply};
 pub use report::{Coverage, EvalReport, FigureReport, FrameResult, MethodKind, MethodReport, PointCloudFile, Scaffold};

@@ -17,7 +17,7 @@ use structmdc_train::data::{load_val_frame, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
 use tch::Device;
 
-use crate::config::{EvalConfig, EvalSplit, FigureSelect, TableFormat};
+use crate::config::{EvalConfig, EvalSplit, FigureSelect, RunCheckpoint, TableFormat};
 use crate::error::{EvalError, Result};
 use crate::figures::{slug, write_figure, FigureInputs};
 use crate::report::{Coverage, EvalReport, FrameResult, MethodKind, MethodReport, Scaffold};
@@ -54,12 +54,19 @@ pub fn figure_frames(frames: &[PreparedFrame], select: &[FigureSelect]) -> Resul
     Ok(out)
 }
 
-/// A training run folder resolves to its latest checkpoint; anything else is taken as given.
-pub fn resolve_checkpoint(path: &Path) -> Result<PathBuf> {
-    if path.join(structmdc_train::checkpoint::CHECKPOINTS_DIR).is_dir() {
-        return latest_checkpoint(path)?.ok_or_else(|| EvalError::data(path, "a training run folder without checkpoints/latest"));
+/// A training run folder resolves to the checkpoint `which` picks; anything else is taken as given.
+pub fn resolve_checkpoint(path: &Path, which: RunCheckpoint) -> Result<PathBuf> {
+    if !path.join(structmdc_train::checkpoint::CHECKPOINTS_DIR).is_dir() {
+        return Ok(path.to_path_buf());
     }
-    Ok(path.to_path_buf())
+    match which {
+        RunCheckpoint::Latest => {
+            latest_checkpoint(path)?.ok_or_else(|| EvalError::data(path, "a training run folder without checkpoints/latest"))
+        }
+        RunCheckpoint::BestValidation => Ok(structmdc_train::best_validation_checkpoint(path)?
+            .ok_or_else(|| EvalError::data(path.join(structmdc_train::VAL_LOG), "no validated step of this run has a saved checkpoint"))?
+            .0),
+    }
 }
 
 /// Short label of a checkpoint: its folder name, with the run's name for `run/checkpoints/step-N`.
@@ -222,7 +229,7 @@ fn model_row(
     kept: &mut HashMap<PreparedFrame, Vec<(String, DepthMap)>>,
     bar: &ProgressBar,
 ) -> Result<Row> {
-    let path = resolve_checkpoint(checkpoint)?;
+    let path = resolve_checkpoint(checkpoint, cfg.run_checkpoint)?;
     let (_vs, model_cfg, model) = load_checkpoint(&path, device).map_err(|e| EvalError::model(&path, e))?;
     // A training checkpoint records the sketch settings its inputs were made with.
     let dir = weights_path(&path).map_err(|e| EvalError::model(&path, e))?.parent().map(Path::to_path_buf).unwrap_or_default();

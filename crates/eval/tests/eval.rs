@@ -351,3 +351,31 @@ fn the_centre_crop_protocol_scores_only_the_inner_pixels() {
     // A margin that leaves too little of the frame is an error, not a panic.
     assert!(run_eval(&EvalConfig { data, checkpoints: vec![p], crop_margin: 1000, ..EvalConfig::default() }).is_err());
 }
+
+/// `run_checkpoint: best-validation` scores the run's saved step with the lowest validation MAE
+/// (here the earlier of two, not `latest`); a run without a validation log is an error naming it.
+#[test]
+fn a_run_folder_is_scored_at_its_best_validation_step_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = prepared(dir.path());
+    let run = dir.path().join("run_plm");
+    tiny_checkpoint(&run.join("checkpoints/step-200"), Variant::PLM, 3);
+    tiny_checkpoint(&run.join("checkpoints/step-400"), Variant::PLM, 4);
+    std::fs::write(run.join("checkpoints/latest"), "step-400\n").unwrap();
+    let base = EvalConfig { data: data.clone(), checkpoints: vec![run.clone()], classical: false, ..EvalConfig::default() };
+    let name = |cfg: &EvalConfig| run_eval(cfg).unwrap().methods[0].name.clone();
+    assert_eq!(name(&base), "P+L+M [run_plm/step-400]");
+
+    let best = EvalConfig { run_checkpoint: RunCheckpoint::BestValidation, ..base.clone() };
+    let e = run_eval(&best).unwrap_err();
+    assert!(e.to_string().contains("val_log.jsonl"), "{e}");
+    let record = |step: u64, mae: f64| {
+        let mae = format!("{mae}");
+        format!(
+            r#"{{"step":{step},"frames":3,"frames_without_valid_pixels":0,"metrics":{{"mae_mm":{mae},"rmse_mm":1.0,"imae_per_km":1.0,"irmse_per_km":1.0,"delta_1_05":0.0,"delta_1_10":0.0,"delta_1_25":0.0,"delta_1_25_2":0.0,"delta_1_25_3":0.0}},"seconds":0.1}}"#
+        )
+    };
+    let log = [record(0, 3000.0), record(200, 410.5), record(400, 520.0)].join("\n") + "\n";
+    std::fs::write(run.join("val_log.jsonl"), log).unwrap();
+    assert_eq!(name(&best), "P+L+M [run_plm/step-200]");
+}

@@ -44,6 +44,6 @@ pub use config::{
 pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, DiagnosticsReport};
 pub use error::{Result, TrainError};
 pub use train::{
-    read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord, TrainReport, Trainer, ValRecord,
-    CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,
+    best_validation_checkpoint, read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord,
+    TrainReport, Trainer, ValRecord, CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,
 };

@@ -14,7 +14,10 @@ use tch::nn::VarStore;
 use tch::Device;
 
 use crate::adam::Adam;
-use crate::checkpoint::{latest_checkpoint, load_training_checkpoint, save_training_checkpoint, TrainState, CHECKPOINTS_DIR};
+use crate::checkpoint::{
+    latest_checkpoint, list_checkpoints, load_training_checkpoint, recover_checkpoints, save_training_checkpoint, TrainState,
+    CHECKPOINTS_DIR,
+};
 use crate::config::{PosePairs, PoseSource, Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
@@ -167,6 +170,29 @@ fn open_append(path: &Path) -> Result<std::fs::File> {
 /// Reads a JSON-lines log, skipping unparsable lines.
 pub fn read_log<T: for<'de> Deserialize<'de>>(path: &Path) -> Vec<T> {
     std::fs::read_to_string(path).map(|t| t.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()).unwrap_or_default()
+}
+
+/// The checkpoint of the run in `out` whose validation MAE (`val_log.jsonl`) is the lowest, with
+/// that record; ties go to the earlier step. Only steps with a saved `checkpoints/step-<N>` count
+/// (not the untrained step 0), and a step validated twice (a run resumed from before it) counts
+/// with its last record. `None` when no validated step has a checkpoint. Choosing the checkpoint
+/// on the validation sequences is what KBNet's and Struct-MDC's training scripts report (their
+/// "best results").
+pub fn best_validation_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
+    recover_checkpoints(out)?;
+    let saved: std::collections::BTreeMap<u64, PathBuf> = list_checkpoints(out)?.into_iter().collect();
+    let mut last = std::collections::BTreeMap::new();
+    for r in read_log::<ValRecord>(&out.join(VAL_LOG)) {
+        last.insert(r.step, r);
+    }
+    let mut best: Option<(PathBuf, ValRecord, f64)> = None;
+    for (step, r) in last {
+        let (Some(mae), Some(dir)) = (r.mae_mm(), saved.get(&step)) else { continue };
+        if mae.is_finite() && best.as_ref().is_none_or(|b| mae < b.2) {
+            best = Some((dir.clone(), r, mae));
+        }
+    }
+    Ok(best.map(|(dir, r, _)| (dir, r)))
 }
 
 /// Redraws `loss_curve.png` from the logs.

@@ -110,3 +110,40 @@ fn a_half_replaced_checkpoint_is_put_back_and_foreign_folders_are_left_alone() {
     assert!(!unfinished.exists(), "a dead save's partial folder stays");
     assert!(foreign.exists(), "a folder that is not ours was removed");
 }
+
+/// `best_validation_checkpoint` picks the checkpoint of the lowest validation MAE among the steps a
+/// run saved; a step validated again after a resume counts with its newer record, and a validated
+/// step without a checkpoint (the untrained step 0, a kill before the save) is passed over.
+#[test]
+fn the_best_validation_checkpoint_is_the_saved_step_with_the_lowest_mae() {
+    use structmdc_train::{best_validation_checkpoint, read_log, ValRecord, VAL_LOG};
+    tch::set_num_threads(2);
+    let dir = tempfile::tempdir().unwrap();
+    let data = common::prepared(dir.path(), 1, 8, 96, 64);
+    let out = dir.path().join("run");
+    let mut cfg = common::tiny_config(&data, &out, 6, [64, 96]);
+    (cfg.checkpoint_every, cfg.validate_every, cfg.validate_at_start) = (2, 2, true);
+    assert_eq!(best_validation_checkpoint(&out).unwrap(), None, "no run yet");
+    run_training(&cfg, &TrainOverrides::default()).unwrap();
+    let logged: Vec<ValRecord> = read_log(&out.join(VAL_LOG));
+    assert_eq!(logged.iter().map(|r| r.step).collect::<Vec<_>>(), vec![0, 2, 4, 6]);
+    let (dir_of, record) = best_validation_checkpoint(&out).unwrap().expect("a validated checkpoint");
+    let lowest = logged[1..].iter().min_by(|a, b| a.mae_mm().unwrap().total_cmp(&b.mae_mm().unwrap())).unwrap();
+    assert_eq!((dir_of.clone(), &record), (out.join("checkpoints").join(format!("step-{}", lowest.step)), lowest));
+
+    // Planted MAEs: step 0 (no checkpoint) and step 8 (never saved) are lowest but not eligible;
+    // step 2's first record is overruled by its second; 4 and 6 tie, the earlier wins.
+    let planted = [(0, 1.0), (2, 100.0), (4, 300.0), (6, 300.0), (8, 5.0), (2, 400.0)];
+    let lines: Vec<String> = planted
+        .iter()
+        .map(|&(step, mae)| {
+            let mut r = logged[0].clone();
+            r.step = step;
+            r.metrics.as_mut().unwrap().mae_mm = mae;
+            serde_json::to_string(&r).unwrap()
+        })
+        .collect();
+    std::fs::write(out.join(VAL_LOG), lines.join("\n") + "\n").unwrap();
+    let (dir_of, record) = best_validation_checkpoint(&out).unwrap().unwrap();
+    assert_eq!((dir_of, record.step, record.mae_mm()), (out.join("checkpoints").join("step-4"), 4, Some(300.0)));
+}
