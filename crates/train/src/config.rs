@@ -198,6 +198,12 @@ pub struct TrainConfig {
     /// the authors train).
     #[serde(default = "one")]
     pub pose_lr_scale: f64,
+    /// The mesh depth refinement module's (P+L+M+R's front end) learning rate relative to the rest
+    /// of the depth network's (1: one rate, as the authors train). Below 1 keeps MDR near the
+    /// authors' 1e-4 when the rest trains faster: at 1e-3 its tanh output saturates in one seed of
+    /// two and carries no depth (docs/results/ablation-synth-small.md).
+    #[serde(default = "one")]
+    pub mdr_lr_scale: f64,
     /// Sequences held out of training for validation: their triplets are not trained on and
     /// validation scores their frames instead of `test_frames.txt`, so choices (steps, learning
     /// rates) are made without looking at the test split. Empty: validate on `test_frames.txt`.
@@ -429,6 +435,9 @@ impl TrainConfig {
         }
         if !(self.pose_lr_scale.is_finite() && self.pose_lr_scale > 0.0) {
             return bad(format!("pose_lr_scale must be finite and > 0, got {}", self.pose_lr_scale));
+        }
+        if !(self.mdr_lr_scale.is_finite() && self.mdr_lr_scale > 0.0) {
+            return bad(format!("mdr_lr_scale must be finite and > 0, got {}", self.mdr_lr_scale));
         }
         if self.lr_schedule.is_empty() || self.lr_schedule[0][0] != 0.0 {
             return bad("lr_schedule must start with a [0, lr] entry".into());

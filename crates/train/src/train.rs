@@ -320,6 +320,7 @@ impl Trainer {
         }
         let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
         adam.scale_lr("pose_net.", cfg.pose_lr_scale);
+        adam.scale_lr(&format!("model.{}.", structmdc_models::MDR_PREFIX), cfg.mdr_lr_scale);
         Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: cfg.input_spec(), step: 0 })
     }
 
