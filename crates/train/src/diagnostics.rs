@@ -25,9 +25,9 @@
 //!
 //! Writes into `OUT` (default `RUN/diagnostics`), each file atomically: [`DIAGNOSTICS_LOG`] (one
 //! [`DiagnosticsRecord`] a checkpoint), [`DIAGNOSTICS_REPORT`] (the [`DiagnosticsReport`]) and
-//! [`DIAGNOSTICS_PLOT`] (five panels over training steps: rotation error and translation error with
+//! [`DIAGNOSTICS_PLOT`] (panels over training steps: rotation error and translation error with
 //! the true motion as a horizontal line, translation direction error, photometric losses with the
-//! floor as a horizontal line, depth MAE).
+//! floor as a horizontal line, depth MAE, and for P+L+M+R the MDR module's saturated fraction).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -250,6 +250,11 @@ pub struct DiagnosticsRecord {
     pub depth_mae_mm: Option<f64>,
     /// Depth RMSE (mm), likewise.
     pub depth_rmse_mm: Option<f64>,
+    /// P+L+M+R only: the fraction of the MDR module's output activations (a tanh) beyond
+    /// [`MDR_SATURATION`] in magnitude on the target frames. Near 1 the module's output is a
+    /// constant +-1 whatever the mesh depth: it passes no depth to the encoder and no gradient back.
+    #[serde(default)]
+    pub mdr_saturated: Option<f64>,
     /// Seconds this checkpoint took.
     pub seconds: f64,
 }
@@ -393,9 +398,26 @@ const PRED_COLOR: [u8; 3] = [30, 90, 220];
 const PRED_DEPTH_COLOR: [u8; 3] = [20, 150, 40];
 const PRED_POSE_COLOR: [u8; 3] = [210, 30, 30];
 const MAE_COLOR: [u8; 3] = [240, 140, 0];
+const MDR_COLOR: [u8; 3] = [120, 60, 160];
 
-/// The five panels of [`DIAGNOSTICS_PLOT`]: rotation error, translation error (mm), translation
-/// direction error, the photometric losses on the ground-truth pixels with the floor, depth MAE.
+/// `|tanh| > 0.95` counts as saturated in [`DiagnosticsRecord::mdr_saturated`]: the derivative
+/// there is below 0.1.
+pub const MDR_SATURATION: f64 = 0.95;
+
+/// [`DiagnosticsRecord::mdr_saturated`] of one frame.
+fn mdr_saturated(model: &structmdc_models::DepthCompletionModel, input: &structmdc_infer::InferenceInput, device: Device) -> f64 {
+    let (h, w) = (input.height as i64, input.width as i64);
+    tch::no_grad(|| {
+        let image = Tensor::from_slice(&input.image).view([1, 3, h, w]).to_device(device);
+        let depth = Tensor::from_slice(&input.input_depth).view([1, 1, h, w]).to_device(device);
+        let valid = Tensor::from_slice(&input.input_validity).view([1, 1, h, w]).to_device(device);
+        model.front_end(&image, &depth, &valid).abs().gt(MDR_SATURATION).to_kind(Kind::Float).mean(Kind::Float).double_value(&[])
+    })
+}
+
+/// The panels of [`DIAGNOSTICS_PLOT`]: rotation error, translation error (mm), translation
+/// direction error, the photometric losses on the ground-truth pixels with the floor, depth MAE,
+/// and for P+L+M+R the MDR module's saturated fraction.
 pub fn diagnostics_panels(report: &DiagnosticsReport) -> Vec<Panel> {
     let r = &report.records;
     let series = |name: &str, f: &dyn Fn(&DiagnosticsRecord) -> Option<f64>, color| Series {
@@ -406,7 +428,7 @@ pub fn diagnostics_panels(report: &DiagnosticsReport) -> Vec<Panel> {
     let (first, last) = (r.first().map_or(0.0, |x| x.step as f64), r.last().map_or(1.0, |x| x.step as f64));
     let level = |name: &str, v: f64, color| Series { name: name.into(), points: vec![(first, v), (last, v)], color };
     let g = |x: &DiagnosticsRecord| x.photometric_on_ground_truth;
-    vec![
+    let mut panels = vec![
         Panel {
             series: vec![
                 series("rotation", &|x| Some(x.pose.rotation_deg), ROTATION_COLOR),
@@ -440,7 +462,15 @@ pub fn diagnostics_panels(report: &DiagnosticsReport) -> Vec<Panel> {
             log_y: false,
         },
         Panel { series: vec![series("depth MAE", &|x| x.depth_mae_mm, MAE_COLOR)], y_title: "depth MAE (mm)".into(), log_y: false },
-    ]
+    ];
+    if r.iter().any(|x| x.mdr_saturated.is_some()) {
+        panels.push(Panel {
+            series: vec![series("MDR |tanh| > 0.95", &|x| x.mdr_saturated.map(|v| 100.0 * v), MDR_COLOR)],
+            y_title: "MDR saturated (%)".into(),
+            log_y: false,
+        });
+    }
+    panels
 }
 
 /// Runs the diagnostics of every checkpoint of `cfg.run` on `cfg.triplets` training triplets of
@@ -496,8 +526,12 @@ pub fn run_diagnostics(cfg: &DiagnoseConfig) -> Result<DiagnosticsReport> {
         let (mut errors, mut predicted) = (Vec::new(), Vec::new());
         let mut sums = [0.0; 5];
         let mut acc = MetricsAccumulator::new();
+        let mut saturated = 0.0;
         for (f, v) in frames.iter().zip(inputs) {
             let pred = v.input.predict(&model, device)?;
+            if model.variant().uses_mdr() {
+                saturated += mdr_saturated(&model, &v.input, device);
+            }
             let m = evaluate_image(&pred, &v.ground_truth.data, None, &state.config.metrics)
                 .map_err(|e| TrainError::Input(format!("depth metrics: {e}")))?;
             acc.add(&m);
@@ -538,6 +572,7 @@ pub fn run_diagnostics(cfg: &DiagnoseConfig) -> Result<DiagnosticsReport> {
             },
             depth_mae_mm: agg.mean.as_ref().map(|e| e.mae_mm),
             depth_rmse_mm: agg.mean.as_ref().map(|e| e.rmse_mm),
+            mdr_saturated: model.variant().uses_mdr().then(|| saturated / n),
             seconds: t0.elapsed().as_secs_f64(),
         });
     }
@@ -553,6 +588,7 @@ pub fn run_diagnostics(cfg: &DiagnoseConfig) -> Result<DiagnosticsReport> {
             if loss.mask_photometric { " (the run masks invalid reprojections: so does every number here)" } else { "" }
         ),
         "depth MAE: the prediction on the triplets' target frames against ground truth (the run's metrics range)".into(),
+        "mdr_saturated (P+L+M+R): the fraction of the MDR module's tanh outputs beyond 0.95 in magnitude on the target frames; near 1 it passes no depth".into(),
     ];
     std::fs::create_dir_all(&out).map_err(|e| TrainError::io(&out, e))?;
     let files = vec![out.join(DIAGNOSTICS_LOG), out.join(DIAGNOSTICS_REPORT), out.join(DIAGNOSTICS_PLOT)];

@@ -80,6 +80,7 @@ fn the_photometric_floor_is_below_a_wrong_depth_and_a_wrong_pose_and_a_run_gets_
         // Two steps of training are far from the truth: the floor is lower than what they reach.
         assert!(report.photometric_floor < p.pred_depth_true_pose, "{r:?}");
         assert!(r.depth_mae_mm.is_some_and(|m| m > 0.0));
+        assert!(r.mdr_saturated.is_some_and(|v| (0.0..=1.0).contains(&v)), "{r:?}");
     }
     assert!(report.ground_truth_coverage > 0.5 && report.ground_truth_coverage <= 1.0);
 
@@ -89,7 +90,23 @@ fn the_photometric_floor_is_below_a_wrong_depth_and_a_wrong_pose_and_a_run_gets_
     let saved: DiagnosticsReport = serde_json::from_str(&std::fs::read_to_string(out.join(DIAGNOSTICS_REPORT)).unwrap()).unwrap();
     assert_eq!(saved.records, report.records);
     assert_eq!(saved.photometric_floor, report.photometric_floor);
-    assert_eq!(image::image_dimensions(out.join(DIAGNOSTICS_PLOT)).unwrap(), (PANEL_WIDTH, 5 * PANEL_HEIGHT));
+    // P+L+M+R: a sixth panel, the MDR module's saturated fraction.
+    assert_eq!(image::image_dimensions(out.join(DIAGNOSTICS_PLOT)).unwrap(), (PANEL_WIDTH, 6 * PANEL_HEIGHT));
+
+    // The saturated fraction of MDR's tanh output, planted: its last 1x1 convolution (no bias)
+    // zeroed gives tanh(0) = 0 everywhere; scaled by 1e6 it drives every nonzero input to +-1.
+    for (step, scale) in [(1, 0.0), (2, 1e6)] {
+        let file = run.join(format!("checkpoints/step-{step}/model.safetensors"));
+        let named: Vec<(String, tch::Tensor)> = tch::Tensor::read_safetensors(&file)
+            .unwrap()
+            .into_iter()
+            .map(|(n, t)| if n == "mdr.conv_last3.weight" { (n, t * scale) } else { (n, t) })
+            .collect();
+        tch::Tensor::write_safetensors(&named, &file).unwrap();
+    }
+    let planted = run_diagnostics(&DiagnoseConfig { out: Some(dir.path().join("planted")), ..dc.clone() }).unwrap();
+    assert_eq!(planted.records[0].mdr_saturated, Some(0.0));
+    assert!(planted.records[1].mdr_saturated.is_some_and(|v| v > 0.999), "{:?}", planted.records[1].mdr_saturated);
 
     // Nothing to diagnose: an error, not an empty report.
     let empty = dir.path().join("empty");
