@@ -97,6 +97,8 @@ pub fn run(a: AblationArgs) -> Result<()> {
         .collect::<Result<_>>()?;
     let supervised_bound = cfg.get("supervised_bound").and_then(Value::as_bool).unwrap_or(false);
     let crop_margin = as_arg(cfg.get("eval").and_then(|e| e.get("crop_margin")).unwrap_or(&json!(0)));
+    // Which checkpoint of each run is scored (structmdc eval --run-checkpoint).
+    let run_checkpoint = as_arg(cfg.get("eval").and_then(|e| e.get("run_checkpoint")).unwrap_or(&json!("latest")));
     let mut train = field(&cfg, &p, "train")?.clone();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut times: Vec<(String, f64)> = Vec::new();
@@ -210,13 +212,17 @@ pub fn run(a: AblationArgs) -> Result<()> {
         let eval_dir = out.join("eval").join(format!("seed-{seed}"));
         std::fs::create_dir_all(&eval_dir)?;
         let dirs: Vec<PathBuf> = runs.iter().map(|r| run_dir(seed, r)).collect();
-        // What this evaluation saw: each run's newest checkpoint.
-        let latest: Vec<String> = dirs
+        // What this evaluation saw: each run's newest checkpoint, and the rule that picked one.
+        let mut latest: Vec<String> = dirs
             .iter()
             .map(|d| std::fs::read_to_string(d.join("checkpoints").join("latest")).map(|s| format!("{}:{}", d.display(), s.trim())))
             .collect::<std::io::Result<_>>()
             .context("a run without checkpoints/latest")?;
-        let mut args: Vec<String> = ["eval", "--data", &prepared_arg, "--table", "--crop-margin", &crop_margin].map(String::from).to_vec();
+        latest.push(format!("run checkpoint: {run_checkpoint}"));
+        let mut args: Vec<String> =
+            ["eval", "--data", &prepared_arg, "--table", "--crop-margin", &crop_margin, "--run-checkpoint", &run_checkpoint]
+                .map(String::from)
+                .to_vec();
         args.extend(["--out".into(), eval_dir.display().to_string(), "--checkpoints".into()]);
         args.extend(dirs.iter().map(|d| d.display().to_string()));
         stamped(&eval_dir.join(".ablation-stamp"), &latest.join("\n"), &format!("evaluation of seed {seed}"), || torch::structmdc(&args))?;
@@ -229,7 +235,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
 
     let table = aggregate(&runs, &summaries)?;
     let wall = t_all.elapsed().as_secs_f64();
-    let md = render(&table, seeds, wall, &times);
+    let md = render(&table, seeds, wall, &times, &run_checkpoint);
     write_atomic(&out.join("ablation.md"), &md)?;
     let report = json!({
         "config": cfg_path, "seeds": seeds, "wall_s": wall,
@@ -263,6 +269,8 @@ fn train_one<'a>(dir: &Path, args: impl IntoIterator<Item = &'a str>) -> Result<
 /// A row of the ablation table: per-seed values of each metric.
 struct Row {
     name: String,
+    /// Per seed, the checkpoint a model row scored (`step-N`, from its name's `[run/step-N]`).
+    scored: Vec<String>,
     mae: Vec<f64>,
     rmse: Vec<f64>,
     imae: Vec<f64>,
@@ -276,16 +284,23 @@ fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
     for s in summaries {
         let methods = s["methods"].as_array().context("summary.json: no methods")?;
         for (i, m) in methods.iter().enumerate() {
-            let name = if i < runs.len() { runs[i].label.clone() } else { m["name"].as_str().unwrap_or("?").to_string() };
+            let full = m["name"].as_str().unwrap_or("?");
+            let name = if i < runs.len() { runs[i].label.clone() } else { full.to_string() };
+            let scored = (i < runs.len())
+                .then(|| {
+                    full.rsplit_once('[').and_then(|(_, l)| l.strip_suffix(']')).map(|l| l.rsplit('/').next().unwrap_or(l).to_string())
+                })
+                .flatten();
             let e = &m["metrics"]["mean"];
             let get = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
             let row = match rows.iter_mut().position(|r| r.name == name) {
                 Some(j) => &mut rows[j],
                 None => {
-                    rows.push(Row { name, mae: vec![], rmse: vec![], imae: vec![], irmse: vec![] });
+                    rows.push(Row { name, scored: vec![], mae: vec![], rmse: vec![], imae: vec![], irmse: vec![] });
                     rows.last_mut().unwrap()
                 }
             };
+            row.scored.extend(scored);
             row.mae.push(get("mae_mm"));
             row.rmse.push(get("rmse_mm"));
             row.imae.push(get("imae_per_km"));
@@ -295,7 +310,7 @@ fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
     Ok(rows)
 }
 
-fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)]) -> String {
+fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_checkpoint: &str) -> String {
     let cell = |v: &[f64]| {
         let (m, sd) = mean_sd(v);
         format!("{m:.1} ± {sd:.1}")
@@ -305,6 +320,10 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)]) -> Strin
         s += &format!("| {} | {} | {} | {} | {} |\n", r.name, cell(&r.mae), cell(&r.rmse), cell(&r.imae), cell(&r.irmse));
     }
     s += &format!("\nMean ± sample standard deviation over {seeds} seed(s), held-out test sequences.\n");
+    let scored: Vec<String> = rows.iter().filter(|r| !r.scored.is_empty()).map(|r| format!("{} {}", r.name, r.scored.join(", "))).collect();
+    if !scored.is_empty() {
+        s += &format!("Checkpoints scored ({run_checkpoint}, per seed): {}.\n", scored.join("; "));
+    }
     let mae = |name: &str| rows.iter().find(|r| r.name == name).map(|r| mean_sd(&r.mae).0);
     let dense = mae("CDT, plane + nearest fill [all pixels]");
     if let (Some(smdc), Some(kbnet)) = (mae("P+L+M+R"), mae("P")) {
@@ -350,20 +369,29 @@ mod tests {
             .map(|v| Run { label: v.to_string(), variant: v.to_string(), supervised: false })
             .collect();
         let summary = |maes: [f64; 5]| {
-            let names = ["P (KBNet) [seed-x]", "P+L", "P+L+M", "P+L+M+R (Struct-MDC) [seed-x]", "CDT, plane + nearest fill [all pixels]"];
+            let names = [
+                "P (KBNet) [p/step-1200]",
+                "P+L",
+                "P+L+M",
+                "P+L+M+R (Struct-MDC) [p-l-m-r/step-800]",
+                "CDT, plane + nearest fill [all pixels]",
+            ];
             json!({"methods": names.iter().zip(maes).map(|(n, m)| json!({"name": n, "metrics": {"mean": {"mae_mm": m, "rmse_mm": 2.0 * m, "imae_per_km": 1.0, "irmse_per_km": 1.0}}})).collect::<Vec<_>>()})
         };
         let rows = aggregate(&runs, &[summary([400.0, 380.0, 350.0, 300.0, 320.0]), summary([420.0, 390.0, 360.0, 310.0, 330.0])]).unwrap();
         assert_eq!(rows.len(), 5);
         assert_eq!(rows[0].name, "P");
         assert_eq!(rows[0].mae, [400.0, 420.0]);
-        let md = render(&rows, 2, 1.0, &[]);
+        assert_eq!(rows[3].scored, ["step-800", "step-800"]);
+        assert!(rows[1].scored.is_empty() && rows[4].scored.is_empty());
+        let md = render(&rows, 2, 1.0, &[], "best-validation");
+        assert!(md.contains("Checkpoints scored (best-validation, per seed): P step-1200, step-1200; P+L+M+R step-800, step-800."), "{md}");
         assert!(md.contains("| P | 410.0 ± 14.1 |"), "{md}");
         assert!(md.contains("Struct-MDC / KBNet MAE: 0.744"), "{md}");
         assert!(md.contains("beats the classical dense row"), "{md}");
         assert!(md.contains("Ordering P > P+L > P+L+M > P+L+M+R in MAE: holds"), "{md}");
         let rows = aggregate(&runs, &[summary([400.0, 420.0, 350.0, 330.0, 320.0])]).unwrap();
-        let md = render(&rows, 1, 1.0, &[]);
+        let md = render(&rows, 1, 1.0, &[], "latest");
         assert!(md.contains("does not beat") && md.contains("does not hold"), "{md}");
     }
 }
