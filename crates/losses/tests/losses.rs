@@ -440,6 +440,11 @@ fn plane_scene(h: i64, w: i64, z_true: f64) -> Scene {
     Scene { image, neighbours, k }
 }
 
+/// The loss inputs of `scene` with `depth` predicted and `sparse` as the features' depth.
+fn scene_inputs<'a>(scene: &'a Scene, depth: &'a Tensor, sparse: &'a Tensor, neighbours: &'a [Neighbour<'a>]) -> LossInputs<'a> {
+    LossInputs { image: &scene.image, depth, sparse_depth: sparse, validity: None, intrinsics: &scene.k, neighbours }
+}
+
 #[test]
 fn total_loss_reports_every_term_and_combines_them_with_the_weights() {
     one_thread();
@@ -452,14 +457,7 @@ fn total_loss_reports_every_term_and_combines_them_with_the_weights() {
     let sparse = Tensor::from_slice(&sparse).view([1, 1, h, w]);
     let depth = Tensor::full([1, 1, h, w], 2.0, F).set_requires_grad(true);
     let neighbours: Vec<Neighbour> = scene.neighbours.iter().map(|(i, p)| Neighbour { image: i, pose_target_to_source: p }).collect();
-    let inputs = LossInputs {
-        image: &scene.image,
-        depth: &depth,
-        sparse_depth: &sparse,
-        validity: None,
-        intrinsics: &scene.k,
-        neighbours: &neighbours,
-    };
+    let inputs = scene_inputs(&scene, &depth, &sparse, &neighbours);
     for config in [LossConfig::paper(), LossConfig::released(), LossConfig { mask_photometric: true, ..LossConfig::paper() }] {
         let terms = total_loss(&inputs, &config).unwrap();
         let wt = config.weights;
@@ -506,14 +504,7 @@ fn neighbour_photometric_ignores_pixels_outside_its_region() {
         assert!((inside.0 - (wt.w_1 * inside.1 + wt.w_2 * inside.2)).abs() < 1e-6);
 
         let sparse = Tensor::zeros([1, 1, h, w], F);
-        let inputs = LossInputs {
-            image: &scene.image,
-            depth: &depth,
-            sparse_depth: &sparse,
-            validity: None,
-            intrinsics: &scene.k,
-            neighbours: &neighbours,
-        };
+        let inputs = scene_inputs(&scene, &depth, &sparse, &neighbours);
         assert_eq!(total_loss(&inputs, &config).unwrap().photometric, everywhere.0);
     }
 }
