@@ -465,8 +465,9 @@ pub fn diagnostics_panels(report: &DiagnosticsReport) -> Vec<Panel> {
     ];
     if r.iter().any(|x| x.mdr_saturated.is_some()) {
         panels.push(Panel {
-            series: vec![series("MDR |tanh| > 0.95", &|x| x.mdr_saturated.map(|v| 100.0 * v), MDR_COLOR)],
-            y_title: "MDR saturated (%)".into(),
+            // The plot font has neither '>' nor '%': a fraction, named in words.
+            series: vec![series("MDR tanh beyond 0.95", &|x| x.mdr_saturated, MDR_COLOR)],
+            y_title: "MDR saturated (0-1)".into(),
             log_y: false,
         });
     }
