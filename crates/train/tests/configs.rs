@@ -64,6 +64,8 @@ fn every_released_config_names_its_script() {
         assert!(c.comment.as_deref().is_some_and(|t| t.contains(&script)), "{name}: {:?}", c.comment);
         // The authors run the pose network once per neighbour pair.
         assert_eq!(c.pose_pairs, structmdc_train::PosePairs::Separate, "{name}");
+        // ... and train MDR at the rate of the rest of the depth network.
+        assert_eq!(c.mdr_lr_scale, 1.0, "{name}");
     }
 }
 
@@ -102,6 +104,8 @@ fn synth_tiny_is_small_and_overrides_apply() {
     assert_eq!(c.model_size, ModelSize::Tiny);
     assert_eq!(c.device, "cpu");
     assert!(c.steps.unwrap() <= 1000 && c.crop[0] * c.crop[1] <= 160 * 120);
+    // At its 1e-3, MDR gets the authors' 1e-4 (at 1e-3 its tanh output saturates).
+    assert_eq!(c.mdr_lr_scale, 0.1);
     let o = TrainOverrides {
         variant: Some(Variant::P),
         data: Some("elsewhere".into()),
