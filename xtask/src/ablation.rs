@@ -269,7 +269,7 @@ fn train_one<'a>(dir: &Path, args: impl IntoIterator<Item = &'a str>) -> Result<
 /// A row of the ablation table: per-seed values of each metric.
 struct Row {
     name: String,
-    /// Per seed, the checkpoint a model row scored (`step-N`, from its name's `[run/step-N]`).
+    /// Per seed, the checkpoint a model row scored (`step-N`, from summary.json's `step`).
     scored: Vec<String>,
     mae: Vec<f64>,
     rmse: Vec<f64>,
@@ -284,13 +284,9 @@ fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
     for s in summaries {
         let methods = s["methods"].as_array().context("summary.json: no methods")?;
         for (i, m) in methods.iter().enumerate() {
-            let full = m["name"].as_str().unwrap_or("?");
-            let name = if i < runs.len() { runs[i].label.clone() } else { full.to_string() };
-            let scored = (i < runs.len())
-                .then(|| {
-                    full.rsplit_once('[').and_then(|(_, l)| l.strip_suffix(']')).map(|l| l.rsplit('/').next().unwrap_or(l).to_string())
-                })
-                .flatten();
+            let name = if i < runs.len() { runs[i].label.clone() } else { m["name"].as_str().unwrap_or("?").to_string() };
+            // The training step of the checkpoint a model row scored (summary.json's `step`).
+            let scored = (i < runs.len()).then(|| m["step"].as_u64().map(|s| format!("step-{s}"))).flatten();
             let e = &m["metrics"]["mean"];
             let get = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
             let row = match rows.iter_mut().position(|r| r.name == name) {
@@ -376,7 +372,10 @@ mod tests {
                 "P+L+M+R (Struct-MDC) [p-l-m-r/step-800]",
                 "CDT, plane + nearest fill [all pixels]",
             ];
-            json!({"methods": names.iter().zip(maes).map(|(n, m)| json!({"name": n, "metrics": {"mean": {"mae_mm": m, "rmse_mm": 2.0 * m, "imae_per_km": 1.0, "irmse_per_km": 1.0}}})).collect::<Vec<_>>()})
+            // The training step of each row's checkpoint, as eval's summary.json gives it (none: a
+            // checkpoint outside a training run, or a classical row).
+            let steps = [json!(1200), Value::Null, Value::Null, json!(800), Value::Null];
+            json!({"methods": names.iter().zip(maes).zip(steps).map(|((n, m), step)| json!({"name": n, "step": step, "metrics": {"mean": {"mae_mm": m, "rmse_mm": 2.0 * m, "imae_per_km": 1.0, "irmse_per_km": 1.0}}})).collect::<Vec<_>>()})
         };
         let rows = aggregate(&runs, &[summary([400.0, 380.0, 350.0, 300.0, 320.0]), summary([420.0, 390.0, 360.0, 310.0, 330.0])]).unwrap();
         assert_eq!(rows.len(), 5);
