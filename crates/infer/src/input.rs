@@ -125,14 +125,24 @@ impl InferenceInput {
         }
     }
 
+    /// The network's inputs as a batch of one on `device`: image `[1, 3, H, W]`, input depth and
+    /// validity `[1, 1, H, W]`, K `[1, 3, 3]` (the validity before [`Self::validity_filter`]).
+    pub fn tensors(&self, device: Device) -> [Tensor; 4] {
+        let (h, w) = (self.height as i64, self.width as i64);
+        let map = |v: &[f32], c: i64| Tensor::from_slice(v).view([1, c, h, w]).to_device(device);
+        [
+            map(&self.image, 3),
+            map(&self.input_depth, 1),
+            map(&self.input_validity, 1),
+            Tensor::from_slice(&self.k).view([1, 3, 3]).to_device(device),
+        ]
+    }
+
     /// Dense depth `[h * w]` (metres) from `model`, batch 1, without gradients. The copy back to
     /// the CPU waits for the device, so timing this call times the whole forward.
     pub fn predict(&self, model: &DepthCompletionModel, device: Device) -> std::result::Result<Vec<f32>, ModelError> {
-        let (h, w) = (self.height as i64, self.width as i64);
         let pred = tch::no_grad(|| {
-            let image = Tensor::from_slice(&self.image).view([1, 3, h, w]).to_device(device);
-            let depth = Tensor::from_slice(&self.input_depth).view([1, 1, h, w]).to_device(device);
-            let valid = Tensor::from_slice(&self.input_validity).view([1, 1, h, w]).to_device(device);
+            let [image, depth, valid, k] = self.tensors(device);
             let valid = match self.validity_filter {
                 Some((kernel, threshold)) if !model.variant().uses_mdr() => {
                     structmdc_losses::remove_outliers(&depth, &valid, kernel, threshold)
@@ -141,7 +151,6 @@ impl InferenceInput {
                 }
                 _ => valid,
             };
-            let k = Tensor::from_slice(&self.k).view([1, 3, 3]).to_device(device);
             model.try_forward(&image, &depth, &valid, &k)
         })?;
         Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?)

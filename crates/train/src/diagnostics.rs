@@ -406,11 +406,8 @@ pub const MDR_SATURATION: f64 = 0.95;
 
 /// [`DiagnosticsRecord::mdr_saturated`] of one frame.
 fn mdr_saturated(model: &structmdc_models::DepthCompletionModel, input: &structmdc_infer::InferenceInput, device: Device) -> f64 {
-    let (h, w) = (input.height as i64, input.width as i64);
     tch::no_grad(|| {
-        let image = Tensor::from_slice(&input.image).view([1, 3, h, w]).to_device(device);
-        let depth = Tensor::from_slice(&input.input_depth).view([1, 1, h, w]).to_device(device);
-        let valid = Tensor::from_slice(&input.input_validity).view([1, 1, h, w]).to_device(device);
+        let [image, depth, valid, _k] = input.tensors(device);
         model.front_end(&image, &depth, &valid).abs().gt(MDR_SATURATION).to_kind(Kind::Float).mean(Kind::Float).double_value(&[])
     })
 }
