@@ -2,9 +2,10 @@
 //! renders a small synthetic VOID-format data set, prepares it (features, structural sketches,
 //! triplets), trains Struct-MDC (P+L+M+R) and the KBNet baseline (P) with a small budget
 //! (configs/synth-tiny.json), evaluates both with the classical rows, prints the table and writes
-//! the figures. A second run reuses every finished stage.
+//! the figures. A second run reuses every finished stage; a training run whose checkpoint was
+//! trained under another configs/synth-tiny.json is trained afresh, said on stderr.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -70,6 +71,9 @@ pub fn run(a: DemoArgs) -> Result<()> {
     done(t, &mut times, "prepare-void");
 
     let tiny = root.join("configs").join("synth-tiny.json");
+    let tiny_json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&tiny).with_context(|| format!("reading {}", tiny.display()))?)
+            .with_context(|| format!("{}: not JSON", tiny.display()))?;
     let mut runs = Vec::new();
     for (i, (variant, name)) in [("P+L+M+R", "struct-mdc"), ("P", "kbnet")].into_iter().enumerate() {
         let t = stage(
@@ -95,14 +99,12 @@ pub fn run(a: DemoArgs) -> Result<()> {
         if let Some(steps) = a.steps {
             args.extend(["--steps".into(), steps.to_string()]);
         }
-        if run_dir.join("checkpoints").join("latest").exists() {
-            eprintln!("    resuming the run in {}", run_dir.display());
-            args.push("--resume".into());
-        } else if run_dir.exists() {
-            // A run interrupted before its first checkpoint: nothing to resume, start it again.
-            eprintln!("    restarting the unfinished run in {}", run_dir.display());
-            args.push("--force".into());
-        }
+        // A run of an earlier synth-tiny.json (another mdr_lr_scale, say) is trained afresh, said
+        // on stderr: resuming it would be refused, and its weights are not this configuration's.
+        let mut wanted = tiny_json.clone();
+        wanted["variant"] = serde_json::json!(variant);
+        wanted["data"] = serde_json::json!(prepared);
+        args.extend(crate::ablation::resume_or_restart(&run_dir, &wanted)?.map(String::from));
         torch::structmdc(&args)?;
         runs.push(run_dir);
         done(t, &mut times, &format!("train {variant}"));

@@ -174,7 +174,7 @@ fn classical_rows_match_a_hand_computed_frame() {
 }
 
 fn tiny_checkpoint(path: &Path, variant: Variant, seed: i64) {
-    tch::manual_seed(seed);
+    let _seeded = structmdc_models::seed_generator(seed);
     let vs = VarStore::new(tch::Device::Cpu);
     let cfg = ModelConfig::tiny(variant);
     let _model = DepthCompletionModel::new(&vs.root(), &cfg);

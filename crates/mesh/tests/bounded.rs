@@ -151,16 +151,27 @@ fn points_beyond_max_points_are_dropped_and_counted() {
     assert_eq!(m.vertices.len(), 100);
 }
 
-/// 100,000 random lines: the cap bounds the work (the time limit here is loose, for debug builds;
-/// `cargo run --release -p structmdc-raster --example sketch_scale -- 100000` measures it).
+/// 100,000 random lines: the cap bounds the work. Counted, not timed (a wall-clock limit would
+/// depend on the machine and its load): the crossing search sees at most `max_lines` segments,
+/// and the mesh is what those alone give (the all-pairs reference on the capped frame agrees).
+/// `cargo run --release -p structmdc-raster --example sketch_scale -- 100000` measures the time.
 #[test]
 fn hundred_thousand_lines_are_bounded_work() {
     let ff = scattered(100_000, 3);
-    let t = std::time::Instant::now();
-    let m = build_mesh(&ff, &MeshConfig::default()).unwrap();
+    let cfg = MeshConfig::default();
+    let searched = std::cell::Cell::new(0usize);
+    let counting = |segs: &[[f64; 4]], r: f64| {
+        searched.set(searched.get().max(segs.len()));
+        all_pairs(segs, r)
+    };
+    let m = build_mesh_with_pairs(&ff, &cfg, &counting).unwrap();
     accounted(&m);
     assert!(m.stats.lines_dropped.over_cap >= 97_000, "{:?}", m.stats);
-    assert!(t.elapsed().as_secs_f64() < 30.0, "{:?}", t.elapsed());
+    assert!(searched.get() <= cfg.max_lines, "the crossing search saw {} segments (cap {})", searched.get(), cfg.max_lines);
+    // Crossings of at most max_lines lines: at most max_lines^2 / 2 new vertices.
+    assert!(m.stats.crossing_vertices <= cfg.max_lines * cfg.max_lines / 2, "{:?}", m.stats);
+    // The grid search gives the same mesh as every pair of the capped lines.
+    assert_eq!(build_mesh(&ff, &cfg).unwrap(), m);
 }
 
 #[test]

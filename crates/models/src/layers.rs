@@ -284,7 +284,7 @@ mod tests {
 
     #[test]
     fn separable_pools_equal_square_pools() {
-        tch::manual_seed(3);
+        let _seeded = crate::seed_generator(3);
         let opts = (Kind::Float, Device::Cpu);
         // Sparse non-negative depth with many empty windows, odd sizes, batch 2, two channels.
         let x = Tensor::rand([2, 2, 37, 53], opts) * Tensor::rand([2, 2, 37, 53], opts).lt(0.02).to_kind(Kind::Float);
@@ -302,7 +302,7 @@ mod tests {
 
     #[test]
     fn fast_2x2_min_pool_equals_the_reference_with_and_without_autograd() {
-        tch::manual_seed(5);
+        let _seeded = crate::seed_generator(5);
         let opts = (Kind::Float, Device::Cpu);
         // Signed values with exact zeros (single ones and whole windows), odd sizes (floor mode).
         let x = Tensor::randn([2, 3, 17, 22], opts) * Tensor::rand([2, 3, 17, 22], opts).gt(0.3).to_kind(Kind::Float);
@@ -324,7 +324,7 @@ mod tests {
 
     #[test]
     fn phase_convolution_equals_upsample_then_conv() {
-        tch::manual_seed(4);
+        let _seeded = crate::seed_generator(4);
         let opts = (Kind::Float, Device::Cpu);
         let vs = tch::nn::VarStore::new(Device::Cpu);
         let conv = Conv::new(&vs.root(), 5, 7, 3, 1, Activation::Leaky(0.2));

@@ -24,6 +24,7 @@ mod mdr;
 mod model;
 mod pose;
 mod report;
+mod seed;
 
 pub use checkpoint::{
     compare_with_var_store, load_checkpoint, load_checkpoint_with_config, load_var_store_checked, read_checkpoint_config, save_checkpoint,
@@ -48,3 +49,4 @@ pub use report::{
     bench_latency, bench_latency_with, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs, BenchArgs,
     BenchReport, LatencyEntry, ParameterReport,
 };
+pub use seed::{seed_generator, SeededGenerator};

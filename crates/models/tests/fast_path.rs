@@ -1,6 +1,7 @@
 //! The fast forward path (`forward`) against the reference path (`forward_reference`): equal
 //! outputs to 1e-5 relative on random inputs (every variant, batch 2, sizes that halve exactly and odd
-//! ones) and on the authors' parity fixtures, and the same gradients.
+//! ones) and on the authors' parity fixtures, and the same gradients (in float64: see
+//! `fast_path_gradients_equal_the_reference`).
 
 mod common;
 
@@ -27,9 +28,11 @@ fn fast_path_equals_reference_on_random_inputs() {
     for (h, w) in [(64, 96), (61, 83), (120, 164)] {
         for (i, variant) in Variant::ALL.into_iter().enumerate() {
             let cfg = ModelConfig::for_variant(variant);
-            tch::manual_seed(100 + i as i64);
             let vs = VarStore::new(Device::Cpu);
-            let model = DepthCompletionModel::new(&vs.root(), &cfg);
+            let model = {
+                let _seeded = structmdc_models::seed_generator(100 + i as i64);
+                DepthCompletionModel::new(&vs.root(), &cfg)
+            };
             let (image, depth, validity, k) = common::inputs(variant, 2, h, w, 11 + i as i64);
             tch::no_grad(|| {
                 let fe = rel_diff(&model.front_end(&image, &depth, &validity), &model.front_end_reference(&image, &depth, &validity));
@@ -87,8 +90,9 @@ fn gradients(
     let depth = depth.detach().set_requires_grad(true);
     let out = if fast { model.forward(image, &depth, validity, k) } else { model.forward_reference(image, &depth, validity, k) };
     // A loss touching every pixel unevenly.
-    let weights = Tensor::arange(out.numel() as i64, (Kind::Float, Device::Cpu)).view(out.size().as_slice()).sin();
-    (out * weights).sum(Kind::Float).backward();
+    let kind = out.kind();
+    let weights = Tensor::arange(out.numel() as i64, (kind, Device::Cpu)).view(out.size().as_slice()).sin();
+    (out * weights).sum(kind).backward();
     let mut grads: Vec<(String, Tensor)> = vs.variables().into_iter().map(|(n, v)| (n, v.grad().copy())).collect();
     grads.sort_by(|a, b| a.0.cmp(&b.0));
     for (_, v) in vs.variables() {
@@ -98,21 +102,40 @@ fn gradients(
     (grads, depth.grad().copy())
 }
 
+/// The fast path's backward against the reference's, in float64.
+///
+/// Why not float32: the network is piecewise linear (LeakyReLU), so its gradient jumps where a
+/// pre-activation crosses 0. A network of this size has a few million pre-activations, and in
+/// float32 (rounding ~1e-7 of a pre-activation's spread) a couple of them are expected to lie within
+/// rounding of 0; the two paths sum in different orders, and where they put such a unit on
+/// different sides of 0 its derivative is 1 in one and 0.2 in the other, which moves every upstream
+/// weight gradient by ~1e-3. Measured on an AMD EPYC (AVX2, no AVX-512), P 64x96: one unit of
+/// decoder block1's up_conv at 4.2e-8 (its spread 7.4e-2) sat on the wrong side of 0 in the f32
+/// reference, and every gradient upstream of it was 0.9-1.4e-3 off the float64 one, while the f32
+/// fast path was within 4e-6; which path flips, and whether any does, depends on the CPU's kernels.
+/// In float64 (rounding ~1e-16) no unit is near enough to 0 to flip, the two paths compute the same
+/// function, and their gradients agree to rounding: sums of ~1e4 products, each of the few dozen
+/// layers adding ~1e-15 relative, so 1e-10 leaves five orders of margin to the rounding and is
+/// still seven orders below what a wrong tap, border or phase gives (O(1)).
 #[test]
 fn fast_path_gradients_equal_the_reference() {
-    // One intra-op thread: the comparison then does not depend on how a loaded machine schedules the
-    // reductions of libtorch's multi-threaded backward kernels (seen once to move a small gradient).
-    tch::set_num_threads(1);
+    common::init();
     for (variant, h, w) in [(Variant::P, 64, 96), (Variant::PLMR, 64, 96), (Variant::P, 61, 83), (Variant::PLMR, 61, 83)] {
         let cfg = ModelConfig::for_variant(variant);
-        tch::manual_seed(7);
-        let vs = VarStore::new(Device::Cpu);
-        let model = DepthCompletionModel::new(&vs.root(), &cfg);
-        let inputs = common::inputs(variant, 2, h, w, 5);
+        let mut vs = VarStore::new(Device::Cpu);
+        let model = {
+            let _seeded = structmdc_models::seed_generator(7);
+            DepthCompletionModel::new(&vs.root(), &cfg)
+        };
+        vs.double();
+        let (image, depth, validity, k) = common::inputs(variant, 2, h, w, 5);
+        let d = |t: Tensor| t.to_kind(Kind::Double);
+        let inputs = (d(image), d(depth), d(validity), d(k));
         let (g_fast, d_fast) = gradients(&model, &vs, &inputs, true);
         let (g_ref, d_ref) = gradients(&model, &vs, &inputs, false);
         let mut worst = (0.0f64, String::new());
         for ((name, a), (_, b)) in g_fast.iter().zip(&g_ref) {
+            assert_eq!(a.kind(), Kind::Double, "{name} was not computed in float64");
             let r = (a - b).norm().double_value(&[]) / b.norm().double_value(&[]).max(f64::MIN_POSITIVE);
             if r > worst.0 {
                 worst = (r, name.clone());
@@ -123,8 +146,8 @@ fn fast_path_gradients_equal_the_reference() {
         // depth (a unique maximum wherever they win) the gradients agree.
         let valid = inputs.2.gt(0.0);
         let d_rel = rel_diff(&d_fast.masked_select(&valid), &d_ref.masked_select(&valid));
-        eprintln!("{variant} {h}x{w}: weight gradients {:.2e} relative (worst {}), depth gradient {d_rel:.2e}", worst.0, worst.1);
-        assert!(worst.0 <= 1e-4, "{variant} {h}x{w}: {} differs by {}", worst.1, worst.0);
-        assert!(d_rel <= 1e-4, "{variant} {h}x{w}: depth gradient differs by {d_rel}");
+        eprintln!("{variant} {h}x{w}: weight gradients {:.2e} relative (worst {}), depth gradient {d_rel:.2e} (float64)", worst.0, worst.1);
+        assert!(worst.0 <= 1e-10, "{variant} {h}x{w}: {} differs by {}", worst.1, worst.0);
+        assert!(d_rel <= 1e-10, "{variant} {h}x{w}: depth gradient differs by {d_rel}");
     }
 }

@@ -54,7 +54,7 @@ fn gradients_reach_every_pose_net_variable() {
     common::init();
     let vs = VarStore::new(Device::Cpu);
     let net = PoseNet::new(&vs.root(), &PoseNetConfig::default());
-    tch::manual_seed(5);
+    let _seeded = structmdc_models::seed_generator(5);
     let a = Tensor::rand([2, 3, 64, 96], (Kind::Float, Device::Cpu));
     let b = Tensor::rand([2, 3, 64, 96], (Kind::Float, Device::Cpu));
     let pose = net.forward_t(&a, &b, true);

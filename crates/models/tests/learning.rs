@@ -8,10 +8,12 @@ use tch::{Device, Kind, Tensor};
 
 fn fit(variant: Variant) -> (f64, f64) {
     common::init();
-    tch::manual_seed(11);
     let cfg = ModelConfig::tiny(variant);
     let vs = VarStore::new(Device::Cpu);
-    let model = DepthCompletionModel::new(&vs.root(), &cfg);
+    let model = {
+        let _seeded = structmdc_models::seed_generator(11);
+        DepthCompletionModel::new(&vs.root(), &cfg)
+    };
     let (image, depth, validity, k) = common::inputs(variant, 2, 32, 48, 4);
     // Target: a slanted plane from 1 m (top) to 3 m (bottom).
     let rows = Tensor::linspace(1.0, 3.0, 32, (Kind::Float, Device::Cpu)).view([1, 1, 32, 1]);

@@ -22,7 +22,7 @@ fn quarter_turn_about_z_maps_x_to_y() {
 
 #[test]
 fn rotations_are_orthonormal_and_continuous_across_the_small_angle_switch() {
-    tch::manual_seed(2);
+    let _seeded = structmdc_models::seed_generator(2);
     let r = (Tensor::rand([64, 3], (Kind::Double, Device::Cpu)) - 0.5) * 6.0;
     let rot = rotation_from_axis_angle(&r);
     let eye = Tensor::eye(3, (Kind::Double, Device::Cpu)).unsqueeze(0);
@@ -77,7 +77,7 @@ fn pose_net_outputs_small_rigid_motions() {
     common::init();
     let vs = VarStore::new(Device::Cpu);
     let net = PoseNet::new(&vs.root(), &PoseNetConfig::default());
-    tch::manual_seed(8);
+    let _seeded = structmdc_models::seed_generator(8);
     let a = Tensor::rand([3, 3, 96, 128], (Kind::Float, Device::Cpu));
     let b = Tensor::rand([3, 3, 96, 128], (Kind::Float, Device::Cpu));
     let params = tch::no_grad(|| net.forward_params(&a, &b, false));

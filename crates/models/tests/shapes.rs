@@ -37,10 +37,13 @@ fn check_shapes(variant: Variant, b: i64, h: i64, w: i64) {
 
         let out = model.depth_from_logits(logits);
         if h * w < 200 * 200 {
-            // `forward` is exactly front end + encoder + decoder + head (checked where it is cheap).
+            // `forward` is front end + encoder + decoder + head (checked where it is cheap). It runs
+            // the fast decoder, `decode_all` the reference one: equal up to float32 rounding, so
+            // within the fast path's own bound (1e-5 relative, tests/fast_path.rs), not to the bit.
             let direct = model.forward(&image, &depth, &validity, &k);
             assert_eq!(direct.size(), [b, 1, h, w]);
-            assert!(common::max_abs_diff(&direct, &out) < 1e-6);
+            let rel = ((&direct - &out).abs() / out.abs()).max().double_value(&[]);
+            assert!(rel <= 1e-5, "{variant}: forward and its stages differ by {rel} relative");
         }
         let (lo, hi) = (out.min().double_value(&[]), out.max().double_value(&[]));
         // The head d_min / (s + d_min/d_max) spans (d_min d_max / (d_max + d_min), d_max).

@@ -172,7 +172,7 @@ mod tests {
     use tch::Device;
 
     fn problem(seed: i64) -> (VarStore, nn::Linear, Tensor, Tensor) {
-        tch::manual_seed(seed);
+        let _seeded = structmdc_models::seed_generator(seed);
         let vs = VarStore::new(Device::Cpu);
         let lin = nn::linear(vs.root() / "lin", 5, 3, Default::default());
         let x = Tensor::randn([16, 5], (Kind::Float, Device::Cpu));

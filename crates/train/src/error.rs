@@ -41,6 +41,15 @@ pub enum TrainError {
     #[error("{0}")]
     Input(String),
 
+    /// `--resume` of a run whose checkpoint was trained under a configuration that shapes
+    /// training otherwise (see [`crate::resume`]); nothing in the run folder was changed.
+    #[error(
+        "cannot resume {}: its checkpoint was trained with another configuration: {} (pass --force to start afresh, or another --out)",
+        .out.display(),
+        crate::resume::describe(.changes)
+    )]
+    ResumeConfigChanged { out: PathBuf, checkpoint: PathBuf, changes: Vec<crate::resume::ConfigChange> },
+
     #[error("training diverged at step {step}: loss {loss}")]
     Diverged { step: u64, loss: f64 },
 }

@@ -12,7 +12,12 @@
 //!   and `checkpoints/latest` naming the newest ([`checkpoint`]);
 //! - `train_log.jsonl` (one [`TrainRecord`] a step: lr, every loss term, time split into loading,
 //!   forward and backward), `val_log.jsonl` ([`ValRecord`]: MAE, RMSE, iMAE, iRMSE, deltas on the
-//!   test list at full image size), `loss_curve.png` (drawn by `structmdc-viz`), `train_config.json`.
+//!   test list at full image size), `loss_curve.png` (drawn by `structmdc-viz`), `train_config.json`
+//!   (the configuration the weights were trained with), `resumes.jsonl` ([`ResumeRecord`]: every
+//!   `--resume`, with the fields it changed).
+//!
+//! A resume under a configuration that shapes training otherwise than the checkpoint's is refused
+//! (`TrainError::ResumeConfigChanged`); what may change is decided field by field in [`resume`].
 //!
 //! Data ([`data`], [`loader`]): random crops shared by the three frames (K's principal point
 //! shifted), feature-removal augmentation (half of the samples lose 30-60% of their features),
@@ -34,6 +39,7 @@ pub mod data;
 pub mod diagnostics;
 pub mod error;
 pub mod loader;
+pub mod resume;
 mod train;
 
 pub use adam::Adam;
@@ -43,6 +49,7 @@ pub use config::{
 };
 pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, DiagnosticsReport};
 pub use error::{Result, TrainError};
+pub use resume::{check_resume, ConfigChange, ResumeCheck, ResumeRecord, RESUME_LOG};
 pub use train::{
     best_validation_checkpoint, read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord,
     TrainReport, Trainer, ValRecord, CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,

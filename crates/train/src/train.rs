@@ -15,13 +15,14 @@ use tch::Device;
 
 use crate::adam::Adam;
 use crate::checkpoint::{
-    latest_checkpoint, list_checkpoints, load_training_checkpoint, recover_checkpoints, save_training_checkpoint, TrainState,
+    latest_checkpoint, list_checkpoints, load_training_checkpoint, read_state, recover_checkpoints, save_training_checkpoint, TrainState,
     CHECKPOINTS_DIR,
 };
 use crate::config::{PosePairs, PoseSource, Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
+use crate::resume::{check_resume, ResumeRecord, RESUME_LOG};
 use structmdc_features::layout::{FileKind, PreparedFrame, TRAIN_TRIPLETS_FILE};
 use structmdc_infer::InputSpec;
 use structmdc_viz::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
@@ -124,6 +125,9 @@ pub struct TrainReport {
     pub trainable_parameters: i64,
     /// The last checkpoint written (or loaded, if no step ran).
     pub final_checkpoint: Option<PathBuf>,
+    /// The resume this run started with (`None`: a fresh run), as recorded in `resumes.jsonl`.
+    #[serde(default)]
+    pub resumed: Option<ResumeRecord>,
     /// Every validation of this run (the resumed part only).
     pub validations: Vec<ValRecord>,
     /// First and last training records of this run.
@@ -305,13 +309,16 @@ impl Trainer {
         if data.triplets.is_empty() {
             return Err(TrainError::data(cfg.data.join(TRAIN_TRIPLETS_FILE), "no training triplets"));
         }
-        tch::manual_seed(cfg.seed as i64);
+        // The starting weights: held generator, so a run in parallel with another (tests, a user's
+        // program) draws the same weights as a run alone.
+        let seeded = structmdc_models::seed_generator(cfg.seed as i64);
         let model_cfg = cfg.model_config();
         let model_vs = VarStore::new(device);
         let model = DepthCompletionModel::try_new(&model_vs.root(), &model_cfg)?;
         let mut model_vs = model_vs;
         let mut pose_vs = VarStore::new(device);
         let pose = PoseNet::new(&pose_vs.root(), &cfg.pose_net_config());
+        drop(seeded);
         if let Some(dir) = &cfg.init {
             crate::checkpoint::load_init_weights(dir, &mut model_vs, &mut pose_vs, &model_cfg)?;
         }
@@ -578,6 +585,22 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
     // Everything that can be checked is checked before the first file is written.
     let mut tr = Trainer::new(&cfg)?;
     check_crop_fits(&tr.data, cfg.crop)?;
+    let triplets = tr.data.triplets.len();
+    let total_steps = cfg.total_steps(triplets);
+    // The checkpoint to resume, and what this configuration changes in it: refused before any
+    // file is written when a change shapes training (train_config.json must describe the weights).
+    let resume_from = if overrides.resume {
+        let dir = latest_checkpoint(&out)?
+            .ok_or_else(|| TrainError::checkpoint(out.join("checkpoints"), "--resume given but there is no checkpoint"))?;
+        let state = read_state(&dir)?;
+        let check = check_resume(&state.config, &cfg, state.step, triplets);
+        if !check.refused.is_empty() {
+            return Err(TrainError::ResumeConfigChanged { out: out.clone(), checkpoint: dir, changes: check.refused });
+        }
+        Some((dir, check.accepted))
+    } else {
+        None
+    };
     if !overrides.resume && overrides.force {
         for f in [CHECKPOINTS_DIR, TRAIN_LOG, VAL_LOG] {
             let p = out.join(f);
@@ -587,23 +610,39 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         }
     }
     std::fs::create_dir_all(&out).map_err(|e| TrainError::io(&out, e))?;
-    let triplets = tr.data.triplets.len();
-    let total_steps = cfg.total_steps(triplets);
 
     let mut final_checkpoint = None;
-    if overrides.resume {
-        let dir = latest_checkpoint(&out)?
-            .ok_or_else(|| TrainError::checkpoint(out.join("checkpoints"), "--resume given but there is no checkpoint"))?;
+    let mut resumed = None;
+    if let Some((dir, changes)) = resume_from {
         tr.load(&dir)?;
-        final_checkpoint = Some(dir);
         truncate_log(&out.join(TRAIN_LOG), tr.step)?;
         truncate_log(&out.join(VAL_LOG), tr.step)?;
+        // Resumes after the checkpoint's step (of a `latest` set back by hand) are not in these weights.
+        truncate_log(&out.join(RESUME_LOG), tr.step)?;
+        let checkpoint = dir.strip_prefix(&out).unwrap_or(&dir).to_path_buf();
+        let record = ResumeRecord { step: tr.step, checkpoint, changes };
+        append_json(&mut open_append(&out.join(RESUME_LOG))?, &out.join(RESUME_LOG), &record)?;
+        if !record.changes.is_empty() {
+            eprintln!(
+                "train: resuming {} at step {} with {} (recorded in {RESUME_LOG})",
+                out.display(),
+                tr.step,
+                crate::resume::describe(&record.changes)
+            );
+        }
+        final_checkpoint = Some(dir);
+        resumed = Some(record);
     } else {
-        // A fresh run starts fresh logs.
+        // A fresh run starts fresh logs and has not been resumed.
         for f in [TRAIN_LOG, VAL_LOG] {
             structmdc_features::atomic_write_bytes(out.join(f), b"")?;
         }
+        let p = out.join(RESUME_LOG);
+        if p.exists() {
+            std::fs::remove_file(&p).map_err(|e| TrainError::io(&p, e))?;
+        }
     }
+    // Rewritten on every start: after an accepted resume it holds the changed (non-shaping) fields.
     let json = serde_json::to_string_pretty(&cfg).map_err(|e| TrainError::Config(e.to_string()))?;
     structmdc_features::atomic_write_bytes(out.join(CONFIG_COPY), (json + "\n").as_bytes())?;
 
@@ -681,6 +720,7 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         triplets,
         trainable_parameters: tr.adam.sizes().1,
         final_checkpoint,
+        resumed,
         validations,
         first,
         last,

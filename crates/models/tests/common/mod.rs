@@ -9,7 +9,7 @@ pub fn init() {
 
 /// Deterministic inputs of the right kind for `variant` (batch `b`, size h x w).
 pub fn inputs(variant: Variant, b: i64, h: i64, w: i64, seed: i64) -> (Tensor, Tensor, Tensor, Tensor) {
-    tch::manual_seed(seed);
+    let _seeded = structmdc_models::seed_generator(seed);
     let opts = (Kind::Float, Device::Cpu);
     let image = Tensor::rand([b, 3, h, w], opts);
     let values = Tensor::rand([b, 1, h, w], opts) * 4.0 + 0.5;
