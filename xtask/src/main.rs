@@ -16,6 +16,7 @@ mod torch;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+use std::process::ExitCode;
 
 /// The `structmdc` commands xtask forwards (their flags: `cargo xtask <command> --help`).
 const FORWARDED: &str =
@@ -43,7 +44,7 @@ enum Cmd {
         /// Skip the tidy gate (fmt, clippy, docs): the tests alone.
         #[arg(long)]
         no_tidy: bool,
-        /// Extra arguments passed to `cargo test` (e.g. `-- --nocapture`).
+        /// Extra arguments passed to `cargo test` (e.g. `-- --nocapture`); `-p CRATE` tests that crate alone.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
@@ -64,15 +65,51 @@ enum Cmd {
     Structmdc(Vec<String>),
 }
 
-fn main() -> Result<()> {
-    match Cli::parse().command {
+fn main() -> ExitCode {
+    let result = match Cli::parse().command {
         Cmd::Setup => setup::run().map(|_| ()),
         Cmd::Test { no_tidy, args } => test::run(&args, !no_tidy),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Ablation(a) => ablation::run(a),
         Cmd::Bench { args } if args.first().map(String::as_str) == Some("sketch") => bench_sketch(&args[1..]),
-        Cmd::Bench { args } => torch::structmdc(std::iter::once("bench".to_string()).chain(args)),
-        Cmd::Structmdc(args) => torch::structmdc(args),
+        Cmd::Bench { args } => return forwarded(torch::structmdc_status(std::iter::once("bench".to_string()).chain(args))),
+        Cmd::Structmdc(args) => return forwarded(torch::structmdc_status(args)),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            report(&e);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Prints `error: <message>` and a `caused by: <cause>` line per source, never a backtrace: `main`
+/// returning `Result` printed anyhow's `Debug`, which under RUST_BACKTRACE ends in a backtrace of
+/// xtask's own frames that hides the message. Unlike the structmdc binary, xtask leaves anyhow's
+/// capture on (one error a run costs nothing) rather than set RUST_LIB_BACKTRACE, which would reach
+/// the cargo and test processes it runs.
+fn report(e: &anyhow::Error) {
+    let mut chain = e.chain();
+    if let Some(top) = chain.next() {
+        eprintln!("error: {top}");
+    }
+    for cause in chain {
+        eprintln!("caused by: {cause}");
+    }
+}
+
+/// A forwarded structmdc command ends as the binary (or cargo building it) did: that process has
+/// printed its own error, so xtask adds none and passes its exit code on.
+fn forwarded(status: Result<std::process::ExitStatus>) -> ExitCode {
+    match status {
+        Ok(s) if s.success() => ExitCode::SUCCESS,
+        // A code outside 1..=255, or none (killed by a signal), is a plain failure.
+        Ok(s) => ExitCode::from(s.code().and_then(|c| u8::try_from(c).ok()).filter(|&c| c != 0).unwrap_or(1)),
+        Err(e) => {
+            report(&e);
+            ExitCode::FAILURE
+        }
     }
 }
 

@@ -3,7 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use std::ffi::OsStr;
-use std::process::Command;
+use std::process::{Command, ExitStatus};
 
 use crate::setup;
 
@@ -14,8 +14,21 @@ pub fn hdf5_available() -> bool {
 }
 
 /// `cargo run -p structmdc-cli --bin structmdc -- <args>` in the workspace root, after setup (with
-/// the `hdf5` feature where libhdf5 is installed).
+/// the `hdf5` feature where libhdf5 is installed); an error if it fails.
 pub fn structmdc<I, S>(args: I) -> Result<()>
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    let status = structmdc_status(args)?;
+    if !status.success() {
+        bail!("structmdc exited with {status}");
+    }
+    Ok(())
+}
+
+/// [`structmdc`], returning how the process ended (the binary has printed its own error).
+pub fn structmdc_status<I, S>(args: I) -> Result<ExitStatus>
 where
     I: IntoIterator<Item = S>,
     S: AsRef<OsStr>,
@@ -32,9 +45,5 @@ where
     }
     cmd.arg("--").args(args);
     cmd.current_dir(setup::project_root());
-    let status = cmd.status().context("running cargo")?;
-    if !status.success() {
-        bail!("structmdc exited with {status}");
-    }
-    Ok(())
+    cmd.status().context("running cargo")
 }

@@ -14,6 +14,8 @@ use structmdc_features::{
 use structmdc_infer::{inference_input, inference_input_from_maps, InferenceInput, InputSpec, PrecomputedDepth};
 use structmdc_models::{load_checkpoint, parse_device, ModelConfig, Variant};
 
+use crate::report::Dropped;
+
 #[derive(clap::Args)]
 pub struct CompleteArgs {
     /// RGB image (PNG), or a folder of them (then every per-frame input is a folder holding STEM.* for each image STEM.png, and --out a folder).
@@ -174,12 +176,53 @@ pub fn read_frame_features(path: &Path, w: u32, h: u32, k: Intrinsics) -> Result
     Ok(ff)
 }
 
-/// The network input of one frame, from its features or from precomputed depth maps.
-fn frame_input(source: &FrameSource, img: &RgbImage, k: Intrinsics, cfg: &ModelConfig, spec: &InputSpec) -> Result<InferenceInput> {
+/// The network input of one frame, from its features or from precomputed depth maps, with what
+/// the user should hear about its features (those left out, and why).
+fn frame_input(
+    source: &FrameSource,
+    img: &RgbImage,
+    k: Intrinsics,
+    cfg: &ModelConfig,
+    spec: &InputSpec,
+) -> Result<(InferenceInput, Vec<String>)> {
     let (w, h) = img.dimensions();
-    Ok(match source {
+    let mut notes = Vec::new();
+    let input = match source {
         FrameSource::Features(path) => {
             let ff = read_frame_features(path, w, h, k)?;
+            // What the network gets: the checkpoint's budget of the ranked features, then the
+            // sketch's validation (depth range, line clipping). Neither may be silent: a feature
+            // at 1e308 m or beyond the budget is in the file but not in the prediction.
+            let budgeted = spec.budgeted(&ff);
+            let unused = ff.len() - budgeted.len();
+            if unused > 0 {
+                let why = if cfg.variant.uses_lines() {
+                    format!("beyond the checkpoint's feature budget ({})", spec.budget.label())
+                } else {
+                    format!(
+                        "beyond the checkpoint's feature budget ({}), or lines: a {} checkpoint takes points only",
+                        spec.budget.label(),
+                        cfg.variant
+                    )
+                };
+                notes.push(format!("{unused} of {} features left out: {why}", ff.len()));
+            }
+            let dropped = Dropped::validate(&budgeted, &spec.mesh);
+            if let Some(s) = dropped.summary(&spec.mesh) {
+                notes.push(s);
+            }
+            if budgeted.is_empty() {
+                bail!("{}: a {} checkpoint takes points only, and the file has none: nothing to complete", path.display(), cfg.variant);
+            }
+            if dropped.total() == budgeted.len() {
+                bail!(
+                    "{}: none of the {} features the {} checkpoint takes is usable ({}): nothing to complete",
+                    path.display(),
+                    budgeted.len(),
+                    cfg.variant,
+                    dropped.summary(&spec.mesh).unwrap_or_default()
+                );
+            }
             let spec = *spec;
             inference_input(img, &ff, &ff.intrinsics, &spec)?
         }
@@ -193,7 +236,8 @@ fn frame_input(source: &FrameSource, img: &RgbImage, k: Intrinsics, cfg: &ModelC
             let validity = read_validity_png_sized(validity, w, h)?;
             inference_input_from_maps(img, PrecomputedDepth::Sparse { depth: &depth, validity: &validity }, &k, cfg.variant)?
         }
-    })
+    };
+    Ok((input, notes))
 }
 
 /// Depth as a float32 `.npy` array of shape (h, w).
@@ -263,13 +307,13 @@ pub fn run(a: CompleteArgs) -> Result<()> {
     // sketches while the network runs on this one (at most QUEUE frames wait, so memory stays flat).
     const QUEUE: usize = 2;
     std::thread::scope(|scope| {
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(RgbImage, InferenceInput)>>(QUEUE);
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Result<(RgbImage, InferenceInput, Vec<String>)>>(QUEUE);
         let (jobs_ref, cfg_ref, spec_ref) = (&jobs, &cfg, &spec);
         scope.spawn(move || {
             for job in jobs_ref {
                 let prepared = read_rgb(&job.image)
                     .map_err(anyhow::Error::from)
-                    .and_then(|img| frame_input(&job.source, &img, k, cfg_ref, spec_ref).map(|input| (img, input)));
+                    .and_then(|img| frame_input(&job.source, &img, k, cfg_ref, spec_ref).map(|(input, notes)| (img, input, notes)));
                 if tx.send(prepared).is_err() {
                     return;
                 }
@@ -278,7 +322,10 @@ pub fn run(a: CompleteArgs) -> Result<()> {
         let mut processed = 0;
         for (job, prepared) in jobs.iter().zip(rx.iter()) {
             processed += 1;
-            let result = prepared.and_then(|(img, input)| {
+            let result = prepared.and_then(|(img, input, notes)| {
+                for note in notes {
+                    eprintln!("complete: {}: {note}", job.image.display());
+                }
                 let depth = DepthMap::from_vec(input.width, input.height, input.predict(&model, device)?);
                 write_outputs(&a, job, &img, &depth)
             });

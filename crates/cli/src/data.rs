@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 use std::path::PathBuf;
 
 use crate::args::{BudgetArg, FillModeArg, PointsArg};
+use crate::report::Dropped;
 
 #[derive(clap::Args, Debug)]
 pub struct SynthVoidArgs {
@@ -104,6 +105,11 @@ pub fn sketch(a: SketchArgs) -> Result<()> {
         r.mesh_ms,
         r.raster_ms
     );
+    // Features the validation leaves out (a depth of 1e308 m, a negative one, a point outside the
+    // image) are said, not only counted in the JSON below: the sketch is then missing them.
+    if let Some(s) = Dropped::of_mesh(&r.stats.points_dropped, &r.stats.lines_dropped).summary(&job.mesh) {
+        eprintln!("sketch: {s}");
+    }
     let (pc, lc) = (r.stats.points_dropped.over_cap, r.stats.lines_dropped.over_cap);
     if pc + lc > 0 {
         eprintln!(

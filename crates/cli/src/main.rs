@@ -14,10 +14,12 @@ mod data;
 mod diagnose;
 mod eval;
 mod import;
+mod report;
 mod train;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(name = "structmdc", about = "Struct-MDC depth completion from point and line features", version)]
@@ -64,8 +66,27 @@ enum Bench {
     Models(bench::BenchModelsArgs),
 }
 
-fn main() -> Result<()> {
-    match Cli::parse().command {
+fn main() -> ExitCode {
+    // An error of this binary is the user's (a bad file or flag) and ends with its message and
+    // cause chain (`report::print_error`), never a backtrace. anyhow captures one for every error
+    // while RUST_BACKTRACE is set, which then is only cost (a stack walk per error, per failed frame
+    // of a folder); RUST_LIB_BACKTRACE=0 turns that capture off and leaves panics (bugs) their
+    // backtrace under RUST_BACKTRACE. A RUST_LIB_BACKTRACE the user set is kept: `=1` asks for
+    // error backtraces, and `print_error` prints them. Set first, before any thread exists.
+    if std::env::var_os("RUST_LIB_BACKTRACE").is_none() {
+        std::env::set_var("RUST_LIB_BACKTRACE", "0");
+    }
+    match run(Cli::parse().command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            report::print_error(&e);
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: Cmd) -> Result<()> {
+    match command {
         Cmd::Complete(a) => complete::run(a),
         Cmd::Import(a) => import::run(a),
         Cmd::Sketch(a) => data::sketch(a),

@@ -90,25 +90,55 @@ fn fails_with(out: &Output, needle: &str) {
     assert!(stderr.contains(needle), "stderr lacks {needle:?}:\n{stderr}");
 }
 
+/// The authors' fixture (fixtures/official-small): their Struct-MDC checkpoint imported, their
+/// frame completed, every output format written. The values are checked against the authors' own
+/// forward, not against a range the output head guarantees for any weights.
 #[test]
 fn writes_depth_exr_npy_and_preview() {
-    let f = frame();
-    let out = complete(&f, &standard(&f), &["--exr", "--npy", "--preview", "--variant", "P+L+M+R"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let depth = read_depth_png(f.path("out/depth.png")).unwrap();
-    assert_eq!((depth.width, depth.height), (W, H));
-    // The network's output head keeps every prediction inside (d_min d_max / (d_min + d_max), d_max).
-    assert!(depth.data.iter().all(|&z| z > 0.09 && z <= 8.0), "depth out of the head's range");
-    let exr = structmdc_features::read_depth_exr(f.path("out/depth.exr")).unwrap();
-    for (a, b) in exr.data.iter().zip(&depth.data) {
-        assert!((a - b).abs() <= 1.0 / 512.0 + 1e-6);
+    let official = |name: &str| Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/official-small").join(name);
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("struct-mdc");
+    let run = |args: &[&std::ffi::OsStr]| Command::new(env!("CARGO_BIN_EXE_structmdc")).args(args).output().unwrap();
+    let os = |p: &Path| p.as_os_str().to_owned();
+    let o = run(&[
+        "import".as_ref(),
+        "--from".as_ref(),
+        "struct-mdc".as_ref(),
+        "--depth".as_ref(),
+        &os(&official("structmdc_depth_model.pth")),
+        "--out".as_ref(),
+        &os(&ckpt),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let out = dir.path().join("out/depth.png");
+    let mut args: Vec<std::ffi::OsString> = vec!["complete".into()];
+    for (flag, file) in
+        [("--image", "image.png"), ("--mesh-depth", "mesh_depth.png"), ("--validity", "validity_map.png"), ("--intrinsics", "K.txt")]
+    {
+        args.extend([flag.into(), os(&official(file))]);
     }
-    let npy = std::fs::read(f.path("out/depth.npy")).unwrap();
-    assert_eq!(&npy[..6], b"\x93NUMPY");
-    let header_len = u16::from_le_bytes([npy[8], npy[9]]) as usize;
-    assert_eq!(npy.len(), 10 + header_len + (W * H * 4) as usize);
-    let preview = structmdc_features::read_rgb(f.path("out/depth.preview.png")).unwrap();
-    assert_eq!(preview.dimensions(), (2 * W, H));
+    args.extend(["--checkpoint".into(), os(&ckpt), "--out".into(), os(&out), "--exr".into(), "--npy".into(), "--preview".into()]);
+    let o = run(&args.iter().map(|a| a.as_os_str()).collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+
+    let (w, h) = (96usize, 64usize);
+    let want = structmdc_pth::npy::read_npy_f32(official("structmdc_output_depth.npy")).unwrap();
+    let npy = structmdc_pth::npy::read_npy_f32(out.with_extension("npy")).unwrap();
+    assert_eq!(npy.shape, vec![h, w]);
+    // The parity bound of the import tests: float32 rounding through the network, ~1e-6 of
+    // depths up to 8 m, with an order of margin.
+    let d = npy.data.iter().zip(&want.data).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(d <= 1e-4, "complete's depth differs from the authors' forward by {d} m");
+    // EXR holds the same float32 values; the 16-bit PNG rounds metres x 256 to the nearest step.
+    let exr = structmdc_features::read_depth_exr(out.with_extension("exr")).unwrap();
+    assert_eq!(exr.data, npy.data, "EXR and npy differ");
+    let png = read_depth_png(&out).unwrap();
+    assert_eq!((png.width as usize, png.height as usize), (w, h));
+    for (a, b) in png.data.iter().zip(&npy.data) {
+        assert!((a - b).abs() <= 0.5 / 256.0 + 1e-6, "PNG {a} vs {b}");
+    }
+    let preview = structmdc_features::read_rgb(out.with_extension("preview.png")).unwrap();
+    assert_eq!(preview.dimensions(), (2 * w as u32, h as u32));
 }
 
 #[test]

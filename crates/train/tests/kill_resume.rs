@@ -56,16 +56,18 @@ fn test() {
         .spawn()
         .expect("spawn child");
     let deadline = Instant::now() + Duration::from_secs(120);
-    // Wait for the second checkpoint so the kill lands in the middle of training (after the first
-    // checkpoint, possibly during a save).
+    // Kill on an event, not after a sleep (a fast CPU would run past the reference's length in a
+    // fixed wait): as soon as the second checkpoint is listed, so the kill lands mid-training,
+    // after a checkpoint and possibly during the next save. The child checkpoints every 3 steps
+    // and the reference is 10 long, so a resume from step 6 or 9 is in range; reaching step 12
+    // would take 6 steps between two polls 2 ms apart, and a step here is tens of milliseconds.
     while list_checkpoints(&out).unwrap().len() < 2 {
         assert!(Instant::now() < deadline, "child wrote no checkpoint in time");
         if let Some(status) = proc.try_wait().unwrap() {
             panic!("child exited early: {status}");
         }
-        std::thread::sleep(Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(2));
     }
-    std::thread::sleep(Duration::from_millis(150));
     proc.kill().expect("SIGKILL"); // std's kill sends SIGKILL on Unix
     proc.wait().unwrap();
 

@@ -1,6 +1,6 @@
 //! Ground-truth supervision (the supervised upper bound, issue 17 part 3c): the loader delivers the
 //! target's cropped ground truth, the loss is L1 to it, the pose network is not run, and a short run
-//! lowers the validation MAE.
+//! halves the validation MAE.
 
 mod common;
 
@@ -32,7 +32,11 @@ fn ground_truth_supervision_lowers_the_validation_mae() {
     let (m0, m1) = (val[0].mae_mm().unwrap(), val.last().unwrap().mae_mm().unwrap());
     println!("ground-truth L1 {:.4} -> {:.4} m, val MAE {m0:.1} -> {m1:.1} mm", log[0].loss, log[log.len() - 1].loss);
     assert_eq!((val[0].step, val.last().unwrap().step), (0, steps));
-    assert!(m1 < m0, "validation MAE did not fall: {m0} -> {m1}");
+    // Margins a real regression misses (measured on an AMD EPYC: the L1 -74%, the MAE -77%).
+    let mean_l1 = |rs: &[TrainRecord]| rs.iter().map(|r| r.loss).sum::<f64>() / rs.len() as f64;
+    let (l0, l1) = (mean_l1(&log[..3]), mean_l1(&log[log.len() - 3..]));
+    assert!(l1 < 0.5 * l0, "the L1 to ground truth did not halve: {l0} -> {l1}");
+    assert!(m1 < 0.5 * m0, "validation MAE did not halve: {m0} -> {m1}");
     // The checkpoint's configuration says how it was trained; the loss curve is drawn.
     let cfg_copy: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("train_config.json")).unwrap()).unwrap();
     assert_eq!(cfg_copy["supervision"], "ground-truth");
