@@ -39,15 +39,20 @@ struct Cli {
 enum Cmd {
     /// Fetch libtorch 2.11.0 (CPU) from PyPI wheels into target/libtorch (sha256-checked; idempotent).
     Setup,
-    /// Setup, the tidy gate (fmt, clippy, docs), then every test of the workspace (tch crates and doctests included).
+    /// Setup, then every test of the workspace (tch crates and doctests included); `--tidy` adds the tidy gate.
     Test {
-        /// Skip the tidy gate (fmt, clippy, docs): the tests alone.
-        #[arg(long)]
+        /// Also run the tidy gate (`cargo xtask tidy`: fmt, clippy, docs) after the tests, as `.ci/run` does.
+        #[arg(long, conflicts_with = "no_tidy")]
+        tidy: bool,
+        /// The tests alone (the default; kept so older scripts still run).
+        #[arg(long, hide = true)]
         no_tidy: bool,
         /// Extra arguments passed to `cargo test` (e.g. `-- --nocapture`); `-p CRATE` tests that crate alone.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// The tidy gate: formatting (cargo fmt --check), cargo clippy --all-targets -D warnings, cargo doc -D warnings.
+    Tidy,
     /// The quick start: synthetic data -> preparation -> training of Struct-MDC and KBNet -> evaluation tables and figures.
     Demo(demo::DemoArgs),
     /// The paper's ablation at CPU scale: synthetic benchmark -> preparation -> P, P+L, P+L+M, P+L+M+R (and a
@@ -68,7 +73,8 @@ enum Cmd {
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
         Cmd::Setup => setup::run().map(|_| ()),
-        Cmd::Test { no_tidy, args } => test::run(&args, !no_tidy),
+        Cmd::Test { tidy, no_tidy: _, args } => test::run(&args, tidy),
+        Cmd::Tidy => test::tidy(),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Ablation(a) => ablation::run(a),
         Cmd::Bench { args } if args.first().map(String::as_str) == Some("sketch") => bench_sketch(&args[1..]),

@@ -1,6 +1,8 @@
-//! `cargo xtask test`: setup, the tidy gate (formatting, clippy, docs), then the whole workspace's
-//! tests (tch crates and doctests included). The NYUv2 HDF5 reader is compiled and tested whenever
-//! the system HDF5 library is there (`.ci/run` installs it), so it cannot rot unseen.
+//! `cargo xtask test`: setup, then the whole workspace's tests (tch crates and doctests included);
+//! `cargo xtask tidy`: the tidy gate (formatting, clippy, docs); `cargo xtask test --tidy` (what
+//! `.ci/run` runs): both, formatting first, clippy and docs after the tests. The NYUv2 HDF5 reader
+//! is compiled and tested whenever the system HDF5 library is there; `.ci/run` installs it and sets
+//! `STRUCTMDC_REQUIRE_HDF5`, which makes its absence an error, so it cannot rot unseen.
 //!
 //! The tests run with `--no-fail-fast`, so one run lists every failure; their output streams through
 //! unchanged and is read on the way, and a failing run ends with each failed test and the command
@@ -28,64 +30,114 @@ fn ensure_component(cargo_subcommand: &str, component: &str) -> Result<()> {
     Ok(())
 }
 
-pub fn run(extra: &[String], tidy: bool) -> Result<()> {
-    let t0 = Instant::now();
-    let lt = setup::run()?;
-    let t_setup = t0.elapsed();
+/// What `test` and `tidy` share: libtorch provisioned, the `--config` flags that point links at it,
+/// whether HDF5 is there, and the stage timings.
+struct Session {
+    config: Vec<String>,
+    hdf5: bool,
+    times: Vec<(&'static str, f64)>,
+}
 
-    let lib = lt.dir.join("lib");
-    // rustdoc links doctests in a temporary folder, so the $ORIGIN rpath of .cargo/config.toml does not
-    // reach them: give them an absolute one, at run time only (never committed).
-    let mut config = vec![format!("build.rustdocflags=[\"-C\", \"link-arg=-Wl,-rpath,{}\"]", lib.display())];
-    if !lt.managed {
-        // A user libtorch is outside target/, where the committed $ORIGIN rpath points.
-        config.push(format!("build.rustflags=[\"-C\", \"link-arg=-Wl,-rpath,{}\"]", lib.display()));
+impl Session {
+    fn start() -> Result<Self> {
+        let t0 = Instant::now();
+        let lt = setup::run()?;
+        let lib = lt.dir.join("lib");
+        // rustdoc links doctests in a temporary folder, so the $ORIGIN rpath of .cargo/config.toml does not
+        // reach them: give them an absolute one, at run time only (never committed).
+        let mut config = vec![format!("build.rustdocflags=[\"-C\", \"link-arg=-Wl,-rpath,{}\"]", lib.display())];
+        if !lt.managed {
+            // A user libtorch is outside target/, where the committed $ORIGIN rpath points.
+            config.push(format!("build.rustflags=[\"-C\", \"link-arg=-Wl,-rpath,{}\"]", lib.display()));
+        }
+        let hdf5 = hdf5_available();
+        if !hdf5 {
+            // CI must test the NYUv2 reader, not skip it: `.ci/run` sets STRUCTMDC_REQUIRE_HDF5.
+            if std::env::var_os(REQUIRE_HDF5).is_some_and(|v| !v.is_empty() && v != "0") {
+                bail!(
+                    "{REQUIRE_HDF5} is set but libhdf5 is not found (pkg-config hdf5): the NYUv2 HDF5 reader and its tests \
+                     would be compiled out; install libhdf5-dev and pkg-config"
+                );
+            }
+            eprintln!("test: WARNING: libhdf5 not found (pkg-config hdf5): the NYUv2 HDF5 reader is not compiled; install libhdf5-dev");
+        }
+        Ok(Session { config, hdf5, times: vec![("setup", t0.elapsed().as_secs_f64())] })
     }
-    // `-p` in the extra arguments: cargo ignores it beside `--workspace`, so it replaces it.
-    let packages = selected_packages(extra);
-    let hdf5 = hdf5_available();
-    if !hdf5 {
-        eprintln!("test: WARNING: libhdf5 not found (pkg-config hdf5): the NYUv2 HDF5 reader is not compiled; install libhdf5-dev");
-    }
-    let features = hdf5_features(hdf5, &packages);
-    let scope: Vec<String> = if packages.is_empty() { vec!["--workspace".into()] } else { Vec::new() };
-    let cargo = |config: &[String], args: &[&str]| {
+
+    /// `cargo <args>` in the workspace root, with `config` as `--config` flags.
+    fn cargo(&self, config: &[String], args: &[&str]) -> Command {
         let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
         for cfg in config {
             c.arg("--config").arg(cfg);
         }
         c.args(args).current_dir(setup::project_root());
         c
-    };
-    let mut times = vec![("setup", t_setup.as_secs_f64())];
-    let mut step = |name: &'static str, what: &str, mut cmd: Command| -> Result<()> {
+    }
+
+    /// Runs one stage, timed; an error if it fails.
+    fn step(&mut self, name: &'static str, what: &str, mut cmd: Command) -> Result<()> {
         eprintln!("test: {what}");
         let t = Instant::now();
         let ok = cmd.status().with_context(|| format!("running {name}"))?.success();
-        times.push((name, t.elapsed().as_secs_f64()));
+        self.times.push((name, t.elapsed().as_secs_f64()));
         if !ok {
             bail!("{name} failed");
         }
         Ok(())
-    };
-
-    if tidy {
-        ensure_component("fmt", "rustfmt")?;
-        ensure_component("clippy", "clippy")?;
-        step("fmt", "tidy: formatting (cargo fmt --check; rustfmt.toml)", cargo(&[], &["fmt", "--all", "--check"]))?;
-        let mut clippy = cargo(&config, &["clippy", "--workspace", "--all-targets", "--quiet"]);
-        clippy.args(hdf5_features(hdf5, &[])).args(["--", "-D", "warnings"]);
-        step("clippy", "tidy: cargo clippy --workspace --all-targets -- -D warnings", clippy)?;
-        // Only rustdoc's own flags here: docs are not linked, so the rpath does not matter.
-        let mut doc = cargo(&["build.rustdocflags=[\"-D\", \"warnings\"]".to_string()], &["doc", "--workspace", "--no-deps", "--quiet"]);
-        doc.args(hdf5_features(hdf5, &[]));
-        step("doc", "tidy: cargo doc --workspace --no-deps (warnings are errors)", doc)?;
     }
 
-    let mut build = cargo(&config, &["test", "--no-run"]);
+    fn print_times(&self) {
+        let summary: Vec<String> = self.times.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
+        eprintln!("test: {}", summary.join(", "));
+    }
+
+    /// Formatting (`cargo fmt --check`), an error if a file is not formatted.
+    fn fmt(&mut self) -> Result<()> {
+        ensure_component("fmt", "rustfmt")?;
+        let fmt = self.cargo(&[], &["fmt", "--all", "--check"]);
+        self.step("fmt", "tidy: formatting (cargo fmt --check; rustfmt.toml)", fmt)
+    }
+
+    /// clippy and doc, each an error if it finds anything.
+    fn lints(&mut self) -> Result<()> {
+        ensure_component("clippy", "clippy")?;
+        let mut clippy = self.cargo(&self.config, &["clippy", "--workspace", "--all-targets", "--quiet"]);
+        clippy.args(hdf5_features(self.hdf5, &[])).args(["--", "-D", "warnings"]);
+        self.step("clippy", "tidy: cargo clippy --workspace --all-targets -- -D warnings", clippy)?;
+        // Only rustdoc's own flags here: docs are not linked, so the rpath does not matter.
+        let mut doc =
+            self.cargo(&["build.rustdocflags=[\"-D\", \"warnings\"]".to_string()], &["doc", "--workspace", "--no-deps", "--quiet"]);
+        doc.args(hdf5_features(self.hdf5, &[]));
+        self.step("doc", "tidy: cargo doc --workspace --no-deps (warnings are errors)", doc)
+    }
+}
+
+/// Set (to anything but 0) by `.ci/run`: a missing libhdf5 is then an error, not a warning.
+const REQUIRE_HDF5: &str = "STRUCTMDC_REQUIRE_HDF5";
+
+/// `cargo xtask tidy`: the tidy gate alone.
+pub fn tidy() -> Result<()> {
+    let mut s = Session::start()?;
+    let result = s.fmt().and_then(|()| s.lints());
+    s.print_times();
+    result
+}
+
+/// `cargo xtask test [--tidy]`: the tests, then (with `tidy`) the tidy gate.
+pub fn run(extra: &[String], tidy: bool) -> Result<()> {
+    let mut s = Session::start()?;
+    // `-p` in the extra arguments: cargo ignores it beside `--workspace`, so it replaces it.
+    let packages = selected_packages(extra);
+    let features = hdf5_features(s.hdf5, &packages);
+    let scope: Vec<String> = if packages.is_empty() { vec!["--workspace".into()] } else { Vec::new() };
+    if tidy {
+        // Formatting first: a second's check that fails before a long build.
+        s.fmt()?;
+    }
+    let mut build = s.cargo(&s.config, &["test", "--no-run"]);
     build.args(&scope).args(&features).args(extra);
-    step("build", "building the tests (first build compiles torch-sys' C++: a few minutes)", build)?;
-    let mut test = cargo(&config, &["test"]);
+    s.step("build", "building the tests (first build compiles torch-sys' C++: a few minutes)", build)?;
+    let mut test = s.cargo(&s.config, &["test"]);
     test.args(&scope);
     // Every test target runs even after one failed, so the summary below lists every failure.
     if !has_flag(extra, "--no-fail-fast") {
@@ -100,11 +152,19 @@ pub fn run(extra: &[String], tidy: bool) -> Result<()> {
     let t = Instant::now();
     let mut failures = Failures::default();
     let status = run_teed(test, |line| failures.feed(line)).context("running the tests")?;
-    times.push(("tests", t.elapsed().as_secs_f64()));
-    let summary: Vec<String> = times.iter().map(|(n, s)| format!("{n} {s:.1} s")).collect();
-    eprintln!("test: {}", summary.join(", "));
+    s.times.push(("tests", t.elapsed().as_secs_f64()));
     if status.success() {
+        if tidy {
+            let result = s.lints();
+            s.print_times();
+            return result;
+        }
+        s.print_times();
         return Ok(());
+    }
+    s.print_times();
+    if tidy {
+        eprintln!("test: the tidy gate (clippy, docs) did not run: the tests failed");
     }
     let targets = failures.finish();
     if targets.is_empty() {

@@ -345,9 +345,33 @@ fn the_centre_crop_protocol_scores_only_the_inner_pixels() {
         let whole_frame = !a.name.contains("covered pixels");
         assert!(nb > 0 && nb <= na && (!whole_frame || nb < na), "{}: {nb} scored pixels with the margin, {na} without", a.name);
     }
-    // The network ran on the cropped frame (K shifted), so its errors differ, not just its pixel count.
+    // The network ran on the cropped frame (K shifted), so its errors differ, not just its pixel
+    // count. `e0 != e4` alone compares two different pixel sets and held either way; so, on s0/001:
+    // the centre row is the cropped frame's forward scored on the inner pixels, and that forward
+    // differs from the full frame's on those pixels (were eval only dropping the border from the
+    // scoring, they would be the same bits).
     let (e0, e4) = (full.methods[0].metrics.mean.as_ref().unwrap().mae_mm, centre.methods[0].metrics.mean.as_ref().unwrap().mae_mm);
     assert!(e0 != e4, "{e0} {e4}");
+    let (_vs, mcfg, model) = structmdc_models::load_checkpoint(&p, tch::Device::Cpu).unwrap();
+    let prepared = structmdc_train::data::PreparedData::open(&data).unwrap();
+    let spec = structmdc_infer::InputSpec { fill_mode: FillMode::Plane, ..structmdc_infer::InputSpec::for_variant(mcfg.variant) };
+    let v = structmdc_train::data::load_val_frame(&prepared, &prepared.test_frames[1], &spec).unwrap();
+    let inner: Vec<bool> = (0..H).flat_map(|y| (0..W).map(move |x| x >= 4 && y >= 4 && x < W - 4 && y < H - 4)).collect();
+    let centre_pred = v.input.predict_centre(4, &model, tch::Device::Cpu).unwrap();
+    let full_pred = v.input.predict(&model, tch::Device::Cpu).unwrap();
+    let row = &centre.methods[0].per_frame[1];
+    assert_eq!(row.frame, "s0/001");
+    let mae = structmdc_metrics::evaluate_image(&centre_pred, &v.ground_truth.data, Some(&inner), &centre.metrics).unwrap();
+    // The same forward of the same input in this process: the same bits, so the same f64 MAE.
+    assert!(rel_close(row.errors.unwrap().mae_mm, mae.errors.unwrap().mae_mm, 1e-9), "{row:?} vs {mae:?}");
+    // Per pixel, not through the MAE: this random network's output is nearly flat, so the two MAEs
+    // differ by 5e-6 relative only, too close to float32 rounding to compare across CPUs, while the
+    // largest change of a pixel (0.012 m of 0.2 m measured) is 1e5 times that rounding (~1e-7 of the
+    // value); 1e-3 of the output's scale lies far between the two.
+    let inner_pairs = || centre_pred.iter().zip(&full_pred).zip(&inner).filter(|(_, &i)| i).map(|(ab, _)| ab);
+    let moved = inner_pairs().map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let scale = inner_pairs().map(|(_, b)| b.abs()).fold(0.0f32, f32::max);
+    assert!(moved > 1e-3 * scale, "cropping moved no prediction: max |change| {moved} m, predictions up to {scale} m");
     // A margin that leaves too little of the frame is an error, not a panic.
     assert!(run_eval(&EvalConfig { data, checkpoints: vec![p], crop_margin: 1000, ..EvalConfig::default() }).is_err());
 }

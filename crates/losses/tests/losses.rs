@@ -44,6 +44,16 @@ impl Lcg {
     }
 }
 
+/// A tensor of `shape` with values uniform in [lo, hi) from [`Lcg`] `seed`: the same values in every
+/// run, whatever the other tests of this binary draw from libtorch's one process-wide generator
+/// concurrently (a `tch::manual_seed` + `Tensor::rand` here would interleave with their draws).
+fn uniform(shape: &[i64], lo: f64, hi: f64, seed: u64) -> Tensor {
+    let mut rng = Lcg(seed);
+    let n: i64 = shape.iter().product();
+    let data: Vec<f32> = (0..n).map(|_| (lo + (hi - lo) * rng.next()) as f32).collect();
+    Tensor::from_slice(&data).view(shape)
+}
+
 /// A smooth random image `[b, 3, h, w]` in [0.1, 0.9]: a few low-frequency sinusoids per channel.
 fn smooth_image(b: i64, h: i64, w: i64, seed: u64) -> Tensor {
     let mut rng = Lcg(seed);
@@ -98,8 +108,10 @@ fn backprojection_and_projection_follow_the_pinhole_model() {
     assert!((at(&p, 0, v, u, h, w) - 0.25).abs() < 1e-6);
     assert!((at(&p, 1, v, u, h, w) - 0.16).abs() < 1e-6);
     assert!((at(&p, 2, v, u, h, w) - 2.0).abs() < 1e-6);
-    // The principal point (15, 3) back-projects onto the optical axis.
-    assert!(at(&p, 0, 3, 15, h, w).abs() < 1e-7 && at(&p, 1, 3, 15, h, w).abs() < 1e-7);
+    // The principal point (15, 3) back-projects onto the optical axis. X there is 2 (15 (1/40) -
+    // 15/40): a cancellation of two 0.375 terms of libtorch's K^-1 and matmul (whose kernels and
+    // FMA use vary by CPU), so it is 0 only to a few ulps of 0.75 (6e-8 each); 1e-6, as above.
+    assert!(at(&p, 0, 3, 15, h, w).abs() < 1e-6 && at(&p, 1, 3, 15, h, w).abs() < 1e-6);
     // Projection undoes it: integer pixel centres come back.
     let xy = values(&project(&points, &k).unwrap());
     for y in 0..h {
@@ -113,19 +125,30 @@ fn backprojection_and_projection_follow_the_pinhole_model() {
 #[test]
 fn identity_pose_warps_an_image_onto_itself() {
     one_thread();
-    tch::manual_seed(1);
     let (b, h, w) = (2, 48, 64);
     let image = smooth_image(b, h, w, 7);
-    let depth = Tensor::rand([b, 1, h, w], F) * 3.0 + 0.5;
+    let depth = uniform(&[b, 1, h, w], 0.5, 3.5, 1);
     let k = intrinsics(b, 60.0, 58.0, 31.7, 23.2);
     let (warped, valid) = warp(&image, &depth, &translation(b, 0.0, 0.0, 0.0), &k).unwrap();
     assert_eq!(warped.size(), vec![b, 3, h, w]);
     assert_eq!(valid.size(), vec![b, 1, h, w]);
     let interior = |t: &Tensor| t.narrow(2, 2, h - 4).narrow(3, 2, w - 4);
     let diff = scalar(&(interior(&warped) - interior(&image)).abs().max());
+    // The round trip K (z K^-1 x) / z lands within f32 rounding of the pixel: in the worst case of
+    // any summation order or FMA use (libtorch's K^-1 and matmul kernels differ by CPU), ~2.5e-5 px
+    // from a few ulps of the <= 63 px coordinates at K^-1, the matmuls, the division and the grid's
+    // [-1, 1] normalisation; times the image's slope of at most 0.25 a pixel, 6e-6 (1.5e-6 measured).
     assert!(diff < 1e-5, "max abs diff {diff}");
     assert_eq!(scalar(&interior(&valid).min()), 1.0);
 }
+
+/// Tolerance of the stripe tests. Stripes change by up to 1 from one column to the next, so the
+/// sampled position's f32 rounding passes 1:1 into the values: the position goes through libtorch's
+/// K^-1, two 3x3 matmuls (whose order and FMA use differ by CPU), the division and the grid's
+/// [-1, 1] normalisation, each adding a few ulps of its <= 64 px intermediates (3.8e-6 px a half
+/// ulp): up to ~1.5e-5 in the worst case. 5e-5 leaves 3x (1.5e-6 measured) and still fails a
+/// position 1e-4 px off wherever neighbouring stripes differ by more than a half.
+const STRIPE_TOL: f32 = 5e-5;
 
 #[test]
 fn translation_in_front_of_a_plane_shifts_by_fx_t_over_z() {
@@ -142,7 +165,7 @@ fn translation_in_front_of_a_plane_shifts_by_fx_t_over_z() {
             for x in 0..w {
                 let expect = cols[(x + 3).min(w - 1) as usize][c as usize];
                 let got = at(&wv, c, y, x, h, w);
-                assert!((got - expect).abs() < 1e-5, "c{c} y{y} x{x}: {got} vs {expect}");
+                assert!((got - expect).abs() < STRIPE_TOL, "c{c} y{y} x{x}: {got} vs {expect}");
             }
         }
     }
@@ -161,7 +184,7 @@ fn translation_in_front_of_a_plane_shifts_by_fx_t_over_z() {
     let wv = values(&warped);
     for x in 0..w {
         let expect = cols[(x - 2).max(0) as usize][1];
-        assert!((at(&wv, 1, 4, x, h, w) - expect).abs() < 1e-5);
+        assert!((at(&wv, 1, 4, x, h, w) - expect).abs() < STRIPE_TOL);
     }
 }
 
@@ -178,7 +201,7 @@ fn vertical_translation_shifts_rows_by_fy_t_over_z() {
     let wv = values(&warped);
     for y in 0..h {
         let expect = rows[(y + 2).min(h - 1) as usize][2];
-        assert!((at(&wv, 2, y, 5, h, w) - expect).abs() < 1e-5);
+        assert!((at(&wv, 2, y, 5, h, w) - expect).abs() < STRIPE_TOL);
     }
 }
 
@@ -196,7 +219,7 @@ fn fractional_shift_matches_manual_bilinear_interpolation() {
         for x in 0..w - 2 {
             let expect = 0.75 * cols[(x + 1) as usize][c as usize] + 0.25 * cols[(x + 2) as usize][c as usize];
             let got = at(&wv, c, 3, x, h, w);
-            assert!((got - expect).abs() < 2e-5, "c{c} x{x}: {got} vs {expect}");
+            assert!((got - expect).abs() < STRIPE_TOL, "c{c} x{x}: {got} vs {expect}");
         }
     }
 }
@@ -223,7 +246,7 @@ fn warped_values_stay_within_the_source_range_and_valid_is_binary() {
 fn ssim_of_an_image_with_itself_is_one_and_with_its_negation_is_low() {
     one_thread();
     let image = smooth_image(2, 20, 30, 9);
-    let texture = (&image + Tensor::rand([2, 3, 20, 30], F) * 0.5) / 1.5;
+    let texture = (&image + uniform(&[2, 3, 20, 30], 0.0, 0.5, 13)) / 1.5;
     for x in [&image, &texture] {
         let s = ssim(x, x).unwrap();
         assert_eq!(s.size(), x.size());
@@ -245,9 +268,8 @@ fn ssim_of_an_image_with_itself_is_one_and_with_its_negation_is_low() {
 fn ssim_matches_a_hand_computed_window() {
     one_thread();
     let (h, w) = (5, 6);
-    let x = Tensor::rand([1, 1, h, w], F);
-    let y = Tensor::rand([1, 1, h, w], F);
-    let s = values(&ssim(&x, &y).unwrap());
+    let x = uniform(&[1, 1, h, w], 0.0, 1.0, 17);
+    let y = uniform(&[1, 1, h, w], 0.0, 1.0, 19);
     let (xv, yv) = (values(&x), values(&y));
     let (cy, cx) = (2, 3);
     let (mut mx, mut my, mut mxx, mut myy, mut mxy) = (0f64, 0f64, 0f64, 0f64, 0f64);
@@ -264,22 +286,38 @@ fn ssim_matches_a_hand_computed_window() {
     }
     let (vx, vy, cxy) = (mxx - mx * mx, myy - my * my, mxy - mx * my);
     let expect = (2.0 * mx * my + SSIM_C1) * (2.0 * cxy + SSIM_C2) / ((mx * mx + my * my + SSIM_C1) * (vx + vy + SSIM_C2));
-    let got = s[(cy * w + cx) as usize] as f64;
-    assert!((got - expect).abs() < 1e-5, "{got} vs {expect}");
+    // The formula, in f64: libtorch's order of the same sums differs from this loop's by rounding
+    // (~1e-16) only. In f32 the window sums and E[x^2] - mu^2 carry up to ~8 roundings each (up to
+    // ~4e-7 on each variance and the covariance), which SSIM divides by vx + vy + C2 (0.13 here,
+    // checked): below ~1e-5 in the worst case of any summation order (4e-7 measured), and 1e-4 is
+    // still ~100x below what swapping C1 and C2 moves here (1e-2).
+    eprintln!("window: vx {vx:.3} vy {vy:.3} cxy {cxy:.3}");
+    assert!(vx + vy > 0.1, "window variances {vx} {vy}: too flat for an f32 comparison");
+    for (kind, tol) in [(Kind::Double, 1e-12), (Kind::Float, 1e-4)] {
+        let s = Vec::<f64>::try_from(ssim(&x.to_kind(kind), &y.to_kind(kind)).unwrap().to_kind(Kind::Double).flatten(0, -1)).unwrap();
+        let got = s[(cy * w + cx) as usize];
+        eprintln!("{kind:?}: |ssim - hand| {:.2e}", (got - expect).abs());
+        assert!((got - expect).abs() < tol, "{kind:?}: {got} vs {expect}");
+    }
 }
 
 #[test]
 fn photometric_parts_sum_channels_and_average_pixels() {
     one_thread();
     // Flat images: SSIM = (2*0.15 + C1) / (0.34 + C1); three channels of (1 - SSIM) / 2. In f64
-    // exactly; in f32 the variance E[x^2] - mu^2 cancels to a few ulps of 0.25, which C2 = 9e-4
-    // only partly absorbs (the same happens in KBNet).
+    // exactly (to 1e-12). In f32 the covariances E[xy] - mu_x mu_y of the flat images cancel to
+    // rounding instead of 0 (those of the 0.5 image are exact): the 9-term window sums of 0.3, 0.09
+    // and 0.15 carry up to 8 roundings each, ~1.4e-7 on sigma_xy and ~1.3e-7 on sigma_y, which SSIM
+    // divides by C2 = 9e-4 (the same happens in KBNet): (2 * 1.4e-7 + 1.3e-7) / C2 = 4.6e-4 on the
+    // structure factor, times 1.5 * 0.88 on the term, 6e-4 whatever the summation order; so 1e-3
+    // in f32 (2.2e-5 measured here; a bound between the two would be read off one machine's run).
+    // The colour term has no cancellation: 1e-6 in both.
     let s = (0.3 + SSIM_C1) / (0.34 + SSIM_C1);
-    for (kind, tol) in [(Kind::Double, 1e-12f64), (Kind::Float, 1e-4)] {
+    for (kind, tol) in [(Kind::Double, 1e-12f64), (Kind::Float, 1e-3)] {
         let target = Tensor::full([2, 3, 6, 8], 0.5, (kind, Device::Cpu));
         let warped = Tensor::full([2, 3, 6, 8], 0.3, (kind, Device::Cpu));
         let (color, structure) = photometric_parts(&target, &warped, None, SsimBorder::Reflect).unwrap();
-        assert!((scalar(&color) - 0.6).abs() < tol.max(1e-6));
+        assert!((scalar(&color) - 0.6).abs() < 1e-6);
         assert!((scalar(&structure) - 3.0 * (1.0 - s) / 2.0).abs() < tol, "{kind:?}");
         let loss = photometric_loss(&target, &warped, None, SsimBorder::Reflect, 0.15, 0.95).unwrap();
         assert!((scalar(&loss) - (0.15 * 0.6 + 0.95 * 1.5 * (1.0 - s))).abs() < tol);

@@ -343,6 +343,10 @@ mod tests {
         // xavier_normal_ on Conv2d(16, 32, 3): sqrt(2 / (16*9 + 32*9)).
         assert!((xavier_normal_std(16, 32, 3) - (2.0f64 / 432.0).sqrt()).abs() < 1e-15);
         let vs = tch::nn::VarStore::new(Device::Cpu);
+        // Under the lock although any draw passes (36,864 samples: 5% is ~13 standard errors of a
+        // std): an unlocked draw here would take values out of the seeded sequence of whichever
+        // test of this binary holds the generator at that moment.
+        let _seeded = crate::seed_generator(6);
         let conv = Conv::new(&vs.root(), 64, 64, 3, 1, Activation::Identity);
         let std = conv.conv.ws.std(true).double_value(&[]);
         let want = xavier_normal_std(64, 64, 3);

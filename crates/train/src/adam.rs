@@ -181,15 +181,27 @@ mod tests {
     }
 
     fn loss(lin: &nn::Linear, x: &Tensor, y: &Tensor) -> Tensor {
-        (lin.forward(x) - y).pow_tensor_scalar(2).mean(Kind::Float)
+        let residual = lin.forward(x) - y;
+        residual.pow_tensor_scalar(2).mean(residual.kind())
     }
 
     /// Same trajectory as libtorch's own Adam (torch.optim.Adam semantics) on a small regression.
+    ///
+    /// In float64: the two implementations order the same arithmetic differently, and in float32
+    /// each of the 25 steps may leave the weights (up to 0.8) an ulp (6e-8) apart, which the
+    /// gradients feed back into later steps; libtorch's element-wise kernels (FMA, vector width) vary
+    /// by CPU. In float32, 3e-8 was measured against a bound of 1e-6 that 25 such ulps (1.5e-6) can
+    /// pass; in float64 the same rounding is ~1e-16 a step (1e-15 measured after 25), and 1e-12
+    /// still fails a real difference of formula (a bias correction dropped moves the first step,
+    /// and the weights, by ~1e-2).
     #[test]
     fn matches_libtorch_adam() {
-        let (vs_a, lin_a, x, y) = problem(3);
+        let (mut vs_a, lin_a, x, y) = problem(3);
         // Same starting weights by copy (the global seed is shared with tests running in parallel).
         let (mut vs_b, lin_b, _, _) = problem(4);
+        vs_a.double();
+        vs_b.double();
+        let (x, y) = (x.to_kind(Kind::Double), y.to_kind(Kind::Double));
         vs_b.copy(&vs_a).unwrap();
         let before = tch::no_grad(|| loss(&lin_a, &x, &y).double_value(&[]));
         let mut ours = Adam::new(&[("", &vs_a)], AdamConfig::default());
@@ -202,8 +214,10 @@ mod tests {
         }
         for (name, a) in vs_a.variables() {
             let b = &vs_b.variables()[&name];
+            assert_eq!(a.kind(), Kind::Double, "{name}");
             let diff = (&a - b).abs().max().double_value(&[]);
-            assert!(diff < 1e-6, "{name}: max difference {diff}");
+            eprintln!("{name}: ours vs libtorch's Adam {diff:.2e} (float64)");
+            assert!(diff < 1e-12, "{name}: max difference {diff}");
         }
         // And it actually optimised.
         assert!(loss(&lin_a, &x, &y).double_value(&[]) < 0.8 * before);
