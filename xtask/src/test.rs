@@ -259,10 +259,10 @@ fn with_package(target: &str, packages: &[String]) -> String {
     }
 }
 
-/// `cargo xtask test --no-tidy <target> -- --exact <tests>`: the target's failed tests alone.
+/// `cargo xtask test <target> -- --exact <tests>`: the target's failed tests alone.
 /// Doctests get plain (substring) filters: libtest's `--exact` matches none of their names.
 fn rerun_command(target: &str, extra: &[String], tests: &[String]) -> String {
-    let mut cmd = format!("cargo xtask test --no-tidy {target}");
+    let mut cmd = format!("cargo xtask test {target}");
     for a in extra {
         cmd.push(' ');
         cmd.push_str(&shell_quote(a));
@@ -569,13 +569,13 @@ error: 4 targets failed:
         assert_eq!(with_package("-p b --test t", &args("a b")), "-p b --test t");
         assert_eq!(
             rerun_command("-p structmdc-features --doc", &[], &["crates/features/src/lib.rs - read (line 12)".into()]),
-            "cargo xtask test --no-tidy -p structmdc-features --doc -- 'crates/features/src/lib.rs - read (line 12)'"
+            "cargo xtask test -p structmdc-features --doc -- 'crates/features/src/lib.rs - read (line 12)'"
         );
         assert_eq!(
             rerun_command("-p structmdc-models --test fast_path", &[], &["fast_path::a".into(), "fast_path::b".into()]),
-            "cargo xtask test --no-tidy -p structmdc-models --test fast_path -- --exact fast_path::a fast_path::b"
+            "cargo xtask test -p structmdc-models --test fast_path -- --exact fast_path::a fast_path::b"
         );
-        assert_eq!(rerun_command("-p x --lib", &args("--release"), &[]), "cargo xtask test --no-tidy -p x --lib --release");
+        assert_eq!(rerun_command("-p x --lib", &args("--release"), &[]), "cargo xtask test -p x --lib --release");
         assert_eq!(shell_quote("it's"), "'it'\\''s'");
         assert!(has_flag(&args("--color=never"), "--color") && !has_flag(&args("-- --color"), "--color"));
     }
