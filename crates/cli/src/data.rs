@@ -124,12 +124,26 @@ pub fn sketch(a: SketchArgs) -> Result<()> {
     Ok(())
 }
 
+/// `--layout` of `prepare-void`: which release the root holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LayoutArg {
+    /// VOID's own release (void_150/, void_500/, void_1500/): features detected, mesh made here.
+    Void,
+    /// The Struct-MDC authors' processed VOID (void_parsed_line/): their images, mesh depth and
+    /// validity maps as given, K shifted by --cropped-margin, their setup's triplets.
+    Authors,
+}
+
 #[derive(clap::Args, Debug)]
 pub struct PrepareVoidArgs {
-    /// The VOID release folder: the one holding void_150/ (real VOID or `structmdc synth-void` output).
+    /// The folder holding the release: void_150/ (--layout void: real VOID or `structmdc synth-void`
+    /// output) or void_parsed_line/ (--layout authors).
     #[arg(long)]
     pub root: PathBuf,
-    /// 150, 500 or 1500: which void_DENSITY/ to read.
+    /// Which release --root holds.
+    #[arg(long, value_enum, default_value_t = LayoutArg::Void)]
+    pub layout: LayoutArg,
+    /// 150, 500 or 1500: which void_DENSITY/ to read (--layout void; the authors' release is the 150 set).
     #[arg(long, default_value_t = 150)]
     pub density: u32,
     /// The prepared layout's folder (docs/prepared-layout.md).
@@ -144,9 +158,15 @@ pub struct PrepareVoidArgs {
     /// Mesh depth fill.
     #[arg(long, value_enum, default_value_t = FillModeArg::Plane)]
     pub mode: FillModeArg,
-    /// Feature budget the features JSON serves.
-    #[arg(long, value_enum, default_value_t = BudgetArg::Paper)]
-    pub budget: BudgetArg,
+    /// Feature budget the features JSON serves. Default: paper for --layout void, unconstrained for
+    /// --layout authors (every feature their mesh was made from).
+    #[arg(long, value_enum)]
+    pub budget: Option<BudgetArg>,
+    /// Pixels cropped from each side of the frames K.txt describes: cx and cy are shifted by it
+    /// (--layout authors: 16 by default, as the authors' VOID scripts pass; their frames are the
+    /// 608x448 centre of the 640x480 ones).
+    #[arg(long)]
+    pub cropped_margin: Option<u32>,
     #[command(flatten)]
     pub run: RunArgs,
 }
@@ -199,6 +219,12 @@ fn finish(what: &str, report: structmdc_prepare::PrepareReport) -> Result<()> {
 }
 
 pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
+    if a.layout == LayoutArg::Authors {
+        return prepare_void_authors(a);
+    }
+    if a.cropped_margin.is_some_and(|m| m != 0) {
+        bail!("prepare-void: --cropped-margin applies to --layout authors (VOID's own frames are not cropped)");
+    }
     let mut cfg = structmdc_prepare::PrepareVoidConfig {
         root: a.root,
         density: a.density,
@@ -209,7 +235,7 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
         run: a.run.options(),
         ..Default::default()
     };
-    cfg.detect.budget = structmdc_prepare::BudgetPreset::from(a.budget).budget();
+    cfg.detect.budget = structmdc_prepare::BudgetPreset::from(a.budget.unwrap_or(BudgetArg::Paper)).budget();
     eprintln!(
         "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {} (budget {}, offset {})",
         cfg.root.display(),
@@ -219,6 +245,43 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
         cfg.offset
     );
     finish("prepare-void", structmdc_prepare::prepare_void(&cfg).context("prepare-void")?)
+}
+
+fn prepare_void_authors(a: PrepareVoidArgs) -> Result<()> {
+    // Their release holds its own features and mesh: nothing to detect, mesh or fill.
+    let mut ignored = Vec::new();
+    if a.density != 150 {
+        ignored.push("--density");
+    }
+    if a.points != PointsArg::Detect {
+        ignored.push("--points");
+    }
+    if a.mode != FillModeArg::Plane {
+        ignored.push("--mode");
+    }
+    if !ignored.is_empty() {
+        bail!("prepare-void --layout authors takes no {}: its features and mesh depth are the release's own", ignored.join(" or "));
+    }
+    let cfg = structmdc_prepare::PrepareVoidAuthorsConfig {
+        root: a.root,
+        out: a.out,
+        cropped_margin: a.cropped_margin.unwrap_or(structmdc_prepare::AUTHORS_CROPPED_MARGIN),
+        offset: a.offset,
+        budget: structmdc_prepare::BudgetPreset::from(a.budget.unwrap_or(BudgetArg::Unconstrained)).budget(),
+        run: a.run.options(),
+        ..Default::default()
+    };
+    eprintln!(
+        "prepare-void: reading the authors' processed VOID at {}/{} into {} (their mesh depth and validity maps as given, \
+         K shifted by {} px, budget {}, offset {})",
+        cfg.root.display(),
+        structmdc_prepare::AUTHORS_VOID_DIR,
+        cfg.out.display(),
+        cfg.cropped_margin,
+        cfg.budget.label(),
+        cfg.offset
+    );
+    finish("prepare-void", structmdc_prepare::prepare_void_authors(&cfg).context("prepare-void --layout authors")?)
 }
 
 pub fn prepare_nyu(a: PrepareDirArgs) -> Result<()> {

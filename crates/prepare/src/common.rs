@@ -8,7 +8,7 @@ use std::time::Instant;
 use serde::Serialize;
 use structmdc_features::{read_rgb, read_rgb_sized, DepthMap, FeatureBudget, Mask, PointFeature, RgbImage};
 
-use crate::engine::{config_hash, finish, run_frames, FrameDone, Job, PrepareReport};
+use crate::engine::{config_hash, finish, run_frames, Described, FrameDone, Job, PrepareReport, TripletRule};
 use crate::error::{FrameError, PrepareError, Result};
 use crate::RunOptions;
 
@@ -61,12 +61,15 @@ pub(crate) fn depth_points(sparse: &DepthMap) -> Vec<PointFeature> {
 
 /// The dataset-independent settings of a run's tail.
 pub(crate) struct RunSpec<'a> {
-    /// `void`, `nyu` or `plad` (the manifest's `dataset`; the progress bar says `prepare-<dataset>`).
+    /// `void`, `void-authors`, `nyu` or `plad` (the manifest's `dataset`; the progress bar says
+    /// `prepare-<dataset>`).
     pub dataset: &'static str,
     pub out: &'a Path,
     pub run: &'a RunOptions,
-    pub offset: usize,
+    pub triplets: TripletRule,
     pub budget: FeatureBudget,
+    /// The prepared `mesh_depth/` is the release's own mesh ([`PrepareReport::release_mesh`]).
+    pub release_mesh: bool,
     pub started: Instant,
 }
 
@@ -83,7 +86,8 @@ where
     let label = format!("prepare-{}", spec.dataset);
     let outcome = run_frames(jobs, spec.out, &hash, spec.run, &label, prepare)?;
     let config = serde_json::to_value(config).unwrap_or_default();
-    finish(spec.dataset, config, spec.budget, hash, spec.out, jobs, outcome, spec.offset, spec.started, spec.run.progress)
+    let described = Described { dataset: spec.dataset, config, budget: spec.budget, hash, release_mesh: spec.release_mesh };
+    finish(described, spec.out, jobs, outcome, &spec.triplets, spec.started, spec.run.progress)
 }
 
 #[cfg(test)]

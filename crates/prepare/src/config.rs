@@ -114,6 +114,59 @@ impl Default for PrepareVoidConfig {
     }
 }
 
+/// The folder of the authors' processed VOID release inside `--root` (their `dataset_name`).
+pub const AUTHORS_VOID_DIR: &str = "void_parsed_line";
+
+/// The margin, in pixels on each side, by which the authors cropped their processed VOID frames
+/// (608x448 of the 640x480 undistorted frames, whose `K.txt` they keep): their VOID scripts pass
+/// `--cropped_margin 16`, and their loaders subtract it from `cx` and `cy`.
+pub const AUTHORS_CROPPED_MARGIN: u32 = 16;
+
+/// `cargo xtask prepare-void --layout authors --root DIR --out DIR [--cropped-margin 16] [--offset 5]
+/// [--budget unconstrained|paper]`: the authors' processed VOID release
+/// (`ROOT/void_parsed_line/data/<seq>/{image,mesh_depth,validity_map,ground_truth}/<ts>.png`,
+/// `ROOT/void_parsed_line/data/<seq>/K.txt` and the `{train,test}_{image,mesh_depth,validity_map,
+/// ground_truth,intrinsics}.txt` lists, entries relative to `ROOT`).
+///
+/// Images, mesh depth and validity maps are used as given; `K` is shifted by `cropped_margin`; the
+/// features JSON is recovered from their validity pixels with the mesh depth there
+/// (`crate::recover`); triplets are those of their `setup_dataset_void.py`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PrepareVoidAuthorsConfig {
+    /// The folder holding `void_parsed_line/`.
+    pub root: PathBuf,
+    /// The prepared layout's folder (`docs/prepared-layout.md`).
+    pub out: PathBuf,
+    /// Pixels cropped from each side of the frames `K.txt` describes: `cx` and `cy` of the
+    /// prepared `K.txt` are `K.txt`'s minus this ([`AUTHORS_CROPPED_MARGIN`], their scripts' value).
+    pub cropped_margin: u32,
+    /// Their setup's `offset_idx` and `start_idx`: training triplets `(t-k, t, t+k)` for `t` in
+    /// `k .. n-2k` of a training sequence's `n` frames (5).
+    pub offset: usize,
+    /// The budget the features JSON serves: [`FeatureBudget::unconstrained`] by default (every
+    /// feature their sketch was made from, as their sparse-depth loss sees them).
+    pub budget: FeatureBudget,
+    /// Every frame must be this `[width, height]`; `None`: the size of the first listed image.
+    pub image_size: Option<[u32; 2]>,
+    #[serde(flatten)]
+    pub run: RunOptions,
+}
+
+impl Default for PrepareVoidAuthorsConfig {
+    fn default() -> Self {
+        Self {
+            root: PathBuf::new(),
+            out: PathBuf::new(),
+            cropped_margin: AUTHORS_CROPPED_MARGIN,
+            offset: 5,
+            budget: FeatureBudget::unconstrained(),
+            image_size: None,
+            run: RunOptions::default(),
+        }
+    }
+}
+
 /// `cargo xtask prepare-nyu --root DIR --out DIR [--offset 5] [--budget paper|unconstrained]`: the
 /// sparse-to-dense HDF5 release of NYUv2 (`ROOT/{train,val}/<scene>/<n>.h5`, or
 /// `ROOT/nyudepthv2/{train,val}/...`). The budget is `detect.budget`, as for VOID.

@@ -49,6 +49,12 @@ impl Job {
         Self { sequence, timestamp, train: split == Split::Train, test: split == Split::Test, index, inputs: Vec::new() }
     }
 
+    /// A frame of neither split: prepared because a triplet names it as a neighbour (the authors'
+    /// processed VOID takes neighbours from the sequence folder, listed or not).
+    pub fn neighbour(sequence: String, timestamp: String, index: usize) -> Self {
+        Self { sequence, timestamp, train: false, test: false, index, inputs: Vec::new() }
+    }
+
     pub fn with_inputs(mut self, inputs: Vec<PathBuf>) -> Self {
         self.inputs = inputs;
         self
@@ -295,7 +301,7 @@ pub struct Timing {
 /// What a preparation run did; also written as `manifest.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PrepareReport {
-    /// `void`, `nyu` or `plad`.
+    /// `void`, `void-authors` (the authors' processed VOID), `nyu` or `plad`.
     pub dataset: String,
     /// Version of structmdc-prepare that wrote it.
     pub version: String,
@@ -306,6 +312,13 @@ pub struct PrepareReport {
     pub budget: FeatureBudget,
     /// Hash of the output-relevant part of the configuration (the per-frame stamps carry it).
     pub config_hash: String,
+    /// The `mesh_depth/` files are the release's own mesh (PLAD's `mesh_uv` triangles, the
+    /// authors' processed VOID's mesh depth as given), not a CDT of the features: training and
+    /// evaluation give the mesh variants these files instead of re-meshing the features. Older
+    /// manifests lack it (read as `false`); training takes an old `plad` manifest's mesh as the
+    /// release's all the same.
+    #[serde(default)]
+    pub release_mesh: bool,
     pub out: PathBuf,
     pub train_frames: usize,
     pub test_frames: usize,
@@ -329,7 +342,7 @@ impl PrepareReport {
             "prepared {} {} frames into {} ({} train, {} test): {} prepared, {} skipped, {} failed; \
              {} train triplets, {} test frames\n\
              features (budget {}): {} points, {} lines stored ({:.1} and {:.1} a frame); \
-             P+L+M input {:.1} points and {:.1} lines a frame; {:.1} frames/s over {:.1} s on {} threads",
+             P+L+M input {:.1} points and {:.1} lines a frame{}; {:.1} frames/s over {:.1} s on {} threads",
             self.prepared + self.skipped,
             self.dataset,
             self.out.display(),
@@ -347,6 +360,7 @@ impl PrepareReport {
             self.features.per_frame.lines.mean(self.features.per_frame.frames),
             self.features.per_frame.input_points.mean(self.features.per_frame.frames),
             self.features.per_frame.input_lines.mean(self.features.per_frame.frames),
+            if self.release_mesh { " (mesh depth: the release's own)" } else { "" },
             self.timing.frames_per_s,
             self.timing.frames_s,
             self.timing.threads,
@@ -548,6 +562,29 @@ pub(crate) fn sort_by_timestamp(idx: &mut [usize], jobs: &[Job]) {
     });
 }
 
+/// How a run's training triplets are made.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) enum TripletRule {
+    /// `(t-k, t, t+k)` over each training sequence's listed frames ([`triplets`]).
+    Sliding(usize),
+    /// These `[prev, target, next]` job indices, in this order (the authors' processed VOID, whose
+    /// setup picks them from the sequence folders); one whose frame failed is left out.
+    Explicit(Vec<[usize; 3]>),
+}
+
+impl TripletRule {
+    fn lines(&self, jobs: &[Job], statuses: &[Status]) -> Vec<String> {
+        match self {
+            TripletRule::Sliding(k) => triplets(jobs, statuses, *k),
+            TripletRule::Explicit(list) => list
+                .iter()
+                .filter(|t| t.iter().all(|&i| statuses[i].ok()))
+                .map(|&[p, t, n]| format!("{} {} {}", jobs[p].frame(), jobs[t].frame(), jobs[n].frame()))
+                .collect(),
+        }
+    }
+}
+
 /// Training triplets `(t-k, t, t+k)`: per training sequence (sorted by name), frames ordered by
 /// timestamp, positions counted over all listed frames of the sequence; a triplet any of whose
 /// frames failed is left out (its spacing would no longer be `k`).
@@ -594,21 +631,27 @@ fn write_lines(path: &Path, lines: &[String]) -> Result<()> {
     atomic_write(path, |w| lines.iter().try_for_each(|l| writeln!(w, "{l}"))).map_err(PrepareError::from)
 }
 
+/// What [`finish`] says about the data set besides the frames.
+pub(crate) struct Described<'a> {
+    pub dataset: &'a str,
+    pub config: serde_json::Value,
+    pub budget: FeatureBudget,
+    pub hash: String,
+    pub release_mesh: bool,
+}
+
 /// Writes `train_triplets.txt`, `test_frames.txt` and `manifest.json`; returns the report.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn finish(
-    dataset: &str,
-    config: serde_json::Value,
-    budget: FeatureBudget,
-    hash: String,
+    described: Described<'_>,
     out: &Path,
     jobs: &[Job],
     outcome: RunOutcome,
-    offset: usize,
+    rule: &TripletRule,
     started: Instant,
     progress: bool,
 ) -> Result<PrepareReport> {
-    let trip = triplets(jobs, &outcome.statuses, offset);
+    let Described { dataset, config, budget, hash, release_mesh } = described;
+    let trip = rule.lines(jobs, &outcome.statuses);
     let test = test_frames(jobs, &outcome.statuses);
     write_lines(&out.join(layout::TRAIN_TRIPLETS_FILE), &trip)?;
     write_lines(&out.join(layout::TEST_FRAMES_FILE), &test)?;
@@ -619,6 +662,7 @@ pub(crate) fn finish(
         config,
         budget,
         config_hash: hash,
+        release_mesh,
         out: out.to_path_buf(),
         train_frames: count(Split::Train),
         test_frames: count(Split::Test),

@@ -114,6 +114,17 @@ pub(crate) fn cdt_sketch(
     Ok((input, sketch))
 }
 
+/// A frame's sparse depth, validity and mesh files.
+pub(crate) enum Maps<'a> {
+    /// Made here from the P+L+M input: every map written, `mesh_uv` from the mesh's triangles.
+    Sketch(&'a Sketch),
+    /// A release's own maps, used as given (the authors' processed VOID): its mesh depth and
+    /// validity map carried (linked or copied, so byte for byte theirs), the sparse depth (its mesh
+    /// depth at the valid pixels: the feature depths its sketch wrote there) and the mesh mask
+    /// (mesh depth > 0) written. There are no triangles, so no `mesh_uv`.
+    Release { mesh_depth: &'a Path, validity: &'a Path, sparse: &'a DepthMap, mesh_mask: &'a Mask },
+}
+
 /// Everything one frame writes.
 pub(crate) struct FrameOut<'a> {
     pub sequence: &'a str,
@@ -124,9 +135,9 @@ pub(crate) struct FrameOut<'a> {
     pub pose: Option<&'a Path>,
     /// The stored pool (features JSON).
     pub features: &'a FrameFeatures,
-    /// The budgeted P+L+M input the sketch was made from.
+    /// The budgeted P+L+M input (what the sketch was made from).
     pub input: &'a FrameFeatures,
-    pub sketch: &'a Sketch,
+    pub maps: Maps<'a>,
 }
 
 /// Writes a frame's outputs; returns them (relative to `out`) and the frame's statistics.
@@ -168,17 +179,33 @@ pub(crate) fn write_frame(
     }
     let p = put(rel(FileKind::Features));
     write_features_json(&p, f.features)?;
-    let s = f.sketch;
-    let p = put(rel(FileKind::SparseDepth));
-    write_depth_png(&p, &s.sparse)?;
-    let p = put(rel(FileKind::ValidityMap));
-    write_validity_png(&p, &s.validity)?;
-    let p = put(rel(FileKind::MeshDepth));
-    write_depth_png(&p, &s.mesh_depth)?;
-    let p = put(rel(FileKind::MeshMask));
-    write_mask_png8(&p, &s.mesh_mask)?;
-    let p = put(rel(FileKind::MeshUv));
-    write_mesh_uv_csv(&p, &s.mesh).map_err(|e| FrameError::about(&p, e))?;
+    let (sparse_pixels, mesh_pixels, triangles, mesh) = match &f.maps {
+        Maps::Sketch(s) => {
+            let p = put(rel(FileKind::SparseDepth));
+            write_depth_png(&p, &s.sparse)?;
+            let p = put(rel(FileKind::ValidityMap));
+            write_validity_png(&p, &s.validity)?;
+            let p = put(rel(FileKind::MeshDepth));
+            write_depth_png(&p, &s.mesh_depth)?;
+            let p = put(rel(FileKind::MeshMask));
+            write_mask_png8(&p, &s.mesh_mask)?;
+            let p = put(rel(FileKind::MeshUv));
+            write_mesh_uv_csv(&p, &s.mesh).map_err(|e| FrameError::about(&p, e))?;
+            (s.validity.count(), s.mesh_mask.count(), s.mesh.triangles.len(), s.mesh.stats.clone())
+        }
+        Maps::Release { mesh_depth, validity, sparse, mesh_mask } => {
+            let p = put(rel(FileKind::SparseDepth));
+            write_depth_png(&p, sparse)?;
+            let p = put(rel(FileKind::ValidityMap));
+            link_or_copy(validity, &p, hard_link)?;
+            let p = put(rel(FileKind::MeshDepth));
+            link_or_copy(mesh_depth, &p, hard_link)?;
+            let p = put(rel(FileKind::MeshMask));
+            write_mask_png8(&p, mesh_mask)?;
+            let valid = sparse.data.iter().filter(|&&z| z > 0.0).count();
+            (valid, mesh_mask.count(), 0, structmdc_mesh::MeshStats::default())
+        }
+    };
     seconds.write += t.elapsed().as_secs_f64();
 
     let stats = FrameStats {
@@ -186,11 +213,11 @@ pub(crate) fn write_frame(
         lines: f.features.lines.len(),
         input_points: f.input.points.len(),
         input_lines: f.input.lines.len(),
-        sparse_pixels: s.validity.count(),
-        mesh_pixels: s.mesh_mask.count(),
-        triangles: s.mesh.triangles.len(),
+        sparse_pixels,
+        mesh_pixels,
+        triangles,
         detect,
-        mesh: s.mesh.stats.clone(),
+        mesh,
         seconds,
     };
     Ok(FrameDone { stats, outputs })

@@ -1,7 +1,8 @@
 //! # structmdc-prepare
 //!
-//! Dataset preparation: turns VOID (or `structmdc-synth` output in its layout), NYUv2 (the
-//! sparse-to-dense HDF5 release) and PLAD (the authors' release) into the one prepared layout
+//! Dataset preparation: turns VOID (or `structmdc-synth` output in its layout), the authors'
+//! processed VOID (`void_parsed_line`), NYUv2 (the sparse-to-dense HDF5 release) and PLAD (the
+//! authors' release) into the one prepared layout
 //! training and evaluation read (`docs/prepared-layout.md`): per frame the point and line
 //! features with depth (features JSON, the source of truth), their sparse depth and validity map,
 //! the structural sketch (CDT mesh depth and mask, `mesh_uv` CSV), the image, ground truth, K and
@@ -16,8 +17,12 @@
 //! (`apply_budget(pool, budget, true)`). The manifest records the budget and per-frame counts.
 //!
 //! Entry points, one per dataset, each taking a serde configuration and returning a
-//! [`PrepareReport`] (also written as `manifest.json`): [`prepare_void`], [`prepare_nyu`] (needs
-//! the `hdf5` cargo feature and the system HDF5 library) and [`prepare_plad`].
+//! [`PrepareReport`] (also written as `manifest.json`): [`prepare_void`], [`prepare_void_authors`]
+//! (their processed VOID: its images, mesh depth and validity maps as given, `K` shifted by the
+//! crop margin, their setup's triplets), [`prepare_nyu`] (needs the `hdf5` cargo feature and the
+//! system HDF5 library) and [`prepare_plad`]. The authors' two releases have no feature list: the
+//! features JSON is recovered from the pixels their SLAM drew (`recover`), and the manifest's
+//! [`PrepareReport::release_mesh`] tells training to use their mesh as given.
 //!
 //! How a run behaves:
 //! - frames run in parallel on a rayon pool (all cores, or [`RunOptions::threads`]) behind an
@@ -48,11 +53,14 @@ mod frame;
 mod link;
 mod nyu;
 mod plad;
+mod recover;
 mod void;
+mod void_authors;
 
 pub use compare::{compare_sketch_to_scaffold, SketchComparison};
 pub use config::{
-    BudgetPreset, FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidConfig, RunOptions, PLAD_TEST_SEQUENCES,
+    BudgetPreset, FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidAuthorsConfig, PrepareVoidConfig, RunOptions,
+    AUTHORS_CROPPED_MARGIN, AUTHORS_VOID_DIR, PLAD_TEST_SEQUENCES,
 };
 pub use engine::{CountRange, FeatureTotals, FrameStats, PerFrameCounts, PrepareReport, StageSeconds, Timing};
 pub use error::{FailedFrame, PrepareError, Result};
@@ -61,3 +69,4 @@ pub use nyu::{prepare_nyu, NYU_SIZE};
 pub use nyu::{read_nyu_h5, write_nyu_h5};
 pub use plad::{prepare_plad, PLAD_SIZE};
 pub use void::prepare_void;
+pub use void_authors::{prepare_void_authors, AUTHORS_VOID_LIST_KINDS};

@@ -109,9 +109,9 @@ mod imp {
 
     use super::*;
     use crate::common::{run_and_finish, RunSpec};
-    use crate::engine::{validate_common, FrameDone, Job, StageSeconds};
+    use crate::engine::{validate_common, FrameDone, Job, StageSeconds, TripletRule};
     use crate::error::FrameError;
-    use crate::frame::{cdt_sketch, write_frame, FrameOut, Source};
+    use crate::frame::{cdt_sketch, write_frame, FrameOut, Maps, Source};
 
     #[derive(Serialize)]
     struct Hashed<'a> {
@@ -202,7 +202,15 @@ mod imp {
             mode: cfg.mode,
             layout: crate::engine::LAYOUT,
         };
-        let spec = RunSpec { dataset: "nyu", out: &cfg.out, run: &cfg.run, offset: cfg.offset, budget: cfg.detect.budget, started };
+        let spec = RunSpec {
+            dataset: "nyu",
+            out: &cfg.out,
+            run: &cfg.run,
+            triplets: TripletRule::Sliding(cfg.offset),
+            budget: cfg.detect.budget,
+            release_mesh: false,
+            started,
+        };
         run_and_finish(spec, cfg, &hashed, &jobs, |job| prepare_frame(cfg, job, &files[job.index]))
     }
 
@@ -226,7 +234,7 @@ mod imp {
             pose: None,
             features: &features,
             input: &input,
-            sketch: &sketch,
+            maps: Maps::Sketch(&sketch),
         };
         write_frame(&cfg.out, &out, cfg.run.hard_link, Some(stats), sec)
     }

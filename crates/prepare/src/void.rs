@@ -11,9 +11,9 @@ use structmdc_features::{
 };
 
 use crate::common::{depth_points, masked_depth, probe_image_size, read_rgb_at, run_and_finish, RunSpec};
-use crate::engine::{validate_common, FrameDone, Job, PrepareReport, StageSeconds};
+use crate::engine::{validate_common, FrameDone, Job, PrepareReport, StageSeconds, TripletRule};
 use crate::error::{FrameError, PrepareError, Result};
-use crate::frame::{cdt_sketch, spread_order, write_frame, FrameOut, Source};
+use crate::frame::{cdt_sketch, spread_order, write_frame, FrameOut, Maps, Source};
 use crate::{PointSource, PrepareVoidConfig};
 
 /// The part of the configuration the outputs depend on (not `out`, `offset`, threads, limit or
@@ -94,7 +94,15 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         mode: cfg.mode,
         layout: crate::engine::LAYOUT,
     };
-    let spec = RunSpec { dataset: "void", out: &cfg.out, run: &cfg.run, offset: cfg.offset, budget: cfg.detect.budget, started };
+    let spec = RunSpec {
+        dataset: "void",
+        out: &cfg.out,
+        run: &cfg.run,
+        triplets: TripletRule::Sliding(cfg.offset),
+        budget: cfg.detect.budget,
+        release_mesh: false,
+        started,
+    };
     run_and_finish(spec, cfg, &hashed, &jobs, |job| match &samples[job.index] {
         Ok(s) => prepare_frame(cfg, s, size),
         Err(b) => Err(FrameError { file: b.list.clone(), message: format!("{}: {}", b.list.display(), b.message) }),
@@ -153,7 +161,7 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
         pose: s.absolute_pose.as_deref(),
         features: &features,
         input: &input,
-        sketch: &sketch,
+        maps: Maps::Sketch(&sketch),
     };
     write_frame(&cfg.out, &out, cfg.run.hard_link, Some(stats), sec)
 }

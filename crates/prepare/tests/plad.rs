@@ -88,6 +88,7 @@ fn fake_plad_tree_prepares_with_the_authors_mesh() {
     assert_eq!((report.prepared, report.failed), (6, 1), "{}", report.summary());
     assert_eq!(report.failures[0].file, root.join("lab_1/mesh_uv/000003.csv"));
     assert_eq!((report.train_frames, report.test_frames), (4, 3));
+    assert!(report.release_mesh, "the manifest tells training that mesh_depth/ is the authors' mesh");
     // lab_1 has 4 frames, offset 1: triplets (0,1,2) and (1,2,3), the second uses the failed frame.
     assert_eq!(std::fs::read_to_string(out.join("train_triplets.txt")).unwrap(), "lab_1/000000 lab_1/000001 lab_1/000002\n");
     assert_eq!(std::fs::read_to_string(out.join("test_frames.txt")).unwrap(), "corridor_3/000000\ncorridor_3/000001\ncorridor_3/000002\n");

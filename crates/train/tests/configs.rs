@@ -70,6 +70,42 @@ fn every_released_config_names_its_script() {
 }
 
 #[test]
+fn void_authors_follows_their_training_loop() {
+    let c = load("void-authors.json");
+    assert!(c.comment.as_deref().is_some_and(|t| t.contains("bash/void/train_void.sh")), "{:?}", c.comment);
+    assert!(c.comment.as_deref().is_some_and(|t| t.contains("--layout authors")), "says how its data is prepared");
+    assert_eq!((c.batch_size, c.crop, c.epochs), (4, [448, 608], Some(30.0)));
+    assert_eq!((c.lr_schedule.clone(), c.schedule_unit), (vec![[0.0, 1e-4], [20.0, 5e-5]], ScheduleUnit::Epochs));
+    // Their learning_schedule 20 30: epochs 1-20 at 1e-4, 21-30 at 5e-5.
+    assert_eq!(c.lr_at(19 * 250 + 249, 1000), 1e-4);
+    assert_eq!(c.lr_at(20 * 250, 1000), 5e-5);
+    assert_eq!((c.adam.beta1, c.adam.beta2, c.adam.eps), (0.9, 0.999, 1e-8));
+    // w_color, w_structure, w_sparse_depth, w_smoothness: 0.15, 0.95, 2.0, 2.0.
+    let w = c.loss.weights;
+    assert_eq!((w.w_1, w.w_2, w.w_s, w.w_l, w.w_p), (0.15, 0.95, 2.0, 2.0, 1.0));
+    assert_eq!(w, LossWeights::released());
+    assert_eq!((c.loss.outlier_kernel_size, c.loss.outlier_threshold_m), (7, 1.5));
+    assert_eq!(c.pose_pairs, structmdc_train::PosePairs::Separate, "one pose pass per neighbour");
+    assert_eq!((c.pose_lr_scale, c.mdr_lr_scale), (1.0, 1.0), "one learning rate for depth, MDR and pose");
+    assert!(c.authors_training_k_offset, "their random_crop's further 32 px");
+    assert_eq!((c.variant, c.model_size), (Variant::PLMR, ModelSize::Paper));
+    assert_eq!(c.model_config().d_max, 8.0);
+    // Their augmentation: 30-60% of the (release) mesh's pixels removed on half of the samples.
+    assert_eq!((c.augment.feature_removal_probability, c.augment.feature_removal_fraction), (0.5, [0.3, 0.6]));
+    use structmdc_train::CropType;
+    assert_eq!(c.augment.crop_types, vec![CropType::Horizontal, CropType::Vertical, CropType::Anchored]);
+    assert_eq!(c.budget.max_features, None, "every feature is a sparse-depth target");
+    // Validation on the test list (no held-out sequences) every 1000 steps, 0.2 .. 5 m.
+    assert!(c.validation_sequences.is_empty());
+    assert_eq!((c.validate_every, c.checkpoint_every, c.validate_at_start), (1000, 1000, false));
+    assert_eq!((c.metrics.min_depth_m, c.metrics.max_depth_m), (0.2, 5.0));
+    // The option is off in every other configuration.
+    for name in ["void.json", "void-released.json", "nyu.json", "nyu-released.json", "plad.json", "plad-released.json", "synth-tiny.json"] {
+        assert!(!load(name).authors_training_k_offset, "{name}");
+    }
+}
+
+#[test]
 fn paper_hyperparameters() {
     for (name, batch, crop) in [("void", 4, [448, 608]), ("nyu", 4, [448, 608]), ("plad", 2, [720, 1280])] {
         // plad-released.json follows train_plad.sh, which differs: see its own test.
