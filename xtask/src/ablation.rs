@@ -5,7 +5,7 @@
 //! prints the table with the mean and spread over seeds. Every stage is resumable: a second run
 //! reuses what is finished (each stage's own resume, or a stamp written after it succeeded); a
 //! training run whose checkpoint was trained under another configuration is trained afresh, said
-//! on stderr ([`resume_or_restart`]).
+//! on stderr ([`train_resuming`]).
 
 use anyhow::{bail, Context, Result};
 use serde_json::{json, Value};
@@ -151,7 +151,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
         let seed_dir = out.join("runs").join(format!("seed-{seed}"));
         // The pose network's warm-up, shared by this seed's unsupervised runs (see PoseOnMesh).
         let unsupervised_cfg = match warmup {
-            None => (train_arg.clone(), train.clone()),
+            None => train_arg.clone(),
             Some(w) => {
                 let dir = seed_dir.join("pose-warmup");
                 let variant = field(w, &p, "variant")?.as_str().context("pose_warmup.variant: a name such as \"P+L+M\"")?;
@@ -167,20 +167,20 @@ pub fn run(a: AblationArgs) -> Result<()> {
                 write_atomic(&warm_cfg, &(serde_json::to_string_pretty(&warm)? + "\n"))?;
                 eprintln!("    seed {seed}: pose network warm-up on the mesh depth, {steps} steps -> {}", dir.display());
                 let warm_arg = warm_cfg.display().to_string();
-                train_one(&dir, (&warm_arg, &warm), variant, seed, "pose-on-mesh")?;
+                train_one(&dir, &warm_arg, variant, seed, "pose-on-mesh")?;
                 let latest =
                     std::fs::read_to_string(dir.join("checkpoints").join("latest")).context("the warm-up left no checkpoints/latest")?;
                 let mut with_pose = train.clone();
                 with_pose["pose_init"] = json!(dir.join("checkpoints").join(latest.trim()));
                 let path = seed_dir.join("train_config.json");
                 write_atomic(&path, &(serde_json::to_string_pretty(&with_pose)? + "\n"))?;
-                (path.display().to_string(), with_pose)
+                path.display().to_string()
             }
         };
         for r in &runs {
             let dir = run_dir(seed, r);
             eprintln!("    seed {seed}: {} -> {}", r.label, dir.display());
-            let config = if r.supervised { (train_arg.as_str(), &train) } else { (unsupervised_cfg.0.as_str(), &unsupervised_cfg.1) };
+            let config = if r.supervised { &train_arg } else { &unsupervised_cfg };
             let supervision = if r.supervised { "ground-truth" } else { "unsupervised" };
             train_one(&dir, config, &r.variant, seed, supervision)?;
         }
@@ -250,111 +250,46 @@ pub fn run(a: AblationArgs) -> Result<()> {
     Ok(())
 }
 
-/// `structmdc train --config CONFIG --variant V --seed S --supervision SUP --out DIR`, resuming
-/// DIR's run when its checkpoint was trained with this configuration and starting it afresh when
-/// it was not or stopped before its first checkpoint ([`resume_or_restart`]).
-fn train_one(dir: &Path, config: (&str, &Value), variant: &str, seed: u64, supervision: &str) -> Result<()> {
-    let (path, json) = config;
-    let mut wanted = json.clone();
-    wanted["variant"] = json!(variant);
-    wanted["seed"] = json!(seed);
-    wanted["supervision"] = json!(supervision);
+/// `structmdc train --config CONFIG --variant V --seed S --supervision SUP --out DIR`, kept up to
+/// date by [`train_resuming`].
+fn train_one(dir: &Path, config: &str, variant: &str, seed: u64, supervision: &str) -> Result<()> {
     let seed = seed.to_string();
     let mut all: Vec<String> =
-        ["train", "--config", path, "--variant", variant, "--seed", &seed, "--supervision", supervision].map(String::from).to_vec();
+        ["train", "--config", config, "--variant", variant, "--seed", &seed, "--supervision", supervision].map(String::from).to_vec();
     all.extend(["--out".into(), dir.display().to_string()]);
-    all.extend(resume_or_restart(dir, &wanted)?.map(String::from));
-    torch::structmdc(&all)
+    train_resuming(dir, &all)
 }
 
-/// Keys of a training configuration that `structmdc train --resume` accepts changed because they
-/// do not shape the weights (crates/train/src/resume.rs classifies every field and refuses the
-/// rest). This copy only spares a restart: a key missing here restarts a run train would have
-/// resumed, and a changed learning-rate schedule restarts it even where train would accept it (a
-/// new step after the checkpoint's).
-const RESUMABLE_KEYS: &[&str] = &[
-    "comment",
-    "out",
-    "steps",
-    "epochs",
-    "checkpoint_every",
-    "validate_every",
-    "val_max_frames",
-    "validate_at_start",
-    "metrics",
-    "threads",
-    "loader_threads",
-    "prefetch_batches",
-    "device",
-    "progress",
-];
+/// `structmdc train`'s exit status for a resume refused because the configuration changed
+/// (`EXIT_RESUME_REFUSED` in crates/cli/src/report.rs).
+const EXIT_RESUME_REFUSED: i32 = 3;
 
-/// Whether two JSON values say the same: numbers by value (a file's `0` is a checkpoint's `0.0`),
-/// objects on the keys `wanted` names (the others keep their defaults on both sides).
-fn same(wanted: &Value, had: &Value) -> bool {
-    match (wanted, had) {
-        (Value::Number(a), Value::Number(b)) => a.as_f64() == b.as_f64(),
-        (Value::Array(a), Value::Array(b)) => a.len() == b.len() && a.iter().zip(b).all(|(a, b)| same(a, b)),
-        (Value::Object(a), Value::Object(b)) => a.iter().all(|(k, v)| same(v, b.get(k).unwrap_or(&Value::Null))),
-        _ => wanted == had,
-    }
-}
-
-/// `field old -> new` for each leaf of `wanted` that differs from `had`.
-fn differences(field: &str, wanted: &Value, had: &Value, out: &mut Vec<String>) {
-    let show = |v: &Value| match v {
-        Value::Null => "none".to_string(),
-        other => as_arg(other),
-    };
-    match (wanted, had) {
-        (Value::Object(w), Value::Object(h)) => {
-            for (k, v) in w {
-                differences(&format!("{field}.{k}"), v, h.get(k).unwrap_or(&Value::Null), out);
-            }
+/// Runs `structmdc train <args>` over the run folder `dir`, keeping it up to date: a new folder is
+/// trained; a folder with a checkpoint is resumed (`--resume`), and when train refuses that because
+/// the checkpoint was trained under another configuration (it names the fields, and has written
+/// nothing) the run is trained afresh (`--force`), said on stderr; a folder stopped before its
+/// first checkpoint starts again. What may change on a resume is decided by train alone
+/// (`structmdc_train::resume`), never copied here.
+pub(crate) fn train_resuming(dir: &Path, args: &[String]) -> Result<()> {
+    let with = |flag: &str| args.iter().cloned().chain([flag.to_string()]).collect::<Vec<_>>();
+    if dir.join("checkpoints").join("latest").exists() {
+        eprintln!("    resuming the run in {}", dir.display());
+        let status = torch::structmdc_status(with("--resume"))?;
+        if status.success() {
+            return Ok(());
         }
-        _ if same(wanted, had) => {}
-        _ => out.push(format!("{field} {} -> {}", show(had), show(wanted))),
-    }
-}
-
-/// The flag `structmdc train` needs over the run folder `dir` to train the configuration `wanted`
-/// (a configuration file's JSON with the command line's overrides set in it): `--resume` when the
-/// newest checkpoint's `state.json` was trained with it, `--force` when it was trained with
-/// another (said on stderr with the fields that differ, where train would refuse the resume) or
-/// the run stopped before its first checkpoint, none for a new folder. A checkpoint whose
-/// `state.json` cannot be read is an error, not a reason to discard the run.
-pub(crate) fn resume_or_restart(dir: &Path, wanted: &Value) -> Result<Option<&'static str>> {
-    let checkpoints = dir.join("checkpoints");
-    let Ok(latest) = std::fs::read_to_string(checkpoints.join("latest")) else {
-        if !dir.exists() {
-            return Ok(None);
+        if status.code() != Some(EXIT_RESUME_REFUSED) {
+            bail!("structmdc exited with {status}");
         }
+        eprintln!("    the run in {} was trained with another configuration (above): training it afresh (--force)", dir.display());
+        return torch::structmdc(with("--force"));
+    }
+    if dir.exists() {
         // A run interrupted before its first checkpoint: nothing to resume, start it again.
         eprintln!("    restarting the unfinished run in {}", dir.display());
-        return Ok(Some("--force"));
-    };
-    let state = checkpoints.join(latest.trim()).join("state.json");
-    let had = std::fs::read_to_string(&state)
-        .map_err(anyhow::Error::from)
-        .and_then(|t| Ok(serde_json::from_str::<Value>(&t)?))
-        .with_context(|| format!("reading {}", state.display()))?;
-    let (Some(had), Some(wanted)) = (had.get("config").and_then(Value::as_object), wanted.as_object()) else {
-        bail!("{}: no training configuration to compare with", state.display());
-    };
-    let mut changed = Vec::new();
-    for (k, v) in wanted.iter().filter(|(k, _)| !RESUMABLE_KEYS.contains(&k.as_str())) {
-        differences(k, v, had.get(k).unwrap_or(&Value::Null), &mut changed);
+        return torch::structmdc(with("--force"));
     }
-    if changed.is_empty() {
-        eprintln!("    resuming the run in {}", dir.display());
-        return Ok(Some("--resume"));
-    }
-    eprintln!(
-        "    the run in {} was trained with another configuration ({}): training it afresh (--force)",
-        dir.display(),
-        changed.join(", ")
-    );
-    Ok(Some("--force"))
+    torch::structmdc(args)
 }
 
 /// A row of the ablation table: per-seed values of each metric.
@@ -440,38 +375,6 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_chec
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_checkpoints_configuration_differs_only_where_the_file_says_otherwise() {
-        let had = json!({
-            "lr_schedule": [[0.0, 0.001]], "mdr_lr_scale": 1.0, "steps": 300,
-            "augment": {"random_crop": true, "feature_removal_probability": 0.5},
-            "model": {"d_min": 0.1, "intrinsics_scaling": "per-level"}
-        });
-        let wanted = json!({
-            "lr_schedule": [[0, 0.001]], "mdr_lr_scale": 0.1, "steps": 600,
-            "augment": {"random_crop": false}, "model": {"d_min": 0.1}
-        });
-        let dir = std::env::temp_dir().join(format!("xtask-resume-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        assert_eq!(resume_or_restart(&dir, &wanted).unwrap(), None, "a new folder");
-        std::fs::create_dir_all(dir.join("checkpoints/step-2")).unwrap();
-        assert_eq!(resume_or_restart(&dir, &wanted).unwrap(), Some("--force"), "no checkpoint yet");
-        std::fs::write(dir.join("checkpoints/latest"), "step-2\n").unwrap();
-        std::fs::write(dir.join("checkpoints/step-2/state.json"), json!({ "step": 2, "config": had }).to_string()).unwrap();
-        assert_eq!(resume_or_restart(&dir, &wanted).unwrap(), Some("--force"), "another configuration");
-        let mut out = Vec::new();
-        for (k, v) in wanted.as_object().unwrap().iter().filter(|(k, _)| !RESUMABLE_KEYS.contains(&k.as_str())) {
-            differences(k, v, &had[k], &mut out);
-        }
-        out.sort();
-        assert_eq!(out, ["augment.random_crop true -> false", "mdr_lr_scale 1.0 -> 0.1"]);
-        // Only more steps: resumed.
-        let mut longer = had.clone();
-        longer["steps"] = json!(600);
-        assert_eq!(resume_or_restart(&dir, &longer).unwrap(), Some("--resume"));
-        std::fs::remove_dir_all(&dir).unwrap();
-    }
 
     #[test]
     fn spread_is_the_sample_standard_deviation() {

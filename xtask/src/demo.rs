@@ -5,7 +5,7 @@
 //! the figures. A second run reuses every finished stage; a training run whose checkpoint was
 //! trained under another configs/synth-tiny.json is trained afresh, said on stderr.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -71,9 +71,6 @@ pub fn run(a: DemoArgs) -> Result<()> {
     done(t, &mut times, "prepare-void");
 
     let tiny = root.join("configs").join("synth-tiny.json");
-    let tiny_json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&tiny).with_context(|| format!("reading {}", tiny.display()))?)
-            .with_context(|| format!("{}: not JSON", tiny.display()))?;
     let mut runs = Vec::new();
     for (i, (variant, name)) in [("P+L+M+R", "struct-mdc"), ("P", "kbnet")].into_iter().enumerate() {
         let t = stage(
@@ -100,12 +97,8 @@ pub fn run(a: DemoArgs) -> Result<()> {
             args.extend(["--steps".into(), steps.to_string()]);
         }
         // A run of an earlier synth-tiny.json (another mdr_lr_scale, say) is trained afresh, said
-        // on stderr: resuming it would be refused, and its weights are not this configuration's.
-        let mut wanted = tiny_json.clone();
-        wanted["variant"] = serde_json::json!(variant);
-        wanted["data"] = serde_json::json!(prepared);
-        args.extend(crate::ablation::resume_or_restart(&run_dir, &wanted)?.map(String::from));
-        torch::structmdc(&args)?;
+        // on stderr: train refuses to resume it, its weights are not this configuration's.
+        crate::ablation::train_resuming(&run_dir, &args)?;
         runs.push(run_dir);
         done(t, &mut times, &format!("train {variant}"));
     }

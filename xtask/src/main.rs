@@ -1,15 +1,18 @@
 //! # xtask
 //!
 //! structmdc's project automation, in the style of rust-analyzer's xtask: `cargo xtask <command>`.
-//! It keeps only what is about the project, not the method: `setup` (libtorch), `test` (the tidy
+//! It keeps only what is about the project, not the method: `setup` (libtorch; `--cuda` the CUDA
+//! build), `build` (the release binary; `--cuda` against the CUDA libtorch), `test` (the tidy
 //! gate and the whole suite), `demo` (the quick start), `ablation` (the paper's ablation at CPU
-//! scale, orchestrating the binary's commands) and `bench sketch` (criterion). Every other
+//! scale, orchestrating the binary's commands), `gpu-check` (a bundle that checks the CUDA binary
+//! on a machine with a GPU) and `bench sketch` (criterion). Every other
 //! command is the `structmdc` binary's (crates/cli): xtask provisions libtorch and forwards the
 //! command line to it unchanged, so the flags are declared once. It never depends on tch or on the
 //! project's library crates, so it builds in seconds before libtorch exists.
 
 mod ablation;
 mod demo;
+mod gpu_check;
 mod setup;
 mod test;
 mod torch;
@@ -20,7 +23,7 @@ use std::process::ExitCode;
 
 /// The `structmdc` commands xtask forwards (their flags: `cargo xtask <command> --help`).
 const FORWARDED: &str =
-    "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, diagnose, bench models";
+    "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, diagnose, bench models, devices";
 
 #[derive(Parser)]
 #[command(
@@ -38,7 +41,22 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Fetch libtorch 2.11.0 (CPU) from PyPI wheels into target/libtorch (sha256-checked; idempotent).
-    Setup,
+    Setup {
+        /// The CUDA 13.0 build instead, with the nvidia-* wheels it needs, into target/libtorch-cuda
+        /// (about 2.5 GB to download, 3.8 GB on disk; docs/gpu.md).
+        #[arg(long)]
+        cuda: bool,
+    },
+    /// Setup, then the structmdc binary in release: target/release/structmdc (CPU libtorch), or with
+    /// `--cuda` target/cuda/release/structmdc against target/libtorch-cuda, checked to load CUDA.
+    Build {
+        /// Against the CUDA libtorch of `setup --cuda`, in its own target folder (target/cuda).
+        #[arg(long)]
+        cuda: bool,
+    },
+    /// Build a bundle (the CUDA binary, the parity fixtures, two small prepared sets, run.sh) for a machine
+    /// with a GPU but no Rust or network, then run its run.sh here (it stops where there is no GPU).
+    GpuCheck(gpu_check::GpuCheckArgs),
     /// Setup, then every test of the workspace (tch crates and doctests included); `--tidy` adds the tidy gate.
     Test {
         /// Also run the tidy gate (`cargo xtask tidy`: fmt, clippy, docs) after the tests, as `.ci/run` does.
@@ -72,7 +90,10 @@ enum Cmd {
 
 fn main() -> ExitCode {
     let result = match Cli::parse().command {
-        Cmd::Setup => setup::run().map(|_| ()),
+        Cmd::Setup { cuda: false } => setup::run().map(|_| ()),
+        Cmd::Setup { cuda: true } => setup::run_cuda().map(|_| ()),
+        Cmd::Build { cuda } => torch::build(cuda).map(|_| ()),
+        Cmd::GpuCheck(a) => gpu_check::run(a),
         Cmd::Test { tidy, no_tidy: _, args } => test::run(&args, tidy),
         Cmd::Tidy => test::tidy(),
         Cmd::Demo(a) => demo::run(a),

@@ -41,6 +41,7 @@ pub struct BenchModelsArgs {
 }
 
 pub fn run(a: BenchModelsArgs) -> Result<()> {
+    crate::devices::require(&a.device)?;
     let args = BenchArgs {
         variants: vec![Variant::P, Variant::PLMR],
         height: a.height,

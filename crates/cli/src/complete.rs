@@ -273,6 +273,7 @@ fn write_outputs(a: &CompleteArgs, job: &Job, img: &RgbImage, depth: &DepthMap) 
 }
 
 pub fn run(a: CompleteArgs) -> Result<()> {
+    crate::devices::require(&a.device)?;
     let device = parse_device(&a.device)?;
     let k = read_intrinsics(&a.intrinsics)?;
     structmdc_features::refuse_output_over_inputs(&a.out, &inputs(&a))?;

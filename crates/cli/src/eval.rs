@@ -50,6 +50,7 @@ pub struct EvalArgs {
 
 pub fn run(a: EvalArgs) -> Result<()> {
     use structmdc_eval::{render_ablation_table, render_table, run_eval, EvalConfig, FigureSelect, TableFormat};
+    crate::devices::require(&a.device)?;
     let format: TableFormat = a.format.into();
     // Figures are pictures on disk: without --out only the table was asked for.
     let figures = if a.figures > 0 && a.out.is_some() { vec![FigureSelect::Count(a.figures)] } else { Vec::new() };

@@ -4,13 +4,15 @@
 //! flags and calls one library crate. Data: `synth-void` (structmdc-synth), `prepare-void`,
 //! `prepare-nyu`, `prepare-plad` (structmdc-prepare), `sketch` (structmdc-raster). Networks:
 //! `train` (structmdc-train), `eval` (structmdc-eval), `complete` (inference on your own frames,
-//! structmdc-infer), `import` (the authors' checkpoints, structmdc-models), `bench models`.
+//! structmdc-infer), `import` (the authors' checkpoints, structmdc-models), `bench models`;
+//! `devices` (the libtorch it runs on, CUDA and the GPUs it sees).
 //! `cargo xtask` provisions libtorch and forwards these commands to this binary unchanged.
 
 mod args;
 mod bench;
 mod complete;
 mod data;
+mod devices;
 mod diagnose;
 mod eval;
 mod import;
@@ -58,6 +60,8 @@ enum Cmd {
     /// `bench models` under its earlier name.
     #[command(hide = true)]
     BenchModels(bench::BenchModelsArgs),
+    /// The libtorch this binary was built against, whether it has CUDA, and how many GPUs it sees.
+    Devices,
 }
 
 #[derive(Subcommand)]
@@ -80,7 +84,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             report::print_error(&e);
-            ExitCode::FAILURE
+            report::exit_code(&e)
         }
     }
 }
@@ -98,6 +102,7 @@ fn run(command: Cmd) -> Result<()> {
         Cmd::Eval(a) => eval::run(a),
         Cmd::Diagnose(a) => diagnose::run(a),
         Cmd::Bench { what: Bench::Models(a) } | Cmd::BenchModels(a) => bench::run(a),
+        Cmd::Devices => devices::run(),
     }
 }
 

@@ -3,6 +3,24 @@
 
 use structmdc_mesh::{classify_point, prepare_line, DropCounts, FrameFeatures, MeshConfig};
 
+/// `structmdc train`'s exit status when `--resume` is refused because the run's checkpoint was
+/// trained under another configuration (the error names the fields): callers that keep runs up to
+/// date (`cargo xtask demo`, `cargo xtask ablation`) then train afresh with `--force`, so the one
+/// classification of what may change on a resume stays in `structmdc_train::resume`.
+pub const EXIT_RESUME_REFUSED: u8 = 3;
+
+/// The exit status for the error `e`: [`EXIT_RESUME_REFUSED`] for a refused resume, 1 otherwise.
+pub fn exit_code(e: &anyhow::Error) -> std::process::ExitCode {
+    let refused = e
+        .chain()
+        .any(|c| matches!(c.downcast_ref::<structmdc_train::TrainError>(), Some(structmdc_train::TrainError::ResumeConfigChanged { .. })));
+    if refused {
+        std::process::ExitCode::from(EXIT_RESUME_REFUSED)
+    } else {
+        std::process::ExitCode::FAILURE
+    }
+}
+
 /// Prints `error: <message>` and one `caused by: <cause>` line per source of `e`, on stderr.
 ///
 /// This replaces `main` returning `Result`, whose `Debug` print ends with anyhow's backtrace

@@ -46,6 +46,9 @@ pub struct TrainArgs {
 
 pub fn run(a: TrainArgs) -> Result<()> {
     let cfg = structmdc_train::TrainConfig::from_file(&a.config)?;
+    // The device the run will use (the flag, else the configuration's), refused here when it cannot be
+    // opened: before training reads its data or creates --out.
+    crate::devices::require(a.device.as_deref().unwrap_or(&cfg.device))?;
     let overrides = structmdc_train::TrainOverrides {
         variant: a.variant.map(Into::into),
         init: a.init,
