@@ -92,7 +92,8 @@ pub fn sample_bilinear(image: &Tensor, xy: &Tensor) -> Result<Tensor> {
 /// - `target_depth` `[B, 1, H, W]` (predicted z-depth of frame t, metres),
 /// - `pose_target_to_source` `[B, 4, 4]` (takes points of the target camera frame to the
 ///   source camera frame),
-/// - `k` `[B, 3, 3]` (the same intrinsics for both frames).
+/// - `k` `[B, 3, 3]` (the same pinhole intrinsics for both frames; only fx, s, cx, fy, cy are
+///   read: `structmdc_models::pinhole_inverse`).
 ///
 /// Returns `(warped [B, C, H, W], valid [B, 1, H, W])`, where `valid` is 1 where the point lies
 /// in front of the source camera (`z > MIN_PROJECTION_DEPTH`) and projects inside the image,
@@ -111,7 +112,8 @@ pub fn warp(source_image: &Tensor, target_depth: &Tensor, pose_target_to_source:
     check_shape(pose_target_to_source, "pose_target_to_source", &[b, 4, 4])?;
     check_like(pose_target_to_source, "pose_target_to_source", target_depth)?;
 
-    let points = backproject(target_depth, &k.inverse())?;
+    // Closed-form K^-1 on the device: `inverse` would check its factorisation on the host.
+    let points = backproject(target_depth, &structmdc_models::pinhole_inverse(k))?;
     let moved = transform_points(&points, pose_target_to_source)?;
     let xy = project(&moved, k)?;
     let warped = sample_bilinear(source_image, &xy)?;

@@ -29,6 +29,9 @@
 //! KBNet's released `losses.py` / `net_utils.py` so that the paper's weights mean the same thing.
 //! Bad input (mismatched shapes, kinds or devices, images under 2x2) gives a [`LossError`]
 //! instead of a libtorch panic.
+//!
+//! Nothing here reads a tensor back to the host (on a GPU each read waits for the work queued
+//! before it): the terms stay 0-d tensors, and [`LossTerms::to_host`] reads them all at once.
 
 pub mod error;
 pub mod geometry;
@@ -40,4 +43,6 @@ pub use error::{LossError, Result};
 pub use geometry::{backproject, pixel_grid, project, sample_bilinear, transform_points, warp, MIN_PROJECTION_DEPTH};
 pub use photometric::{dssim, photometric_loss, photometric_parts, smoothness_loss, ssim, SsimBorder, SSIM_C1, SSIM_C2};
 pub use sparse::{remove_outliers, sparse_depth_loss};
-pub use total::{neighbour_photometric, total_loss, LossConfig, LossInputs, LossTerms, LossWeights, Neighbour, NeighbourPhotometric};
+pub use total::{
+    neighbour_photometric, total_loss, LossConfig, LossInputs, LossTerms, LossValues, LossWeights, Neighbour, NeighbourPhotometric,
+};

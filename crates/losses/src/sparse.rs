@@ -7,7 +7,7 @@
 //! depth from SLAM at occlusion boundaries often "sees through" the foreground; those points sit
 //! far behind their neighbours. The mask depends on input data only, so it carries no gradient.
 
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 use crate::error::{check_bchw, check_like, check_shape, LossError, Result};
 use crate::photometric::image_mean;
@@ -30,15 +30,28 @@ pub fn remove_outliers(sparse_depth: &Tensor, validity: &Tensor, kernel_size: i6
     Ok(tch::no_grad(|| {
         let z = sparse_depth.detach();
         let valid = validity.detach().gt(0.0);
-        // Invalid pixels must never be a window's minimum: give them a depth beyond any real one.
-        let far = z.abs().max().double_value(&[]) * 10.0 + 1e3;
-        let filled = z.where_self(&valid, &z.full_like(far));
+        // Invalid pixels must never be a window's minimum: give them the kind's largest value, at
+        // or beyond any real depth (a constant, where a bound from the data would be read from the
+        // device, stalling a GPU).
+        let filled = z.where_self(&valid, &z.full_like(largest_finite(z.kind())));
         // min-pool as -maxpool(-x); max_pool2d pads with -inf, so the border never wins.
         let pad = kernel_size / 2;
         let window_min = -(-filled).max_pool2d([kernel_size, kernel_size], [1, 1], [pad, pad], [1, 1], false);
         let keep = (&z - window_min).le(threshold_m).logical_and(&valid).to_kind(z.kind());
         (&z * &keep, keep)
     }))
+}
+
+/// The largest finite value of a floating-point kind (infinity for any other kind, which
+/// [`remove_outliers`] never sees: its inputs are checked to be floating point).
+fn largest_finite(kind: Kind) -> f64 {
+    match kind {
+        Kind::Double => f64::MAX,
+        Kind::Float => f32::MAX as f64,
+        Kind::Half => 65504.0,
+        Kind::BFloat16 => 3.389_531_389_251_535_5e38,
+        _ => f64::INFINITY,
+    }
 }
 
 /// Sparse depth loss: `sum_x v(x) |z_d(x) - z_f(x)| / max(sum_x v(x), 1)` per image, averaged

@@ -1,7 +1,8 @@
 //! The full unsupervised objective (paper Eq. 5): `L = w_p l_p + w_s l_s + w_l l_l`.
 
 use serde::{Deserialize, Serialize};
-use tch::Tensor;
+use structmdc_models::host::read_scalars;
+use tch::{Kind, Tensor};
 
 use crate::error::{check_bchw, check_like, check_shape, LossError, Result};
 use crate::geometry::warp;
@@ -120,42 +121,97 @@ pub struct LossInputs<'a> {
     pub neighbours: &'a [Neighbour<'a>],
 }
 
-/// The loss and each of its terms. The `f64` fields are the unweighted terms, read with
-/// `double_value(&[])` (so computing them synchronises a GPU once per call).
+/// The loss and each of its terms, as tensors on the loss's device: nothing is read back to the
+/// host until [`LossTerms::to_host`] reads them all at once (on a GPU every read waits for the work
+/// queued before it).
 #[derive(Debug)]
 pub struct LossTerms {
     /// `w_p l_p + w_s l_s + w_l l_l`, a scalar tensor to call `backward()` on.
     pub total: Tensor,
-    /// `l_p = sum over neighbours of (w_1 color + w_2 structure)`.
-    pub photometric: f64,
+    /// `l_p = sum over neighbours of (w_1 color + w_2 structure)` (0-d, like every term below).
+    pub photometric: Tensor,
     /// `sum over neighbours of mean sum_c |I - I'|` (unweighted).
-    pub color: f64,
+    pub color: Tensor,
     /// `sum over neighbours of mean sum_c (1 - SSIM) / 2` (unweighted).
-    pub structure: f64,
+    pub structure: Tensor,
     /// `l_s`, the sparse depth L1 after outlier removal.
-    pub sparse: f64,
+    pub sparse: Tensor,
     /// `l_l`, the edge-aware smoothness.
-    pub smoothness: f64,
-    /// Feature pixels used by `l_s` (after outlier removal), over the batch.
-    pub feature_pixels: i64,
-    /// Feature pixels dropped as outliers, over the batch.
-    pub outliers_removed: i64,
-    /// Fraction of target pixels whose reprojection is valid, averaged over neighbours
-    /// (1.0 when there are none).
-    pub valid_fraction: f64,
+    pub smoothness: Tensor,
+    /// Feature pixels used by `l_s` (after outlier removal), over the batch (a float64 count).
+    pub feature_pixels: Tensor,
+    /// Feature pixels dropped as outliers, over the batch (a float64 count).
+    pub outliers_removed: Tensor,
+    /// Fraction of target pixels whose reprojection is valid, averaged over neighbours (1.0 when
+    /// there are none; float64).
+    pub valid_fraction: Tensor,
     /// The reconstructed target images `I_{t'->t}`, one per neighbour, detached (for logging).
     pub warped: Vec<Tensor>,
 }
 
+/// The values of [`LossTerms`] in host memory, field by field (see there for each).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LossValues {
+    /// `w_p l_p + w_s l_s + w_l l_l`.
+    pub total: f64,
+    /// `l_p`.
+    pub photometric: f64,
+    /// The colour L1 part of `l_p` (unweighted).
+    pub color: f64,
+    /// The SSIM part of `l_p` (unweighted).
+    pub structure: f64,
+    /// `l_s`.
+    pub sparse: f64,
+    /// `l_l`.
+    pub smoothness: f64,
+    /// Feature pixels used by `l_s`.
+    pub feature_pixels: i64,
+    /// Feature pixels dropped as outliers.
+    pub outliers_removed: i64,
+    /// Fraction of valid reprojections.
+    pub valid_fraction: f64,
+}
+
+impl LossTerms {
+    /// Every term in host memory, in one device-to-host read (`structmdc_models::host::read_scalars`:
+    /// each value is the one its own `double_value` would give).
+    pub fn to_host(&self) -> Result<LossValues> {
+        let [total, photometric, color, structure, sparse, smoothness, feature_pixels, outliers_removed, valid_fraction] = read_scalars([
+            &self.total,
+            &self.photometric,
+            &self.color,
+            &self.structure,
+            &self.sparse,
+            &self.smoothness,
+            &self.feature_pixels,
+            &self.outliers_removed,
+            &self.valid_fraction,
+        ])?;
+        Ok(LossValues {
+            total,
+            photometric,
+            color,
+            structure,
+            sparse,
+            smoothness,
+            // Sums of 0 / 1 in float64: integers, exact below 2^53.
+            feature_pixels: feature_pixels.round() as i64,
+            outliers_removed: outliers_removed.round() as i64,
+            valid_fraction,
+        })
+    }
+}
+
 /// Computes the full objective for one batch. Errors on mismatched shapes, kinds or devices, an
-/// image smaller than 2x2, or invalid config values; never panics on such input.
+/// image smaller than 2x2, or invalid config values; never panics on such input. Reads nothing
+/// back from the device.
 pub fn total_loss(inputs: &LossInputs<'_>, config: &LossConfig) -> Result<LossTerms> {
     config.weights.validate()?;
     let w = &config.weights;
     let depth = inputs.depth;
     let (b, h, wd) = check_bchw(depth, "depth", 1)?;
     if !depth.is_floating_point() {
-        return Err(LossError::Kind { name: "depth", expected: tch::Kind::Float, got: depth.kind() });
+        return Err(LossError::Kind { name: "depth", expected: Kind::Float, got: depth.kind() });
     }
     check_shape(inputs.image, "image", &[b, 3, h, wd])?;
     check_like(inputs.image, "image", depth)?;
@@ -180,21 +236,20 @@ pub fn total_loss(inputs: &LossInputs<'_>, config: &LossConfig) -> Result<LossTe
     let (clean_sparse, clean_validity) =
         remove_outliers(inputs.sparse_depth, &validity, config.outlier_kernel_size, config.outlier_threshold_m)?;
     let sparse = sparse_depth_loss(depth, &clean_sparse, &clean_validity)?;
-    let kept = clean_validity.sum(tch::Kind::Double).double_value(&[]).round() as i64;
-    let before = validity.gt(0.0).sum(tch::Kind::Double).double_value(&[]).round() as i64;
+    let (kept, before) = tch::no_grad(|| (clean_validity.sum(Kind::Double), validity.gt(0.0).sum(Kind::Double)));
 
     let smoothness = smoothness_loss(depth, inputs.image)?;
 
     let total = &photometric.weighted * w.w_p + &sparse * w.w_s + &smoothness * w.w_l;
     Ok(LossTerms {
         total,
-        photometric: photometric.weighted.double_value(&[]),
-        color: photometric.color.double_value(&[]),
-        structure: photometric.structure.double_value(&[]),
-        sparse: sparse.double_value(&[]),
-        smoothness: smoothness.double_value(&[]),
+        photometric: photometric.weighted.detach(),
+        color: photometric.color.detach(),
+        structure: photometric.structure.detach(),
+        sparse: sparse.detach(),
+        smoothness: smoothness.detach(),
+        outliers_removed: &before - &kept,
         feature_pixels: kept,
-        outliers_removed: before - kept,
         valid_fraction: photometric.valid_fraction,
         warped: photometric.warped,
     })
@@ -210,8 +265,8 @@ pub struct NeighbourPhotometric {
     /// `sum over neighbours of mean sum_c (1 - SSIM) / 2`.
     pub structure: Tensor,
     /// Fraction of target pixels whose reprojection is valid, averaged over neighbours (1.0 when
-    /// there are none).
-    pub valid_fraction: f64,
+    /// there are none): a 0-d float64 tensor.
+    pub valid_fraction: Tensor,
     /// The reconstructed target images `I_{t'->t}`, one per neighbour, detached.
     pub warped: Vec<Tensor>,
 }
@@ -234,10 +289,11 @@ pub fn neighbour_photometric(
     let zero = || Tensor::zeros([], (depth.kind(), depth.device()));
     let (mut color, mut structure) = (zero(), zero());
     let mut warped_images = Vec::with_capacity(neighbours.len());
-    let mut valid_sum = 0.0;
+    // Summed in float64 on the device, as the host summed the per-neighbour means before.
+    let mut valid_sum = Tensor::zeros([], (Kind::Double, depth.device()));
     for n in neighbours {
         let (warped, valid) = warp(n.image, depth, n.pose_target_to_source, intrinsics)?;
-        valid_sum += valid.mean(valid.kind()).double_value(&[]);
+        valid_sum += valid.mean(valid.kind()).to_kind(Kind::Double);
         let mask = match (region, config.mask_photometric) {
             (Some(r), true) => Some(r * &valid),
             (Some(r), false) => Some(r.shallow_clone()),
@@ -255,7 +311,7 @@ pub fn neighbour_photometric(
         weighted,
         color,
         structure,
-        valid_fraction: if n == 0 { 1.0 } else { valid_sum / n as f64 },
+        valid_fraction: if n == 0 { valid_sum.ones_like() } else { valid_sum / n as f64 },
         warped: warped_images,
     })
 }

@@ -498,19 +498,21 @@ fn total_loss_reports_every_term_and_combines_them_with_the_weights() {
     let inputs = scene_inputs(&scene, &depth, &sparse, &neighbours);
     for config in [LossConfig::paper(), LossConfig::released(), LossConfig { mask_photometric: true, ..LossConfig::paper() }] {
         let terms = total_loss(&inputs, &config).unwrap();
+        let v = terms.to_host().unwrap();
         let wt = config.weights;
-        assert_eq!((terms.feature_pixels, terms.outliers_removed), (2, 1));
-        assert!((terms.sparse - 0.5).abs() < 1e-6);
-        assert_eq!(terms.smoothness, 0.0);
-        assert!((terms.photometric - (wt.w_1 * terms.color + wt.w_2 * terms.structure)).abs() < 1e-6);
-        let expect = wt.w_p * terms.photometric + wt.w_s * terms.sparse + wt.w_l * terms.smoothness;
+        assert_eq!((v.feature_pixels, v.outliers_removed), (2, 1));
+        assert!((v.sparse - 0.5).abs() < 1e-6);
+        assert_eq!(v.smoothness, 0.0);
+        assert!((v.photometric - (wt.w_1 * v.color + wt.w_2 * v.structure)).abs() < 1e-6);
+        let expect = wt.w_p * v.photometric + wt.w_s * v.sparse + wt.w_l * v.smoothness;
         assert!((scalar(&terms.total) - expect).abs() < 1e-6);
+        assert_eq!(v.total, scalar(&terms.total));
         assert_eq!(terms.warped.len(), 2);
         // Shift of 2 px each way: 2 of 24 columns leave the image per neighbour.
-        assert!((terms.valid_fraction - 22.0 / 24.0).abs() < 0.05, "{}", terms.valid_fraction);
+        assert!((v.valid_fraction - 22.0 / 24.0).abs() < 0.05, "{}", v.valid_fraction);
         if config.mask_photometric {
             // At the true depth the valid pixels reconstruct the target (up to resampling).
-            assert!(terms.color < 0.02, "masked colour error {}", terms.color);
+            assert!(v.color < 0.02, "masked colour error {}", v.color);
         }
     }
 }
@@ -543,7 +545,7 @@ fn neighbour_photometric_ignores_pixels_outside_its_region() {
 
         let sparse = Tensor::zeros([1, 1, h, w], F);
         let inputs = scene_inputs(&scene, &depth, &sparse, &neighbours);
-        assert_eq!(total_loss(&inputs, &config).unwrap().photometric, everywhere.0);
+        assert_eq!(total_loss(&inputs, &config).unwrap().to_host().unwrap().photometric, everywhere.0);
     }
 }
 
@@ -565,7 +567,7 @@ fn bad_input_is_a_typed_error_not_a_panic() {
     let inputs = LossInputs { image: &image, depth: &depth, sparse_depth: &depth, validity: None, intrinsics: &k, neighbours: &[] };
     assert!(matches!(total_loss(&inputs, &bad), Err(LossError::Config(_))));
     // No neighbours is allowed: only the sparse and smoothness terms remain.
-    let terms = total_loss(&inputs, &LossConfig::paper()).unwrap();
+    let terms = total_loss(&inputs, &LossConfig::paper()).unwrap().to_host().unwrap();
     assert_eq!((terms.photometric, terms.valid_fraction), (0.0, 1.0));
 }
 
@@ -595,10 +597,11 @@ fn gradients_are_finite_for_tiny_depth_and_projections_leaving_the_image() {
             LossInputs { image: &image, depth: &depth, sparse_depth: &sparse, validity: None, intrinsics: &k, neighbours: &neighbours };
         let terms = total_loss(&inputs, &config).unwrap();
         assert!(scalar(&terms.total).is_finite());
-        for v in [terms.photometric, terms.sparse, terms.smoothness, terms.valid_fraction] {
+        let values = terms.to_host().unwrap();
+        for v in [values.photometric, values.sparse, values.smoothness, values.valid_fraction] {
             assert!(v.is_finite());
         }
-        assert!(terms.valid_fraction < 0.9);
+        assert!(values.valid_fraction < 0.9);
         terms.total.backward();
         let g = depth.grad();
         assert_eq!(g.isfinite().all().int64_value(&[]), 1, "non-finite gradient");

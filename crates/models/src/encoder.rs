@@ -8,15 +8,47 @@ use crate::layers::{hw, Activation, Conv, ForwardPath};
 /// Intrinsics of a level whose input is `level` (h, w) pixels, from `k` \[B,3,3\] of the full `full`
 /// (h, w) image: fx and cx scale by the width ratio, fy and cy by the height ratio (KBNet's
 /// `scale_intrinsics`: an element-wise scale [[sx, 1, sx], [1, sy, sy], [1, 1, 1]], so skew is kept).
+///
+/// The scale is filled in on K's device from two scalars: a host array copied every forward would
+/// be a blocking host-to-device copy on CUDA.
 pub fn scale_intrinsics(k: &Tensor, full: (i64, i64), level: (i64, i64)) -> Tensor {
     let sx = level.1 as f64 / full.1 as f64;
     let sy = level.0 as f64 / full.0 as f64;
-    let scale = Tensor::from_slice(&[sx, 1.0, sx, 1.0, sy, sy, 1.0, 1.0, 1.0]).to_kind(k.kind()).to_device(k.device()).view([1, 3, 3]);
+    let scale = Tensor::ones([1, 3, 3], (k.kind(), k.device()));
+    for (row, col, s) in [(0, 0, sx), (0, 2, sx), (1, 1, sy), (1, 2, sy)] {
+        let _ = scale.narrow(1, row, 1).narrow(2, col, 1).fill_(s);
+    }
     k * scale
 }
 
+/// K^-1 of pinhole intrinsics K = [fx s cx; 0 fy cy; 0 0 1] \[B,3,3\], in closed form:
+/// [1/fx, -s/(fx fy), (s cy - cx fy)/(fx fy); 0, 1/fy, -cy/fy; 0, 0, 1].
+///
+/// Element-wise operations on K's device, where `Tensor::inverse` would check its factorisation on
+/// the host (a read that stalls a GPU at every call). Only fx, s, cx, fy and cy are read: the
+/// entries below the diagonal and the last row are taken to be a pinhole camera's. A general K is
+/// refused where K enters the project, on the host (`structmdc_features::read_intrinsics`: last
+/// row `0 0 1`, no skew, fx, fy > 0, else a typed error), and every K tensor is built from an
+/// `Intrinsics { fx, fy, cx, cy }` (`structmdc_infer::k_row_major`, or [`scale_intrinsics`] of
+/// one); checking the other entries here would read K back to the host. A caller with another K
+/// needs `Tensor::linalg_inv_ex`.
+pub fn pinhole_inverse(k: &Tensor) -> Tensor {
+    let b = k.size()[0];
+    let entry = |row: i64, col: i64| k.select(1, row).select(1, col);
+    let (fx, s, cx, fy, cy) = (entry(0, 0), entry(0, 1), entry(0, 2), entry(1, 1), entry(1, 2));
+    let fx_fy = &fx * &fy;
+    let (zero, one) = (fx.zeros_like(), fx.ones_like());
+    #[rustfmt::skip]
+    let entries = [
+        fx.reciprocal(),      -(&s / &fx_fy),  (&s * &cy - &cx * &fy) / &fx_fy,
+        zero.shallow_clone(), fy.reciprocal(), -(&cy / &fy),
+        zero.shallow_clone(), zero,            one,
+    ];
+    Tensor::stack(&entries, 1).view([b, 3, 3])
+}
+
 /// C = K^-1 [x, y, 1]^T for every pixel of an (h, w) grid, x in 0..w-1 and y in 0..h-1 (pixel
-/// indices, as KBNet's `meshgrid`): [B, 3, h, w].
+/// indices, as KBNet's `meshgrid`): [B, 3, h, w]. `k` is a pinhole K ([`pinhole_inverse`]).
 pub fn camera_coordinates(k: &Tensor, size: (i64, i64)) -> Tensor {
     let (h, w) = size;
     let b = k.size()[0];
@@ -25,7 +57,7 @@ pub fn camera_coordinates(k: &Tensor, size: (i64, i64)) -> Tensor {
     let ys = Tensor::arange(h, opts).view([h, 1]).expand([h, w], false);
     let ones = Tensor::ones([h, w], opts);
     let xy1 = Tensor::stack(&[xs, ys, ones], 0).view([1, 3, h * w]);
-    k.inverse().matmul(&xy1).view([b, 3, h, w])
+    pinhole_inverse(k).matmul(&xy1).view([b, 3, h, w])
 }
 
 /// One calibrated back-projection block (levels 0-3).

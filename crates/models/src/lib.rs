@@ -18,6 +18,7 @@ mod decoder;
 mod encoder;
 mod error;
 mod front_end;
+pub mod host;
 mod import;
 mod layers;
 mod mdr;
@@ -33,7 +34,8 @@ pub use checkpoint::{
 pub use config::{device_name, parse_device, IntrinsicsScaling, ModelConfig, PoseNetConfig, Variant};
 pub use decoder::{Decoder, DecoderBlock};
 pub use encoder::{
-    camera_coordinates, downsampled, encoder_channels, scale_intrinsics, BlockOutput, CalibratedBackprojection, EncoderOutput, KbnetEncoder,
+    camera_coordinates, downsampled, encoder_channels, pinhole_inverse, scale_intrinsics, BlockOutput, CalibratedBackprojection,
+    EncoderOutput, KbnetEncoder,
 };
 pub use error::{CheckpointMismatch, ModelError, ShapeMismatch};
 pub use front_end::SparseToDensePool;
@@ -49,4 +51,4 @@ pub use report::{
     bench_latency, bench_latency_with, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs, BenchArgs,
     BenchReport, LatencyEntry, ParameterReport,
 };
-pub use seed::{seed_generator, SeededGenerator};
+pub use seed::{init_on_cpu, seed_generator, SeededGenerator};

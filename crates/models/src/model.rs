@@ -119,7 +119,8 @@ impl DepthCompletionModel {
 
     /// `image` \[B,3,H,W\] in \[0,1\]; `depth` \[B,1,H,W\] metres (sparse depth for P/P+L, mesh depth for
     /// P+L+M/P+L+M+R, 0 = none); `validity` \[B,1,H,W\] 0/1 (validity map or mesh mask; unused by
-    /// P+L+M+R); `k` \[B,3,3\] intrinsics of this image -> dense depth \[B,1,H,W\] metres.
+    /// P+L+M+R); `k` \[B,3,3\] pinhole intrinsics of this image ([`crate::pinhole_inverse`]: only
+    /// fx, s, cx, fy, cy are read) -> dense depth \[B,1,H,W\] metres.
     ///
     /// Inputs are not checked (libtorch panics on inconsistent shapes); [`Self::try_forward`] checks.
     ///
@@ -136,14 +137,13 @@ impl DepthCompletionModel {
     }
 
     pub(crate) fn forward_with(&self, path: ForwardPath, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Tensor {
-        self.forward_staged(path, image, depth, validity, k).0
+        self.forward_stages(path, image, depth, validity, k, |_| {})
     }
 
     /// [`Self::forward_with`] with the milliseconds spent in the front end, the encoder and the
-    /// decoder with the head (for the benchmark's per-stage table; CPU timings, no synchronisation).
-    ///
-    /// The fast path stores activations channels-last from the image on (oneDNN's convolutions then
-    /// skip their layout conversions); the output is the same [B,1,H,W] tensor either way.
+    /// decoder with the head (for the benchmark's per-stage table). On CUDA each stage's clock is
+    /// read after the device has finished the stage ([`crate::host::synchronize`]), not when its
+    /// kernels have been queued; the training forward does not time its stages, so it never waits.
     pub(crate) fn forward_staged(
         &self,
         path: ForwardPath,
@@ -152,32 +152,53 @@ impl DepthCompletionModel {
         validity: &Tensor,
         k: &Tensor,
     ) -> (Tensor, [f64; 3]) {
-        let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+        let device = image.device();
+        let mut ms = [0.0; 3];
+        let mut start = std::time::Instant::now();
+        let out = self.forward_stages(path, image, depth, validity, k, |stage| {
+            crate::host::synchronize(device);
+            ms[stage] = start.elapsed().as_secs_f64() * 1e3;
+            start = std::time::Instant::now();
+        });
+        (out, ms)
+    }
+
+    /// The forward, calling `stage_done` with 0, 1 and 2 after the front end, the encoder and the
+    /// decoder with the head.
+    ///
+    /// The fast path stores activations channels-last from the image on (oneDNN's convolutions then
+    /// skip their layout conversions); the output is the same [B,1,H,W] tensor either way.
+    fn forward_stages(
+        &self,
+        path: ForwardPath,
+        image: &Tensor,
+        depth: &Tensor,
+        validity: &Tensor,
+        k: &Tensor,
+        mut stage_done: impl FnMut(usize),
+    ) -> Tensor {
         let full = hw(image);
-        let t = std::time::Instant::now();
         let image = match path {
             ForwardPath::Reference => image.shallow_clone(),
             ForwardPath::Fast => channels_last(image),
         };
         let features = self.front_end_with(path, &image, depth, validity);
-        let t_front = ms(t);
-        let t = std::time::Instant::now();
-        let (logits, t_enc, t) = match path {
+        stage_done(0);
+        let logits = match path {
             ForwardPath::Reference => {
                 let enc = self.encoder.encode_reference(&image, &features, k);
-                let t_enc = ms(t);
-                let t = std::time::Instant::now();
-                (self.decoder.decode(&enc, full), t_enc, t)
+                stage_done(1);
+                self.decoder.decode(&enc, full)
             }
             ForwardPath::Fast => {
                 let enc = self.encoder.encode_parts(&image, &features, k, path);
-                let t_enc = ms(t);
-                let t = std::time::Instant::now();
-                (self.decoder.decode_parts_fast(&enc, full).contiguous(), t_enc, t)
+                stage_done(1);
+                self.decoder.decode_parts_fast(&enc, full).contiguous()
             }
         };
         let out = self.depth_from_logits(&logits);
-        (out, [t_front, t_enc, ms(t)])
+        stage_done(2);
+        out
     }
 
     /// `forward` after checking shapes, kinds and devices.

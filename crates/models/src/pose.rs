@@ -174,7 +174,8 @@ pub fn pose_from_params(v: &Tensor) -> Tensor {
     let rot = rotation_from_axis_angle(&v.narrow(1, 0, 3));
     let t = v.narrow(1, 3, 3).view([b, 3, 1]);
     let top = Tensor::cat(&[rot, t], 2);
-    let bottom =
-        Tensor::from_slice(&[0.0f32, 0.0, 0.0, 1.0]).to_kind(v.kind()).to_device(v.device()).view([1, 1, 4]).expand([b, 1, 4], false);
+    // [0 0 0 1], the last row of the identity, made on v's device (a host array copied per forward
+    // would be a blocking copy on CUDA).
+    let bottom = Tensor::eye(4, (v.kind(), v.device())).narrow(0, 3, 1).view([1, 1, 4]).expand([b, 1, 4], false);
     Tensor::cat(&[top, bottom], 1)
 }

@@ -184,9 +184,9 @@ fn bench_paths(
         crate::model::check_inputs(&image, &depth, &validity, &k)?;
         let run = |path: ForwardPath| {
             let start = Instant::now();
-            let out = model.forward_with(path, &image, &depth, &validity, &k);
-            // Reading one value waits for asynchronous (CUDA) work to finish.
-            let _ = out.double_value(&[0, 0, 0, 0]);
+            let _out = model.forward_with(path, &image, &depth, &validity, &k);
+            // CUDA runs the forward asynchronously: the clock is read once it is done.
+            crate::host::synchronize(device);
             start.elapsed().as_secs_f64() * 1e3
         };
         let mut fast = Vec::with_capacity(iters);
@@ -212,8 +212,7 @@ fn bench_paths(
             if stages {
                 for _ in 0..iters {
                     for (j, path) in [ForwardPath::Reference, ForwardPath::Fast].into_iter().enumerate() {
-                        let (out, t) = model.forward_staged(path, &image, &depth, &validity, &k);
-                        let _ = out.double_value(&[0, 0, 0, 0]);
+                        let (_, t) = model.forward_staged(path, &image, &depth, &validity, &k);
                         for (s, v) in t.into_iter().enumerate() {
                             staged[j][s].push(v);
                         }

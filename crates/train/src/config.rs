@@ -240,6 +240,13 @@ pub struct TrainConfig {
     /// "cpu", "cuda" or "cuda:N".
     #[serde(default = "default_device")]
     pub device: String,
+    /// On CUDA, pick convolution algorithms reproducibly: cuDNN's benchmark mode (on by default:
+    /// it times the algorithms for each input shape and keeps the fastest, which can differ run to
+    /// run) is turned off. tch has no setter for libtorch's deterministic-algorithms flag or for
+    /// TF32; set `NVIDIA_TF32_OVERRIDE=0` in the environment to keep TF32 off (docs/gpu.md). No
+    /// effect on the CPU, which is bit-reproducible at a thread count anyway. Default false.
+    #[serde(default)]
+    pub deterministic: bool,
     /// Draw the indicatif progress bar (hidden anyway when stderr is not a terminal).
     #[serde(default = "yes")]
     pub progress: bool,
@@ -253,7 +260,18 @@ pub struct TrainConfig {
     /// [`Supervision::PoseOnMesh`] warm-up), the depth network from scratch (or from `init`).
     #[serde(default)]
     pub pose_init: Option<PathBuf>,
+    /// The authors' training K: their `random_crop` subtracts a further
+    /// [`AUTHORS_TRAINING_K_OFFSET_PX`] (32) from `cx` and `cy` of every *training* sample ("for
+    /// undistortion", `datasets.py`), after the crop's own shift; validation and inference do not.
+    /// On, training samples get that K (`crate::data::load_sample`), so a network trains as theirs
+    /// did; off (the default), the K of the pixels the network sees. docs/authors-code.md.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub authors_training_k_offset: bool,
 }
+
+/// What [`TrainConfig::authors_training_k_offset`] subtracts from `cx` and `cy`, pixels (the
+/// authors' `margin = 32` in their `random_crop`).
+pub const AUTHORS_TRAINING_K_OFFSET_PX: f64 = 32.0;
 
 fn one() -> f64 {
     1.0
@@ -307,6 +325,15 @@ impl TrainConfig {
     /// [`InputSpec::for_checkpoint`] gives the same spec back.
     pub fn input_spec(&self) -> InputSpec {
         InputSpec::new(self.variant, self.mesh, self.fill_mode, self.budget, &self.loss)
+    }
+
+    /// The training data as this run reads it: `data`'s lists, `validation_sequences` held out,
+    /// and training samples' K as [`TrainConfig::authors_training_k_offset`] says.
+    pub fn open_data(&self) -> Result<crate::data::PreparedData> {
+        let mut data = crate::data::PreparedData::open(&self.data)?;
+        data.hold_out(&self.validation_sequences)?;
+        data.authors_training_k_offset = self.authors_training_k_offset;
+        Ok(data)
     }
 
     /// Reads and validates a JSON configuration file.

@@ -25,7 +25,7 @@ use structmdc_infer::{
 };
 use structmdc_models::Variant;
 
-use crate::config::{AugmentConfig, CropType};
+use crate::config::{AugmentConfig, CropType, AUTHORS_TRAINING_K_OFFSET_PX};
 use crate::error::{Result, TrainError};
 
 /// Reads a `<sequence>/<timestamp>` entry of a frame list.
@@ -49,8 +49,14 @@ pub struct PreparedData {
     pub test_frames: Vec<PreparedFrame>,
     intrinsics: HashMap<String, Intrinsics>,
     /// The mesh variants take the prepared `mesh_depth/` (the release's own mesh) instead of a CDT of
-    /// the features: PLAD, whose `mesh_uv` triangles are the authors' (the manifest says `plad`).
+    /// the features: the manifest says `"release_mesh": true` (PLAD, whose `mesh_uv` triangles are
+    /// the authors'; the authors' processed VOID, whose mesh depth is used as given), or, in a
+    /// manifest older than that field, `"dataset": "plad"`.
     pub release_mesh: bool,
+    /// Training samples' K gets the authors' further shift of `cx` and `cy`
+    /// ([`crate::TrainConfig::authors_training_k_offset`]); validation frames' does not. `false`
+    /// from [`PreparedData::open`]; [`crate::TrainConfig::open_data`] sets it from the configuration.
+    pub authors_training_k_offset: bool,
 }
 
 fn read_lines(path: &Path) -> Result<Vec<(usize, String)>> {
@@ -90,12 +96,13 @@ impl PreparedData {
                 intrinsics.insert(seq.clone(), read_intrinsics(intrinsics_path(&root, seq))?);
             }
         }
-        // The manifest names the data set; a layout without one is meshed from its features.
+        // The manifest says whether the mesh is the release's; a layout without one is meshed from
+        // its features.
         let release_mesh = std::fs::read_to_string(root.join(MANIFEST_FILE))
             .ok()
             .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .is_some_and(|m| m["dataset"] == "plad");
-        Ok(PreparedData { root, triplets, test_frames, intrinsics, release_mesh })
+            .is_some_and(|m| m["release_mesh"] == true || m["dataset"] == "plad");
+        Ok(PreparedData { root, triplets, test_frames, intrinsics, release_mesh, authors_training_k_offset: false })
     }
 
     pub fn intrinsics(&self, sequence: &str) -> Option<Intrinsics> {
@@ -271,6 +278,17 @@ fn check_size(path: &Path, img: &RgbImage, w: u32, h: u32) -> Result<()> {
     Ok(())
 }
 
+/// The K of a training sample cropped at `crop`: the principal point shifted by the crop, and with
+/// `authors_offset` by [`AUTHORS_TRAINING_K_OFFSET_PX`] more, as the authors' `random_crop` does.
+pub fn training_k(k: &Intrinsics, crop: &Crop, authors_offset: bool) -> Intrinsics {
+    let k = k.cropped(crop.left as f64, crop.top as f64);
+    if authors_offset {
+        k.cropped(AUTHORS_TRAINING_K_OFFSET_PX, AUTHORS_TRAINING_K_OFFSET_PX)
+    } else {
+        k
+    }
+}
+
 /// Loads and augments one training triplet. All randomness comes from `rng`.
 pub fn load_sample(
     data: &PreparedData,
@@ -321,7 +339,7 @@ pub fn load_sample(
         input_validity: Vec::new(),
         sparse_depth: Vec::new(),
         sparse_validity: Vec::new(),
-        k: k_row_major(&k.cropped(crop.left as f64, crop.top as f64)),
+        k: k_row_major(&training_k(&k, &crop, data.authors_training_k_offset)),
         crop,
         features_kept,
         features_removed,
@@ -400,6 +418,78 @@ mod tests {
             ff.lines.push(LineFeature::new(PointFeature::new(3.0, y, 2.0), PointFeature::new(40.0, y, 2.5)));
         }
         ff
+    }
+
+    /// A prepared layout of one sequence of three 64x48 frames and one triplet; returns its K.
+    fn tiny_layout(dir: &Path) -> Intrinsics {
+        let k = Intrinsics { fx: 50.0, fy: 51.0, cx: 32.0, cy: 24.0 };
+        std::fs::create_dir_all(dir.join("s")).unwrap();
+        structmdc_features::write_intrinsics(intrinsics_path(dir, "s"), &k).unwrap();
+        for ts in ["0", "1", "2"] {
+            let f = PreparedFrame::new("s", ts);
+            let img = RgbImage::from_fn(64, 48, |x, y| image::Rgb([x as u8 * 3, y as u8 * 5, 7]));
+            structmdc_features::write_rgb(f.path(dir, FileKind::Image), &img).unwrap();
+            structmdc_features::write_depth_png(f.path(dir, FileKind::GroundTruth), &DepthMap::zeros(64, 48)).unwrap();
+            let ff = FrameFeatures { intrinsics: k, ..frame(6, 1) };
+            structmdc_features::write_features_json(f.path(dir, FileKind::Features), &ff).unwrap();
+        }
+        std::fs::write(dir.join(TRAIN_TRIPLETS_FILE), "s/0 s/1 s/2\n").unwrap();
+        std::fs::write(dir.join(TEST_FRAMES_FILE), "s/1\n").unwrap();
+        k
+    }
+
+    #[test]
+    fn the_authors_training_k_offset_moves_the_principal_point_of_training_samples_only() {
+        let dir = tempfile::tempdir().unwrap();
+        let k = tiny_layout(dir.path());
+        let cfg: crate::TrainConfig = serde_json::from_value(serde_json::json!({
+            "data": dir.path(), "variant": "P", "model_size": "tiny", "steps": 1, "batch_size": 1, "crop": [32, 48],
+            "lr_schedule": [[0, 1e-4]], "checkpoint_every": 0, "validate_every": 0, "seed": 0
+        }))
+        .unwrap();
+        assert!(!cfg.authors_training_k_offset, "off by default");
+        assert!(serde_json::to_value(&cfg).unwrap().get("authors_training_k_offset").is_none(), "not written when off");
+        let plain_data = cfg.open_data().unwrap();
+        let theirs_cfg = crate::TrainConfig { authors_training_k_offset: true, ..cfg.clone() };
+        assert_eq!(serde_json::to_value(&theirs_cfg).unwrap()["authors_training_k_offset"], true);
+        let theirs_data = theirs_cfg.open_data().unwrap();
+        assert!(!plain_data.authors_training_k_offset && theirs_data.authors_training_k_offset);
+        // It shapes training: a resume under the other setting is refused.
+        let check = crate::check_resume(&cfg, &theirs_cfg, 1, 1);
+        assert_eq!(crate::resume::describe(&check.refused), "authors_training_k_offset false -> true");
+
+        let spec = InputSpec::for_variant(Variant::P);
+        let aug = AugmentConfig { random_crop: false, feature_removal_probability: 0.0, ..AugmentConfig::default() };
+        let t = plain_data.triplets[0].clone();
+        let load = |d: &PreparedData| load_sample(d, &t, cfg.crop, &spec, &aug, &mut rng_for(&[3])).unwrap();
+        let (plain, theirs) = (load(&plain_data), load(&theirs_data));
+        // The centre 48x32 of 64x48 starts at (8, 8): the crop's shift alone, then 32 px more.
+        assert_eq!(plain.crop, Crop { left: 8, top: 8, width: 48, height: 32 });
+        assert_eq!(plain.k, [50.0, 0.0, 24.0, 0.0, 51.0, 16.0, 0.0, 0.0, 1.0]);
+        assert_eq!(theirs.k, [50.0, 0.0, 24.0 - 32.0, 0.0, 51.0, 16.0 - 32.0, 0.0, 0.0, 1.0]);
+        assert_eq!(Sample { k: plain.k, ..theirs.clone() }, plain, "only K differs");
+        assert_eq!(training_k(&k, &plain.crop, true), Intrinsics { cx: -8.0, cy: -16.0, ..k });
+        // Validation and inference keep the K of the frame.
+        for d in [&plain_data, &theirs_data] {
+            let v = load_val_frame(d, &d.test_frames[0], &spec).unwrap();
+            assert_eq!(v.input.k, k_row_major(&k));
+        }
+    }
+
+    #[test]
+    fn a_manifest_marked_release_mesh_gives_the_mesh_variants_the_prepared_mesh() {
+        let dir = tempfile::tempdir().unwrap();
+        tiny_layout(dir.path());
+        assert!(!PreparedData::open(dir.path()).unwrap().release_mesh, "no manifest: meshed from the features");
+        for (manifest, release) in [
+            (serde_json::json!({"dataset": "void"}), false),
+            (serde_json::json!({"dataset": "void-authors", "release_mesh": true}), true),
+            (serde_json::json!({"dataset": "plad"}), true),
+            (serde_json::json!({"dataset": "void", "release_mesh": false}), false),
+        ] {
+            std::fs::write(dir.path().join(MANIFEST_FILE), manifest.to_string()).unwrap();
+            assert_eq!(PreparedData::open(dir.path()).unwrap().release_mesh, release, "{manifest}");
+        }
     }
 
     #[test]

@@ -28,6 +28,11 @@
 //! Batches are built on worker threads, deterministically from `(seed, batch index)`, so a
 //! resumed run sees exactly the batches an uninterrupted one would.
 //!
+//! On a GPU ([`TrainConfig::device`]) the loop keeps the device busy: a step reads back to the
+//! host once (its record's values, together), batches are copied from page-locked memory without
+//! blocking, and the starting weights are drawn on the CPU and moved ([`init_networks`]), so a GPU
+//! run starts from a CPU run's weights; docs/gpu.md.
+//!
 //! Written by hand: Adam ([`adam`]; tch's optimiser state cannot be saved, and a resume must
 //! keep the moments), the loader (a bounded job channel and reordering is all it takes; no crate
 //! gives determinism independent of the number of workers) and the checkpoint layout.
@@ -51,6 +56,6 @@ pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, Diagno
 pub use error::{Result, TrainError};
 pub use resume::{check_resume, ConfigChange, ResumeCheck, ResumeRecord, RESUME_LOG};
 pub use train::{
-    best_validation_checkpoint, read_log, redraw_loss_curve, run_training, validate, validation_subset, StepTimes, TrainRecord,
-    TrainReport, Trainer, ValRecord, CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,
+    best_validation_checkpoint, init_networks, read_log, redraw_loss_curve, run_training, validate, validation_subset, Networks, StepTimes,
+    TrainRecord, TrainReport, Trainer, ValRecord, CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,
 };

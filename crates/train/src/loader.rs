@@ -76,9 +76,11 @@ pub struct BatchTensors {
 }
 
 impl Batch {
+    /// The batch's tensors on `device` (through [`host_to_device`]: on CUDA the copies do not
+    /// block the training thread).
     pub fn to_tensors(&self, device: Device) -> BatchTensors {
         let (b, h, w) = (self.batch_size as i64, self.height as i64, self.width as i64);
-        let t = |v: &[f32], c: i64| Tensor::from_slice(v).view([b, c, h, w]).to_device(device);
+        let t = |v: &[f32], c: i64| host_to_device(Tensor::from_slice(v).view([b, c, h, w]), device);
         BatchTensors {
             image: t(&self.image, 3),
             image_prev: t(&self.image_prev, 3),
@@ -87,13 +89,29 @@ impl Batch {
             input_validity: t(&self.input_validity, 1),
             sparse_depth: t(&self.sparse_depth, 1),
             sparse_validity: t(&self.sparse_validity, 1),
-            k: Tensor::from_slice(&self.k).view([b, 3, 3]).to_device(device),
+            k: host_to_device(Tensor::from_slice(&self.k).view([b, 3, 3]), device),
             ground_truth: (!self.ground_truth.is_empty()).then(|| t(&self.ground_truth, 1)),
             true_poses: (!self.true_poses.is_empty()).then(|| {
-                let all = Tensor::from_slice(&self.true_poses).view([b, 2, 4, 4]).to_device(device);
+                let all = host_to_device(Tensor::from_slice(&self.true_poses).view([b, 2, 4, 4]), device);
                 (all.select(1, 0), all.select(1, 1))
             }),
         }
+    }
+}
+
+/// A tensor in host memory moved to `device`. On CUDA it is first copied into page-locked memory,
+/// from which the device copies it by DMA while the host goes on (`non_blocking`): the training
+/// thread queues the forward pass behind the copy instead of waiting for it (libtorch keeps the
+/// page-locked block until the copy is done). Should pinning fail (page-locked memory is scarce),
+/// the ordinary, blocking copy. On the CPU the tensor is returned as it is.
+pub fn host_to_device(t: Tensor, device: Device) -> Tensor {
+    match device {
+        // `_pin_memory`: tch always passes `pin_memory` a device, an argument libtorch 2.11 deprecates with a warning.
+        Device::Cuda(_) => match t.f_internal_pin_memory(device) {
+            Ok(pinned) => pinned.to_device_(device, pinned.kind(), true, false),
+            Err(_) => t.to_device(device),
+        },
+        _ => t.to_device(device),
     }
 }
 

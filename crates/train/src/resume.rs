@@ -9,12 +9,13 @@
 //!   ([`crate::TrainError::ResumeConfigChanged`]) before anything in the run folder is touched;
 //! - a field that does not (the run's length, as long as it is not below the checkpoint's step; a
 //!   learning-rate schedule that differs only after the checkpoint's step; validation, checkpoint
-//!   and logging cadence; threads; the device; the run folder's name) may change: the resume goes
-//!   on, records the change in `OUT/resumes.jsonl` ([`ResumeRecord`]) and rewrites
+//!   and logging cadence; threads; the device; `deterministic`; the run folder's name) may change:
+//!   the resume goes on, records the change in `OUT/resumes.jsonl` ([`ResumeRecord`]) and rewrites
 //!   `train_config.json`, so that file always describes the weights.
 //!
-//! Threads and the device change floating-point rounding, not what is computed: a resumed run then
-//! agrees with an uninterrupted one to rounding, not bit for bit (`tests/kill_resume.rs` keeps both).
+//! Threads, the device and `deterministic` (which cuDNN algorithms run) change floating-point
+//! rounding, not what is computed: a resumed run then agrees with an uninterrupted one to
+//! rounding, not bit for bit (`tests/kill_resume.rs` keeps both).
 
 use std::path::{Path, PathBuf};
 
@@ -181,9 +182,11 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
         loader_threads,
         prefetch_batches,
         device,
+        deterministic,
         progress,
         init,
         pose_init,
+        authors_training_k_offset,
     } = new;
 
     // What is trained: the ablation variant and the networks' widths. `model_size`, `model` and
@@ -219,6 +222,7 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
     c.shapes("crop", &old.crop, crop);
     c.shapes("batch_size", &old.batch_size, batch_size);
     c.shapes("augment", &old.augment, augment);
+    c.shapes("authors_training_k_offset", &old.authors_training_k_offset, authors_training_k_offset);
     c.shapes("seed", &old.seed, seed);
 
     // The objective and the optimiser: losses and their weights, supervision, the poses the
@@ -280,6 +284,8 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
     c.free("loader_threads", &old.loader_threads, loader_threads);
     c.free("prefetch_batches", &old.prefetch_batches, prefetch_batches);
     c.free("device", &old.device, device);
+    // Which cuDNN algorithms run: rounding, as the device and threads.
+    c.free("deterministic", &old.deterministic, deterministic);
     c.free("progress", &old.progress, progress);
     c.free("comment", &old.comment, comment);
     c.free("out", &old.out, out);

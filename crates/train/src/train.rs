@@ -9,6 +9,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
 use structmdc_losses::{sparse_depth_loss, total_loss, LossInputs, Neighbour};
 use structmdc_metrics::{evaluate_image, DepthErrors, MetricsAccumulator};
+use structmdc_models::host::read_scalars;
 use structmdc_models::{parse_device, DepthCompletionModel, PoseNet};
 use tch::nn::VarStore;
 use tch::Device;
@@ -32,10 +33,13 @@ pub const VAL_LOG: &str = "val_log.jsonl";
 pub const LOSS_CURVE: &str = "loss_curve.png";
 pub const CONFIG_COPY: &str = "train_config.json";
 
-/// Seconds spent per step, by stage.
+/// Seconds spent per step, by stage. On CUDA the forward, backward and optimiser clocks are read
+/// once the device has done the stage's work (`structmdc_models::host::synchronize`), not when
+/// the host has queued it.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepTimes {
-    /// Waiting for the loader plus building tensors on the training thread.
+    /// Waiting for the loader plus building tensors on the training thread (on CUDA the batch's
+    /// copy to the device runs on after it, inside `forward_s`).
     pub loading_s: f64,
     /// Depth network, pose network and loss.
     pub forward_s: f64,
@@ -281,6 +285,29 @@ pub fn validate(
     })
 }
 
+/// The depth and pose networks of `cfg` with their variable stores, on `device`, at their starting
+/// weights: drawn on the CPU under the generator seeded by `cfg.seed`, depth network first, then
+/// moved ([`structmdc_models::init_on_cpu`]), so that a run on a GPU starts where a CPU run with
+/// the same seed starts. The generator is held while drawing, so a run beside another in one
+/// process (tests, a user's program) draws the weights of a run alone.
+pub fn init_networks(cfg: &TrainConfig, device: Device) -> Result<Networks> {
+    let (model_cfg, pose_cfg) = (cfg.model_config(), cfg.pose_net_config());
+    let ([model_vs, pose_vs], networks) = structmdc_models::init_on_cpu::<2, _>(cfg.seed as i64, device, |[depth_store, pose_store]| {
+        let model = DepthCompletionModel::try_new(&depth_store.root(), &model_cfg)?;
+        Ok::<_, TrainError>((model, PoseNet::new(&pose_store.root(), &pose_cfg)))
+    });
+    let (model, pose) = networks?;
+    Ok(Networks { model_vs, model, pose_vs, pose })
+}
+
+/// A run's depth and pose networks with their variable stores ([`init_networks`]).
+pub struct Networks {
+    pub model_vs: VarStore,
+    pub model: DepthCompletionModel,
+    pub pose_vs: VarStore,
+    pub pose: PoseNet,
+}
+
 /// Everything `run_training` builds before the loop (exposed for tests and benches).
 pub struct Trainer {
     pub cfg: TrainConfig,
@@ -303,22 +330,25 @@ impl Trainer {
         if let Some(t) = cfg.threads {
             tch::set_num_threads(t as i32);
         }
-        let mut data = PreparedData::open(&cfg.data)?;
-        data.hold_out(&cfg.validation_sequences)?;
+        // The data as the configuration reads it (held-out sequences, the authors' training K).
+        let data = cfg.open_data()?;
         let data = Arc::new(data);
         if data.triplets.is_empty() {
             return Err(TrainError::data(cfg.data.join(TRAIN_TRIPLETS_FILE), "no training triplets"));
         }
-        // The starting weights: held generator, so a run in parallel with another (tests, a user's
-        // program) draws the same weights as a run alone.
-        let seeded = structmdc_models::seed_generator(cfg.seed as i64);
+        if device.is_cuda() {
+            // cuDNN times its convolution algorithms on the first batch of each shape and keeps
+            // the fastest (crops give one shape); which one wins may differ run to run.
+            tch::Cuda::cudnn_set_benchmark(!cfg.deterministic);
+            if cfg.deterministic && std::env::var("NVIDIA_TF32_OVERRIDE").as_deref() != Ok("0") {
+                eprintln!(
+                    "train: deterministic: cuDNN benchmark off, but TF32 convolutions stay on (tch has no setter): \
+                     run with NVIDIA_TF32_OVERRIDE=0 for float32 throughout (docs/gpu.md)"
+                );
+            }
+        }
         let model_cfg = cfg.model_config();
-        let model_vs = VarStore::new(device);
-        let model = DepthCompletionModel::try_new(&model_vs.root(), &model_cfg)?;
-        let mut model_vs = model_vs;
-        let mut pose_vs = VarStore::new(device);
-        let pose = PoseNet::new(&pose_vs.root(), &cfg.pose_net_config());
-        drop(seeded);
+        let Networks { mut model_vs, model, mut pose_vs, pose } = init_networks(cfg, device)?;
         if let Some(dir) = &cfg.init {
             crate::checkpoint::load_init_weights(dir, &mut model_vs, &mut pose_vs, &model_cfg)?;
         }
@@ -366,7 +396,9 @@ impl Trainer {
         Ok(state)
     }
 
-    /// One optimiser step on `batch`; returns its record.
+    /// One optimiser step on `batch`; returns its record. The step reads the device once: the
+    /// record's values together (`structmdc_models::host::read_scalars`), after the backward pass
+    /// and before Adam's update, which a non-finite loss stops (`tests/host_reads.rs` counts it).
     pub fn train_step(&mut self, batch: &crate::loader::Batch, load_start: Instant) -> Result<TrainRecord> {
         let t = batch.to_tensors(self.device);
         let loading_s = load_start.elapsed().as_secs_f64();
@@ -397,21 +429,24 @@ impl Trainer {
             neighbours: &neighbours,
         };
         let terms = total_loss(&inputs, &self.cfg.loss)?;
-        let forward_s = t0.elapsed().as_secs_f64();
-        let (loss, backward_s, optimizer_s) = self.descend(&terms.total, lr)?;
+        let forward_s = self.seconds_since(t0);
+        let backward_s = self.backward(&terms.total);
+        // The step's one host read: the loss and every term of its record.
+        let v = terms.to_host()?;
+        let optimizer_s = self.update(v.total, lr)?;
         Ok(TrainRecord {
             step: self.step,
             epoch: self.epoch(),
             lr,
-            loss,
-            photometric: terms.photometric,
-            color: terms.color,
-            structure: terms.structure,
-            sparse: terms.sparse,
-            smoothness: terms.smoothness,
-            feature_pixels: terms.feature_pixels,
-            outliers_removed: terms.outliers_removed,
-            valid_fraction: terms.valid_fraction,
+            loss: v.total,
+            photometric: v.photometric,
+            color: v.color,
+            structure: v.structure,
+            sparse: v.sparse,
+            smoothness: v.smoothness,
+            feature_pixels: v.feature_pixels,
+            outliers_removed: v.outliers_removed,
+            valid_fraction: v.valid_fraction,
             features_kept: batch.features_kept,
             features_removed: batch.features_removed,
             ground_truth_l1: None,
@@ -433,21 +468,32 @@ impl Trainer {
         }
     }
 
-    /// Refuses a non-finite loss, backpropagates it and steps Adam: `(loss, backward_s, optimizer_s)`.
-    fn descend(&mut self, total: &tch::Tensor, lr: f64) -> Result<(f64, f64, f64)> {
-        let loss = total.double_value(&[]);
+    /// Seconds since `start`, once the device has done the work queued since (on CUDA the host
+    /// runs ahead of the kernels it launches).
+    fn seconds_since(&self, start: Instant) -> f64 {
+        structmdc_models::host::synchronize(self.device);
+        start.elapsed().as_secs_f64()
+    }
+
+    /// Backpropagates `total` into fresh gradients: its seconds.
+    fn backward(&mut self, total: &tch::Tensor) -> f64 {
+        let start = Instant::now();
+        self.adam.zero_grad();
+        total.backward();
+        self.seconds_since(start)
+    }
+
+    /// Refuses a non-finite `loss` (the value of the total just backpropagated, read with the
+    /// step's record) before Adam touches the weights, else steps Adam: its seconds.
+    fn update(&mut self, loss: f64, lr: f64) -> Result<f64> {
         if !loss.is_finite() {
             return Err(TrainError::Diverged { step: self.step, loss });
         }
-        let t1 = Instant::now();
-        self.adam.zero_grad();
-        total.backward();
-        let backward_s = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
+        let start = Instant::now();
         self.adam.step(lr);
-        let optimizer_s = t2.elapsed().as_secs_f64();
+        let optimizer_s = self.seconds_since(start);
         self.step += 1;
-        Ok((loss, backward_s, optimizer_s))
+        Ok(optimizer_s)
     }
 
     /// Epochs done after `self.step` steps.
@@ -474,17 +520,14 @@ impl Trainer {
             Neighbour { image: &t.image_next, pose_target_to_source: &pose_next },
         ];
         let p = structmdc_losses::neighbour_photometric(&t.image, depth, &neighbours, &t.k, Some(&has_mesh), &self.cfg.loss)?;
-        let (color, structure, total) = (p.color.double_value(&[]), p.structure.double_value(&[]), p.weighted);
-        let forward_s = t0.elapsed().as_secs_f64();
-        let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
+        let forward_s = self.seconds_since(t0);
+        let backward_s = self.backward(&p.weighted);
+        // The step's one host read.
+        let [loss, color, structure, valid_fraction] =
+            read_scalars([&p.weighted, &p.color, &p.structure, &has_mesh.mean(tch::Kind::Float)])?;
+        let optimizer_s = self.update(loss, lr)?;
         let time = StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds };
-        Ok(TrainRecord {
-            photometric: loss,
-            color,
-            structure,
-            valid_fraction: has_mesh.mean(tch::Kind::Float).double_value(&[]),
-            ..self.record_without_terms(batch, lr, loss, time)
-        })
+        Ok(TrainRecord { photometric: loss, color, structure, valid_fraction, ..self.record_without_terms(batch, lr, loss, time) })
     }
 
     /// A step's record with the unsupervised objective's terms at 0, for the steps that do not
@@ -527,14 +570,13 @@ impl Trainer {
             .ok_or_else(|| TrainError::Loader("ground-truth supervision, but the batch has no ground truth".into()))?;
         let has_gt = gt.gt(0.0).to_kind(depth.kind());
         let total = sparse_depth_loss(depth, gt, &has_gt)?;
-        let forward_s = t0.elapsed().as_secs_f64();
-        let (loss, backward_s, optimizer_s) = self.descend(&total, lr)?;
+        let forward_s = self.seconds_since(t0);
+        let backward_s = self.backward(&total);
+        // The step's one host read.
+        let [loss, valid_fraction] = read_scalars([&total, &has_gt.mean(tch::Kind::Float)])?;
+        let optimizer_s = self.update(loss, lr)?;
         let time = StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds };
-        Ok(TrainRecord {
-            valid_fraction: has_gt.mean(tch::Kind::Float).double_value(&[]),
-            ground_truth_l1: Some(loss),
-            ..self.record_without_terms(batch, lr, loss, time)
-        })
+        Ok(TrainRecord { valid_fraction, ground_truth_l1: Some(loss), ..self.record_without_terms(batch, lr, loss, time) })
     }
 }
 

@@ -58,8 +58,8 @@ fn our_terms(border: SsimBorder) -> [f64; 5] {
         ssim_border: border,
         ..LossConfig::paper()
     };
-    let t = total_loss(&inputs, &config).unwrap();
-    [t.color, t.structure, t.sparse, t.smoothness, t.total.double_value(&[])]
+    let t = total_loss(&inputs, &config).unwrap().to_host().unwrap();
+    [t.color, t.structure, t.sparse, t.smoothness, t.total]
 }
 
 fn authors_terms() -> [f64; 5] {
