@@ -1,5 +1,5 @@
 //! A short unsupervised run on synthetic data learns something: the photometric loss falls and
-//! the validation MAE against ground truth drops to under half its step-0 value.
+//! the validation MAE against ground truth falls by more than 40% from its step-0 value.
 
 mod common;
 
@@ -33,11 +33,13 @@ fn short_run_on_synthetic_data_learns() {
         report.steps_per_second, report.mean_times.loading_s, report.mean_times.forward_s, report.mean_times.backward_s
     );
     // Margins a real regression misses (a term that stops reaching the weights, a wrong rate or
-    // sign leaves a loss flat to within a few per cent) and rounding on another CPU does not
-    // (measured on an AMD EPYC: photometric -31%, sparse -79%, validation MAE -73%).
+    // sign leaves a loss flat to within a few per cent) and rounding on another CPU does not.
+    // Measured on an AMD EPYC: photometric -28 to -31%, sparse -79%, validation MAE -65 to -73%
+    // (the spread is rounding alone: libtorch's kernels under two ATEN_CPU_CAPABILITY settings, and
+    // the closed-form K^-1 against the LU inverse).
     assert!(p1 < 0.9 * p0, "photometric loss did not fall by 10%: {p0} -> {p1}");
     assert!(s1 < 0.5 * s0, "sparse loss did not halve: {s0} -> {s1}");
-    assert!(m1 < 0.5 * m0, "validation MAE did not halve: {m0} -> {m1}");
+    assert!(m1 < 0.6 * m0, "validation MAE did not fall by 40%: {m0} -> {m1}");
     // Every term is logged and finite; the schedule's lr is what was used.
     assert!(log.iter().all(|r| r.loss.is_finite() && r.smoothness.is_finite() && r.lr == 2e-3));
     // Checkpoints at 10, 20, 30, 40; latest names the last; all load.
