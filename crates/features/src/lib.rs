@@ -73,7 +73,7 @@ pub use stats::median;
 pub use text_io::{read_intrinsics, read_pose, validate_pose, write_intrinsics, write_pose, write_pose_3x4, POSE_ORTHONORMAL_TOLERANCE};
 pub use types::*;
 pub use void::{
-    density_dir_name, list_file_name, BadVoidEntry, Split, VoidDataset, VoidSample, VoidSampleData, VoidSequence, VoidWriter,
+    density_dir_name, lexical_abs, list_file_name, BadVoidEntry, Split, VoidDataset, VoidSample, VoidSampleData, VoidSequence, VoidWriter,
     VoidWriterReport, VOID_LIST_KINDS,
 };
 // Re-exported so callers need no direct `image` dependency for the RGB type.

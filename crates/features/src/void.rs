@@ -185,8 +185,9 @@ pub struct BadVoidEntry {
     pub message: String,
 }
 
-/// `path` made absolute (against the current folder) with `.` and `..` folded lexically.
-fn lexical_abs(path: &Path) -> PathBuf {
+/// `path` made absolute (against the current folder) with `.` and `..` folded lexically (no
+/// filesystem access: a list entry is judged inside or outside its release by its spelling).
+pub fn lexical_abs(path: &Path) -> PathBuf {
     let abs = if path.is_absolute() {
         path.to_path_buf()
     } else {

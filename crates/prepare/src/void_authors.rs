@@ -30,12 +30,12 @@
 //! named), and every neighbour a triplet needs; a triplet any of whose frames failed is left out.
 
 use std::collections::{BTreeMap, HashMap, HashSet};
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use serde::Serialize;
 use structmdc_features::{
-    check_equal_lengths, read_depth_png_sized, read_intrinsics, read_list, read_validity_png_sized, FeatureBudget, Mask, Split,
+    check_equal_lengths, lexical_abs, read_depth_png_sized, read_intrinsics, read_list, read_validity_png_sized, FeatureBudget, Mask, Split,
 };
 
 use crate::common::{list_dir, masked_depth, probe_image_size, read_rgb_at, run_and_finish, RunSpec};
@@ -105,26 +105,6 @@ fn seq_and_stem(p: &Path) -> Option<(String, String)> {
     let stem = p.file_stem()?.to_str()?.to_string();
     let seq = p.parent()?.parent()?.file_name()?.to_str()?.to_string();
     Some((seq, stem))
-}
-
-/// `path` made absolute (against the current folder) with `.` and `..` folded lexically.
-fn lexical_abs(path: &Path) -> PathBuf {
-    let abs = if path.is_absolute() {
-        path.to_path_buf()
-    } else {
-        std::env::current_dir().map(|d| d.join(path)).unwrap_or_else(|_| path.to_path_buf())
-    };
-    let mut out = PathBuf::new();
-    for c in abs.components() {
-        match c {
-            Component::ParentDir => {
-                out.pop();
-            }
-            Component::CurDir => {}
-            other => out.push(other.as_os_str()),
-        }
-    }
-    out
 }
 
 /// A split's rows: the five lists read in parallel (missing lists or unequal lengths stop the run,
