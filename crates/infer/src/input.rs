@@ -142,7 +142,8 @@ impl InferenceInput {
     /// the CPU waits for the device, so timing this call times the whole forward.
     pub fn predict(&self, model: &DepthCompletionModel, device: Device) -> std::result::Result<Vec<f32>, ModelError> {
         let pred = tch::no_grad(|| {
-            let [image, depth, valid, k] = self.tensors(device);
+            // The network's own kind (float64 when training runs in double precision).
+            let [image, depth, valid, k] = self.tensors(device).map(|t| t.to_kind(model.kind()));
             let valid = match self.validity_filter {
                 Some((kernel, threshold)) if !model.variant().uses_mdr() => {
                     structmdc_losses::remove_outliers(&depth, &valid, kernel, threshold)
@@ -153,7 +154,7 @@ impl InferenceInput {
             };
             model.try_forward(&image, &depth, &valid, &k)
         })?;
-        Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu))?)
+        Ok(Vec::<f32>::try_from(pred.flatten(0, -1).to_device(Device::Cpu).to_kind(tch::Kind::Float))?)
     }
 
     /// The network's prediction for the centre of the frame without `margin` pixels on each side

@@ -79,6 +79,11 @@ pub struct Decoder {
 }
 
 impl Decoder {
+    /// The kind of the weights.
+    pub(crate) fn kind(&self) -> tch::Kind {
+        self.output.kind()
+    }
+
     pub fn new(path: &nn::Path, cfg: &ModelConfig) -> Self {
         let act = Activation::Leaky(cfg.leaky_relu_slope);
         let (skips, latent) = encoder_channels(cfg);

@@ -2,7 +2,7 @@
 //! min-pooling that ignores zeros, resizing.
 
 use tch::nn::{self, Module};
-use tch::Tensor;
+use tch::{Kind, Tensor};
 
 /// Which implementation of the forward pass runs. Both compute the same function of the same
 /// variables: `Reference` is the straightforward transcription of the authors' layers (kept to check
@@ -65,6 +65,11 @@ pub(crate) struct Conv {
 }
 
 impl Conv {
+    /// The kind of the weights (float32, or float64 after `VarStore::double`).
+    pub(crate) fn kind(&self) -> Kind {
+        self.conv.ws.kind()
+    }
+
     /// Weights at `path/weight`, Xavier-normal.
     pub(crate) fn new(path: &nn::Path, c_in: i64, c_out: i64, k: i64, stride: i64, act: Activation) -> Self {
         let cfg = nn::ConvConfig {

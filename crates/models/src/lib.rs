@@ -45,7 +45,10 @@ pub use import::{
     POSE_NET_FILE,
 };
 pub use mdr::MeshDepthRefinement;
-pub use model::{check_inputs, DepthCompletionModel, FrontEnd, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX, MIN_INPUT_SIZE, POOL_PREFIX};
+pub use model::{
+    check_inputs, check_inputs_of_kind, DepthCompletionModel, FrontEnd, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX, MIN_INPUT_SIZE,
+    POOL_PREFIX,
+};
 pub use pose::{pose_from_params, rotation_from_axis_angle, PoseNet};
 pub use report::{
     bench_latency, bench_latency_with, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs, BenchArgs,

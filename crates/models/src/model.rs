@@ -75,6 +75,12 @@ impl DepthCompletionModel {
         self.cfg.variant
     }
 
+    /// The kind of the weights: float32, or float64 once the var store is cast
+    /// (`VarStore::double`, training's `precision: float64`). Inputs must be of this kind.
+    pub fn kind(&self) -> Kind {
+        self.decoder.kind()
+    }
+
     /// The front end's n-channel output (the encoder's depth input).
     pub fn front_end(&self, image: &Tensor, depth: &Tensor, validity: &Tensor) -> Tensor {
         self.front_end_with(ForwardPath::Fast, &channels_last(image), depth, validity).contiguous()
@@ -203,7 +209,7 @@ impl DepthCompletionModel {
 
     /// `forward` after checking shapes, kinds and devices.
     pub fn try_forward(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Result<Tensor, ModelError> {
-        check_inputs(image, depth, validity, k)?;
+        check_inputs_of_kind(image, depth, validity, k, self.kind())?;
         Ok(self.forward(image, depth, validity, k))
     }
 }
@@ -211,6 +217,11 @@ impl DepthCompletionModel {
 /// Checks the forward inputs: float32 on one device, \[B,3,H,W\], \[B,1,H,W\] twice, \[B,3,3\], H and W at
 /// least [`MIN_INPUT_SIZE`].
 pub fn check_inputs(image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> Result<(), ModelError> {
+    check_inputs_of_kind(image, depth, validity, k, Kind::Float)
+}
+
+/// [`check_inputs`] for a network whose weights are of `kind` (float32 or float64).
+pub fn check_inputs_of_kind(image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor, kind: Kind) -> Result<(), ModelError> {
     let is = image.size();
     let err = |what: &'static str, expected: String, got: &Tensor| {
         Err(ModelError::InvalidInput { what, expected, got: format!("{:?} {:?} on {:?}", got.size(), got.kind(), got.device()) })
@@ -220,8 +231,8 @@ pub fn check_inputs(image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tenso
     }
     let (b, h, w) = (is[0], is[2], is[3]);
     for (what, t) in [("image", image), ("depth", depth), ("validity", validity), ("intrinsics", k)] {
-        if t.kind() != Kind::Float || t.device() != image.device() {
-            return err(what, format!("float32 on {:?}", image.device()), t);
+        if t.kind() != kind || t.device() != image.device() {
+            return err(what, format!("{kind:?} on {:?}", image.device()), t);
         }
     }
     for (what, t) in [("depth", depth), ("validity", validity)] {

@@ -1,7 +1,7 @@
 //! The pose network (training only): relative camera motion between I_t and a neighbour I_t'.
 
 use tch::nn::{self, ModuleT};
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 use crate::config::PoseNetConfig;
 use crate::layers::{max_pool, Activation, Conv};
@@ -129,7 +129,9 @@ impl PoseNet {
         for layer in &self.decoder {
             x = layer.forward_t(&x, train);
         }
-        self.output.forward(&x).mean_dim([2i64, 3].as_slice(), false, Kind::Float) * self.output_scale
+        let y = self.output.forward(&x);
+        let kind = y.kind();
+        y.mean_dim([2i64, 3].as_slice(), false, kind) * self.output_scale
     }
 
     /// Pose of I_t' relative to I_t as \[B,4,4\] = T(t) * R(r); `train` switches batch norm statistics.

@@ -24,6 +24,30 @@ pub enum ScheduleUnit {
     Epochs,
 }
 
+/// The floating-point kind training computes in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// Single precision (libtorch's and the authors' default).
+    #[default]
+    Float32,
+    /// Double precision throughout (weights, Adam's moments, batches, losses): a check of the
+    /// arithmetic rather than a way to train. Adam's first steps are close to `lr * sign(g)`, so
+    /// in float32 a gradient entry within rounding of 0 can move its weight by `2 lr` one way or
+    /// the other; in float64 no gradient is that close to 0, and two implementations of one loop
+    /// agree step after step (`crates/cli/tests/training_step.rs`). About twice as slow.
+    Float64,
+}
+
+impl Precision {
+    pub fn kind(self) -> tch::Kind {
+        match self {
+            Precision::Float32 => tch::Kind::Float,
+            Precision::Float64 => tch::Kind::Double,
+        }
+    }
+}
+
 /// Network sizes: the paper's, or a small network of the same topology for tests and CPU runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -267,6 +291,13 @@ pub struct TrainConfig {
     /// did; off (the default), the K of the pixels the network sees. docs/authors-code.md.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub authors_training_k_offset: bool,
+    /// float32 (the default) or float64 ([`Precision`]). Checkpoints are written in this kind.
+    #[serde(default, skip_serializing_if = "is_float32")]
+    pub precision: Precision,
+}
+
+fn is_float32(p: &Precision) -> bool {
+    *p == Precision::Float32
 }
 
 /// What [`TrainConfig::authors_training_k_offset`] subtracts from `cx` and `cy`, pixels (the

@@ -50,7 +50,8 @@ mod train;
 pub use adam::Adam;
 pub use checkpoint::{latest_checkpoint, list_checkpoints, read_state, verify_checkpoint, TrainState};
 pub use config::{
-    AdamConfig, AugmentConfig, CropType, ModelSize, PosePairs, PoseSource, ScheduleUnit, Supervision, TrainConfig, TrainOverrides,
+    AdamConfig, AugmentConfig, CropType, ModelSize, PosePairs, PoseSource, Precision, ScheduleUnit, Supervision, TrainConfig,
+    TrainOverrides,
 };
 pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, DiagnosticsReport};
 pub use error::{Result, TrainError};

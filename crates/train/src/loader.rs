@@ -78,9 +78,10 @@ pub struct BatchTensors {
 impl Batch {
     /// The batch's tensors on `device` (through [`host_to_device`]: on CUDA the copies do not
     /// block the training thread).
-    pub fn to_tensors(&self, device: Device) -> BatchTensors {
+    /// `kind`: the networks' (float32, or float64 under `precision: float64`).
+    pub fn to_tensors(&self, device: Device, kind: tch::Kind) -> BatchTensors {
         let (b, h, w) = (self.batch_size as i64, self.height as i64, self.width as i64);
-        let t = |v: &[f32], c: i64| host_to_device(Tensor::from_slice(v).view([b, c, h, w]), device);
+        let t = |v: &[f32], c: i64| host_to_device(Tensor::from_slice(v).view([b, c, h, w]).to_kind(kind), device);
         BatchTensors {
             image: t(&self.image, 3),
             image_prev: t(&self.image_prev, 3),
@@ -89,10 +90,10 @@ impl Batch {
             input_validity: t(&self.input_validity, 1),
             sparse_depth: t(&self.sparse_depth, 1),
             sparse_validity: t(&self.sparse_validity, 1),
-            k: host_to_device(Tensor::from_slice(&self.k).view([b, 3, 3]), device),
+            k: host_to_device(Tensor::from_slice(&self.k).view([b, 3, 3]).to_kind(kind), device),
             ground_truth: (!self.ground_truth.is_empty()).then(|| t(&self.ground_truth, 1)),
             true_poses: (!self.true_poses.is_empty()).then(|| {
-                let all = host_to_device(Tensor::from_slice(&self.true_poses).view([b, 2, 4, 4]), device);
+                let all = host_to_device(Tensor::from_slice(&self.true_poses).view([b, 2, 4, 4]).to_kind(kind), device);
                 (all.select(1, 0), all.select(1, 1))
             }),
         }

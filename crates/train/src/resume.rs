@@ -187,6 +187,7 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
         init,
         pose_init,
         authors_training_k_offset,
+        precision,
     } = new;
 
     // What is trained: the ablation variant and the networks' widths. `model_size`, `model` and
@@ -232,6 +233,7 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
     c.shapes("pose_source", &old.pose_source, pose_source);
     c.shapes("pose_pairs", &old.pose_pairs, pose_pairs);
     c.shapes("adam", &old.adam, adam);
+    c.shapes("precision", &old.precision, precision);
     c.shapes("pose_lr_scale", &old.pose_lr_scale, pose_lr_scale);
     c.shapes("mdr_lr_scale", &old.mdr_lr_scale, mdr_lr_scale);
 

@@ -19,7 +19,7 @@ use crate::checkpoint::{
     latest_checkpoint, list_checkpoints, load_training_checkpoint, read_state, recover_checkpoints, save_training_checkpoint, TrainState,
     CHECKPOINTS_DIR,
 };
-use crate::config::{PosePairs, PoseSource, Supervision, TrainConfig, TrainOverrides};
+use crate::config::{PosePairs, PoseSource, Precision, Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
@@ -355,6 +355,12 @@ impl Trainer {
         if let Some(dir) = &cfg.pose_init {
             structmdc_models::load_var_store_checked(&mut pose_vs, &dir.join(crate::checkpoint::POSE_NET_FILE), "pose net")?;
         }
+        // Cast in place after the starting weights are loaded (checkpoints are float32), before
+        // Adam's moments are made like them.
+        if cfg.precision == Precision::Float64 {
+            model_vs.double();
+            pose_vs.double();
+        }
         let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
         adam.scale_lr("pose_net.", cfg.pose_lr_scale);
         adam.scale_lr(&format!("model.{}.", structmdc_models::MDR_PREFIX), cfg.mdr_lr_scale);
@@ -400,7 +406,7 @@ impl Trainer {
     /// record's values together (`structmdc_models::host::read_scalars`), after the backward pass
     /// and before Adam's update, which a non-finite loss stops (`tests/host_reads.rs` counts it).
     pub fn train_step(&mut self, batch: &crate::loader::Batch, load_start: Instant) -> Result<TrainRecord> {
-        let t = batch.to_tensors(self.device);
+        let t = batch.to_tensors(self.device, self.cfg.precision.kind());
         let loading_s = load_start.elapsed().as_secs_f64();
         let lr = self.cfg.lr_at(self.step, self.data.triplets.len());
         let t0 = Instant::now();

@@ -38,7 +38,7 @@ fn after_one_step(mode: PosePairs, by_hand: impl Fn(&PoseNet, &Tensor, &Tensor, 
     reference_vs.copy(&trainer.pose_vs).unwrap();
 
     let batch = build_batch(&trainer.loader_spec(), 0).unwrap();
-    let t = batch.to_tensors(Device::Cpu);
+    let t = batch.to_tensors(Device::Cpu, tch::Kind::Float);
     tch::no_grad(|| by_hand(&reference, &t.image, &t.image_prev, &t.image_next));
     trainer.train_step(&batch, Instant::now()).unwrap();
     (running_stats(&trainer.pose_vs), running_stats(&reference_vs))
