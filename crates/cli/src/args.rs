@@ -77,6 +77,9 @@ pub enum RunCheckpointArg {
     Latest,
     /// The saved step with the lowest validation MAE in the run's val_log.jsonl.
     BestValidation,
+    /// The authors' rule: the last saved step, from validation_start_step on, whose validation MAE and RMSE
+    /// (rounded to 0.001 mm) are both at most the best so far's.
+    BestMaeRmse,
 }
 
 impl From<RunCheckpointArg> for structmdc_eval::RunCheckpoint {
@@ -84,6 +87,7 @@ impl From<RunCheckpointArg> for structmdc_eval::RunCheckpoint {
         match r {
             RunCheckpointArg::Latest => structmdc_eval::RunCheckpoint::Latest,
             RunCheckpointArg::BestValidation => structmdc_eval::RunCheckpoint::BestValidation,
+            RunCheckpointArg::BestMaeRmse => structmdc_eval::RunCheckpoint::BestMaeRmse,
         }
     }
 }

@@ -38,6 +38,11 @@ pub struct CompleteArgs {
     /// K.txt (3x3); replaces the intrinsics of a features JSON; required for CSV features.
     #[arg(long)]
     intrinsics: PathBuf,
+    /// Subtract PX from K's cx and cy, as the authors' inference does for their processed VOID
+    /// (`--cropped_margin 16` in their run_void.sh): their K.txt is of the uncropped frame, their
+    /// images its centre without 16 px a side. 0: K as given.
+    #[arg(long, value_name = "PX", default_value_t = 0)]
+    cropped_margin: u32,
     /// Checkpoint folder (config.json + model.safetensors) or its .safetensors file.
     #[arg(long)]
     checkpoint: PathBuf,
@@ -272,10 +277,26 @@ fn write_outputs(a: &CompleteArgs, job: &Job, img: &RgbImage, depth: &DepthMap) 
     Ok(())
 }
 
+/// `k` of a frame cropped by `margin` px on every side; a margin that puts the principal point
+/// outside the frame is a wrong flag, not a camera.
+fn cropped_intrinsics(k: Intrinsics, margin: u32, path: &Path) -> Result<Intrinsics> {
+    let m = f64::from(margin);
+    if k.cx - m <= 0.0 || k.cy - m <= 0.0 {
+        bail!(
+            "--cropped-margin {margin} moves the principal point of {} (cx {}, cy {}) out of the image: the margin is what was \
+             cropped from each side of the frame K.txt describes (16 for the authors' processed VOID)",
+            path.display(),
+            k.cx,
+            k.cy
+        );
+    }
+    Ok(k.cropped(m, m))
+}
+
 pub fn run(a: CompleteArgs) -> Result<()> {
     crate::devices::require(&a.device)?;
     let device = parse_device(&a.device)?;
-    let k = read_intrinsics(&a.intrinsics)?;
+    let k = cropped_intrinsics(read_intrinsics(&a.intrinsics)?, a.cropped_margin, &a.intrinsics)?;
     structmdc_features::refuse_output_over_inputs(&a.out, &inputs(&a))?;
     let (_vs, cfg, model) =
         load_checkpoint(&a.checkpoint, device).with_context(|| format!("loading checkpoint {}", a.checkpoint.display()))?;

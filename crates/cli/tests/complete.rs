@@ -239,3 +239,30 @@ fn sketch_reports_when_the_per_frame_cap_applies() {
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains(&format!("25 line(s) beyond max_lines {max_lines}")), "{stderr}");
 }
+
+/// `--cropped-margin N` is K with `cx - N`, `cy - N` (the authors' inference on their processed
+/// VOID): the same depth, to the bit, as giving that K.txt; a margin past the principal point is
+/// refused, and so is a negative one.
+#[test]
+fn cropped_margin_shifts_the_principal_point() {
+    let f = frame();
+    let k = Intrinsics::VOID.scaled(W as f64 / 640.0, H as f64 / 480.0);
+    write_intrinsics(f.path("K16.txt"), &Intrinsics { cx: k.cx - 16.0, cy: k.cy - 16.0, ..k }).unwrap();
+    let shifted = replace(replace(standard(&f), "--intrinsics", f.path("K16.txt")), "--out", f.path("shifted/depth.png"));
+    let o = complete(&f, &shifted, &["--npy"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let margin = replace(standard(&f), "--out", f.path("margin/depth.png"));
+    let o = complete(&f, &margin, &["--npy", "--cropped-margin", "16"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let unshifted = replace(standard(&f), "--out", f.path("plain/depth.png"));
+    assert!(complete(&f, &unshifted, &["--npy"]).status.success());
+    let npy = |d: &str| std::fs::read(f.path(d).join("depth.npy")).unwrap();
+    assert_eq!(npy("margin"), npy("shifted"), "--cropped-margin 16 and K.txt with cx-16, cy-16");
+    assert_ne!(npy("margin"), npy("plain"), "the network reads K: the shift must show");
+
+    // cy of the 48-px-high frame's K is about 24.7: a margin of 30 puts it above the image.
+    let too_far = replace(standard(&f), "--out", f.path("far/depth.png"));
+    fails_with(&complete(&f, &too_far, &["--cropped-margin", "30"]), "--cropped-margin 30 moves the principal point");
+    assert!(!f.path("far").exists(), "nothing is written on a refused margin");
+    fails_with(&complete(&f, &too_far, &["--cropped-margin=-16"]), "invalid value '-16' for '--cropped-margin");
+}

@@ -53,6 +53,10 @@ pub enum RunCheckpoint {
     /// (`structmdc_train::best_validation_checkpoint`): chosen on the validation sequences, never on
     /// the split being scored.
     BestValidation,
+    /// The authors' rule (`structmdc_train::best_mae_rmse_checkpoint`): the last validated step,
+    /// from the run's `validation_start_step`, whose MAE and RMSE rounded to 0.001 mm are both at
+    /// most the best so far's. Their released "best" weights were chosen so on the test list.
+    BestMaeRmse,
 }
 
 /// Frames to draw figures for: one frame `"<seq>/<ts>"`, or a count of frames evenly spaced over

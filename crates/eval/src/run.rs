@@ -8,7 +8,7 @@ use std::time::Instant;
 use indicatif::{ProgressBar, ProgressStyle};
 use structmdc_features::layout::{FileKind, PreparedFrame};
 use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures};
-use structmdc_infer::InputSpec;
+use structmdc_infer::{centre_ground_truth, InputSpec};
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
 use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
 use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
@@ -66,6 +66,14 @@ pub fn resolve_checkpoint(path: &Path, which: RunCheckpoint) -> Result<PathBuf> 
         RunCheckpoint::BestValidation => Ok(structmdc_train::best_validation_checkpoint(path)?
             .ok_or_else(|| EvalError::data(path.join(structmdc_train::VAL_LOG), "no validated step of this run has a saved checkpoint"))?
             .0),
+        RunCheckpoint::BestMaeRmse => Ok(structmdc_train::best_mae_rmse_checkpoint(path)?
+            .ok_or_else(|| {
+                EvalError::data(
+                    path.join(structmdc_train::VAL_LOG),
+                    "no validated step of this run from its validation_start_step on has a saved checkpoint",
+                )
+            })?
+            .0),
     }
 }
 
@@ -95,22 +103,6 @@ fn read_frame(data: &PreparedData, f: &PreparedFrame) -> Result<(FrameFeatures, 
         ));
     }
     Ok((ff, gt))
-}
-
-/// Ground truth without `margin` pixels on every side (0 = not scored), for the centre-crop protocol.
-fn without_margin(mut gt: DepthMap, margin: u32) -> DepthMap {
-    if margin == 0 {
-        return gt;
-    }
-    let (w, h) = (gt.width, gt.height);
-    for y in 0..h {
-        for x in 0..w {
-            if x < margin || y < margin || x >= w.saturating_sub(margin) || y >= h.saturating_sub(margin) {
-                gt.data[(y * w + x) as usize] = 0.0;
-            }
-        }
-    }
-    gt
 }
 
 fn score(pred: &[f32], gt: &DepthMap, mask: Option<&[bool]>, m: &MetricsConfig, gt_path: &Path) -> Result<ImageMetrics> {
@@ -190,7 +182,7 @@ fn classical_rows(
         let (ff, gt) = read_frame(data, f)?;
         // The mesh P+L+M and Struct-MDC are given: the budgeted points and lines.
         let ff = structmdc_features::apply_budget(&ff, &cfg.budget, true);
-        let gt = without_margin(gt, cfg.crop_margin);
+        let gt = centre_ground_truth(gt, cfg.crop_margin);
         let gp = f.path(&data.root, FileKind::GroundTruth);
         for (k, (scaffold, mode, _)) in CLASSICAL.iter().enumerate() {
             let start = Instant::now();
@@ -246,7 +238,7 @@ fn model_row(
     let mut warmed = false;
     for f in frames {
         let mut v = load_val_frame(data, f, &spec)?;
-        v.ground_truth = without_margin(v.ground_truth, cfg.crop_margin);
+        v.ground_truth = centre_ground_truth(v.ground_truth, cfg.crop_margin);
         let forward = || v.input.predict_centre(cfg.crop_margin, &model, device).map_err(|e| EvalError::model(&path, e));
         if !warmed {
             // One untimed forward: the first call pays for allocation and kernel selection.

@@ -179,3 +179,20 @@ impl InferenceInput {
         Ok(full)
     }
 }
+
+/// Ground truth without `margin` pixels on every side (set to 0, so not scored): the pixels
+/// [`InferenceInput::predict_centre`] predicts, for evaluation's and validation's centre crop.
+pub fn centre_ground_truth(mut gt: DepthMap, margin: u32) -> DepthMap {
+    if margin == 0 {
+        return gt;
+    }
+    let (w, h) = (gt.width, gt.height);
+    for y in 0..h {
+        for x in 0..w {
+            if x < margin || y < margin || x >= w.saturating_sub(margin) || y >= h.saturating_sub(margin) {
+                gt.data[(y * w + x) as usize] = 0.0;
+            }
+        }
+    }
+    gt
+}

@@ -15,5 +15,5 @@ pub mod spec;
 
 pub use error::{InferError, Result};
 pub use frame::{crop_map, frame_inputs, image_chw, k_row_major, network_validity, Crop, FrameInputs};
-pub use input::{inference_input, inference_input_from_maps, InferenceInput, PrecomputedDepth};
+pub use input::{centre_ground_truth, inference_input, inference_input_from_maps, InferenceInput, PrecomputedDepth};
 pub use spec::{InputSpec, TRAINING_STATE_FILE};

@@ -43,17 +43,23 @@ pub struct MetricsConfig {
     pub max_depth_m: f64,
     /// Predictions are clamped to at least this for iMAE / iRMSE, metres (default 0.001).
     pub inverse_floor_m: f64,
+    /// Each image's delta accuracies as the authors' `eval_utils.py` reports them: the share over
+    /// `valid pixels + 1e-7`, rounded to 0.1% (ties to even, as NumPy) before the mean over
+    /// images. Off (the default): the exact share.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub authors_delta_rounding: bool,
 }
 
 impl Default for MetricsConfig {
     fn default() -> Self {
-        Self { min_depth_m: 0.2, max_depth_m: 5.0, inverse_floor_m: 1e-3 }
+        Self { min_depth_m: 0.2, max_depth_m: 5.0, inverse_floor_m: 1e-3, authors_delta_rounding: false }
     }
 }
 
 impl MetricsConfig {
     /// The paper's setting for VOID and NYUv2: `(0.2, 5.0)` m.
-    pub const VOID: MetricsConfig = MetricsConfig { min_depth_m: 0.2, max_depth_m: 5.0, inverse_floor_m: 1e-3 };
+    pub const VOID: MetricsConfig =
+        MetricsConfig { min_depth_m: 0.2, max_depth_m: 5.0, inverse_floor_m: 1e-3, authors_delta_rounding: false };
 
     pub fn validate(&self) -> Result<(), MetricsError> {
         let ok = self.min_depth_m.is_finite()
@@ -182,7 +188,14 @@ pub fn evaluate_image(
         return Ok(ImageMetrics { valid_pixels: 0, errors: None });
     }
     let c = count as f64;
-    let pct = |k: usize| 100.0 * within[k] as f64 / c;
+    let pct = |k: usize| {
+        if config.authors_delta_rounding {
+            // Their denominator's 1e-7 decides ties: 3 of 80 is 3.7, not 3.8.
+            (1000.0 * within[k] as f64 / (c + 1e-7)).round_ties_even() / 10.0
+        } else {
+            100.0 * within[k] as f64 / c
+        }
+    };
     Ok(ImageMetrics {
         valid_pixels: count,
         errors: Some(DepthErrors {

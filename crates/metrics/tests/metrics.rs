@@ -175,3 +175,35 @@ proptest! {
         }
     }
 }
+
+/// `authors_delta_rounding`: each image's delta accuracies over `n + 1e-7` pixels, rounded to
+/// 0.1% before the mean, as the authors' `GetDepthPrintableRatios`; the errors are untouched.
+#[test]
+fn authors_delta_rounding_rounds_each_image_before_the_mean() {
+    let authors = MetricsConfig { authors_delta_rounding: true, ..MetricsConfig::default() };
+    // `within` of `n` pixels exact (ratio 1), the rest at ratio 3 (outside every threshold).
+    let image = |within: usize, n: usize| {
+        let gt = vec![1.0f32; n];
+        let pred: Vec<f32> = (0..n).map(|i| if i < within { 1.0 } else { 3.0 }).collect();
+        (pred, gt)
+    };
+    // 3 of 80 is 3.75%: their 1e-7 puts it just under the tie, so 3.7 (ties-to-even or
+    // half-up on the exact share would both give 3.8).
+    let (p, g) = image(3, 80);
+    let exact = evaluate_image(&p, &g, None, &MetricsConfig::default()).unwrap().errors.unwrap();
+    let rounded = evaluate_image(&p, &g, None, &authors).unwrap().errors.unwrap();
+    assert_eq!(exact.delta_1_05, 3.75);
+    assert_eq!(rounded.deltas(), [3.7; 5]);
+    assert_eq!((rounded.mae_mm, rounded.rmse_mm), (exact.mae_mm, exact.rmse_mm));
+    // 1 of 3 (33.3) and 1 of 7 (14.3) average to 23.8; unrounded 23.809...
+    let mean = |cfg: &MetricsConfig| {
+        let mut acc = MetricsAccumulator::new();
+        for (w, n) in [(1, 3), (1, 7)] {
+            let (p, g) = image(w, n);
+            acc.add(&evaluate_image(&p, &g, None, cfg).unwrap());
+        }
+        acc.finish().mean.unwrap().delta_1_25
+    };
+    assert!(close(mean(&authors), 23.8), "{}", mean(&authors));
+    assert!(close(mean(&MetricsConfig::default()), (100.0 / 3.0 + 100.0 / 7.0) / 2.0));
+}

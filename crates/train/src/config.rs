@@ -227,6 +227,16 @@ pub struct TrainConfig {
     /// Also validate before the first step (the step-0 reference).
     #[serde(default = "yes")]
     pub validate_at_start: bool,
+    /// No periodic validation before this step, and `best-mae-rmse` counts only validations from
+    /// it on (the authors' `validation_start_step`: 5000 in their scripts). The validations before
+    /// the first step (`validate_at_start`) and at the end still run. 0 (the default): from the start.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub validation_start_step: u64,
+    /// Validation scores the centre without this many pixels on each side, the network running on
+    /// it (K shifted), as `structmdc eval --crop-margin` does; 0 (the default): the whole frame.
+    /// Evaluate with the same margin the run validated with.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub val_crop_margin: u32,
     pub seed: u64,
     /// libtorch intra-op threads (`None`: libtorch's default).
     #[serde(default)]
@@ -272,6 +282,10 @@ pub struct TrainConfig {
 /// What [`TrainConfig::authors_training_k_offset`] subtracts from `cx` and `cy`, pixels (the
 /// authors' `margin = 32` in their `random_crop`).
 pub const AUTHORS_TRAINING_K_OFFSET_PX: f64 = 32.0;
+
+fn is_zero<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
 
 fn one() -> f64 {
     1.0

@@ -4,8 +4,10 @@
 //! the pose is the weak part. Entry point: [`run_diagnostics`] (`structmdc diagnose`).
 //!
 //! For every checkpoint of a run (in step order) and `N` training triplets (evenly spaced over
-//! `train_triplets.txt`; full frames, no crop, no augmentation; the network input built by
-//! [`load_val_frame`] as validation builds it):
+//! `train_triplets.txt` without the run's `validation_sequences`, as `TrainConfig::open_data`
+//! reads it; full frames, no crop, no augmentation; the network input built by
+//! [`load_val_frame`] as validation builds it, with the K training gives the frame: the authors'
+//! offset when the run has `authors_training_k_offset`):
 //! - the pose error ([`pose_error`]) of the pose network's `T_{t-k <- t}` and `T_{t+k <- t}`
 //!   against the true ones from `absolute_pose/` ([`true_relative_pose`]);
 //! - the photometric term of the training loss ([`photometric_term`]: `structmdc-losses`' `neighbour_photometric`
@@ -44,7 +46,7 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::checkpoint::{list_checkpoints, read_state, POSE_NET_FILE};
-use crate::data::{load_val_frame, PreparedData, Triplet, ValFrame};
+use crate::data::{load_val_frame, training_k, PreparedData, Triplet, ValFrame};
 use crate::error::{Result, TrainError};
 
 /// The output folder's default name inside the run folder.
@@ -299,8 +301,10 @@ pub struct TripletTensors {
     pub image: Tensor,
     /// `I_{t-k}`, `I_{t+k}` `[1, 3, H, W]`.
     pub neighbours: [Tensor; 2],
-    /// `K` `[1, 3, 3]`.
+    /// `K` `[1, 3, 3]`: the training K of the whole frame ([`training_k`]).
     pub k: Tensor,
+    /// The same K, row-major, for the depth network's input.
+    pub k_row: [f32; 9],
     /// The target's ground-truth depth `[1, 1, H, W]`, metres, 0 where there is none.
     pub true_depth: Tensor,
     /// `true_depth > 0` as `[1, 1, H, W]` floats.
@@ -331,7 +335,11 @@ pub fn load_triplet(data: &PreparedData, t: &Triplet, device: Device) -> Result<
     let k = data
         .intrinsics(&t.target.sequence)
         .ok_or_else(|| TrainError::data(&data.root, format!("no K.txt for sequence {}", t.target.sequence)))?;
-    let k = Tensor::from_slice(&k_row_major(&k)).view([1, 3, 3]).to_device(device);
+    // The K training gives a sample of this whole frame (with the authors' offset when the data
+    // says so), so the losses here are the ones training computes.
+    let full = Crop { left: 0, top: 0, width: w, height: h };
+    let k_row = k_row_major(&training_k(&k, &full, data.authors_training_k_offset));
+    let k = Tensor::from_slice(&k_row).view([1, 3, 3]).to_device(device);
     let gt_path = t.target.path(&data.root, FileKind::GroundTruth);
     let gt = structmdc_features::read_depth_png_sized(&gt_path, w, h)?;
     let true_depth = Tensor::from_slice(&gt.data).view([1, 1, h as i64, w as i64]).to_device(device);
@@ -340,7 +348,7 @@ pub fn load_triplet(data: &PreparedData, t: &Triplet, device: Device) -> Result<
     let (pt, pp, pn) = (pose(&t.target)?, pose(&t.prev)?, pose(&t.next)?);
     let true_poses = [true_relative_pose(&pt, &pp), true_relative_pose(&pt, &pn)];
     let [prev, next]: [Tensor; 2] = neighbours.try_into().map_err(|_| TrainError::Input("two neighbours".into()))?;
-    Ok(TripletTensors { image, neighbours: [prev, next], k, true_depth, ground_truth_mask, true_poses })
+    Ok(TripletTensors { image, neighbours: [prev, next], k, k_row, true_depth, ground_truth_mask, true_poses })
 }
 
 /// The photometric term of the training loss for one frame: the sum over the neighbours
@@ -486,13 +494,15 @@ pub fn run_diagnostics(cfg: &DiagnoseConfig) -> Result<DiagnosticsReport> {
     if checkpoints.is_empty() {
         return Err(TrainError::checkpoint(cfg.run.join(crate::checkpoint::CHECKPOINTS_DIR), "no step-N checkpoint in the run"));
     }
-    let data = PreparedData::open(&cfg.data)?;
+    // The data as the run trained on it: its held-out sequences left out, its training K.
+    let run_cfg = crate::config::TrainConfig { data: cfg.data.clone(), ..read_state(&checkpoints[0].1)?.config };
+    let data = run_cfg.open_data()?;
     let triplets = spaced_triplets(&data.triplets, cfg.triplets);
     if triplets.is_empty() {
         return Err(TrainError::data(&cfg.data, "no training triplets"));
     }
     let frames: Vec<TripletTensors> = triplets.iter().map(|t| load_triplet(&data, t, device)).collect::<Result<_>>()?;
-    let loss = read_state(&checkpoints[0].1)?.config.loss;
+    let loss = run_cfg.loss;
 
     // Everything that does not depend on the checkpoint: the floor (b), the coverage, the motion.
     let mut floor = 0.0;
@@ -517,7 +527,17 @@ pub fn run_diagnostics(cfg: &DiagnoseConfig) -> Result<DiagnosticsReport> {
         let (spec, _) = InputSpec::for_checkpoint(dir, model_cfg.variant)?;
         let (_pose_vs, pose_net, state) = load_pose_net(dir, device)?;
         if cached.as_ref().is_none_or(|(s, _)| *s != spec) {
-            let inputs = triplets.iter().map(|t| load_val_frame(&data, &t.target, &spec)).collect::<Result<Vec<_>>>()?;
+            let inputs = triplets
+                .iter()
+                .zip(&frames)
+                .map(|(t, f)| {
+                    // The network sees the K training gave it (the frame's own unless the run has the authors' offset).
+                    load_val_frame(&data, &t.target, &spec).map(|mut v| {
+                        v.input.k = f.k_row;
+                        v
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
             cached = Some((spec, inputs));
         }
         let inputs = &cached.as_ref().ok_or_else(|| TrainError::Input("no inputs".into()))?.1;

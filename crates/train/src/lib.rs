@@ -56,6 +56,7 @@ pub use diagnostics::{run_diagnostics, DiagnoseConfig, DiagnosticsRecord, Diagno
 pub use error::{Result, TrainError};
 pub use resume::{check_resume, ConfigChange, ResumeCheck, ResumeRecord, RESUME_LOG};
 pub use train::{
-    best_validation_checkpoint, init_networks, read_log, redraw_loss_curve, run_training, validate, validation_subset, Networks, StepTimes,
-    TrainRecord, TrainReport, Trainer, ValRecord, CONFIG_COPY, LOSS_CURVE, TRAIN_LOG, VAL_LOG,
+    best_mae_rmse, best_mae_rmse_checkpoint, best_validation_checkpoint, init_networks, read_log, redraw_loss_curve, run_training,
+    validate, validation_subset, Networks, StepTimes, TrainRecord, TrainReport, Trainer, ValRecord, CONFIG_COPY, LOSS_CURVE, TRAIN_LOG,
+    VAL_LOG,
 };

@@ -177,6 +177,8 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
         validate_every,
         val_max_frames,
         validate_at_start,
+        validation_start_step,
+        val_crop_margin,
         seed,
         threads,
         loader_threads,
@@ -278,6 +280,8 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
     c.free("validate_every", &old.validate_every, validate_every);
     c.free("val_max_frames", &old.val_max_frames, val_max_frames);
     c.free("validate_at_start", &old.validate_at_start, validate_at_start);
+    c.free("validation_start_step", &old.validation_start_step, validation_start_step);
+    c.free("val_crop_margin", &old.val_crop_margin, val_crop_margin);
     c.free("metrics", &old.metrics, metrics);
     c.free("checkpoint_every", &old.checkpoint_every, checkpoint_every);
     c.free("threads", &old.threads, threads);

@@ -180,27 +180,72 @@ pub fn read_log<T: for<'de> Deserialize<'de>>(path: &Path) -> Vec<T> {
     std::fs::read_to_string(path).map(|t| t.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()).unwrap_or_default()
 }
 
-/// The checkpoint of the run in `out` whose validation MAE (`val_log.jsonl`) is the lowest, with
-/// that record; ties go to the earlier step. Only steps with a saved `checkpoints/step-<N>` count
-/// (not the untrained step 0), and a step validated twice (a run resumed from before it) counts
-/// with its last record. `None` when no validated step has a checkpoint. Choosing the checkpoint
-/// on the validation sequences is what KBNet's and Struct-MDC's training scripts report (their
-/// "best results").
-pub fn best_validation_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
+/// The validated steps of the run in `out` that have a saved `checkpoints/step-<N>` (so not the
+/// untrained step 0), in step order, each with its checkpoint; a step validated twice (a run
+/// resumed from before it) counts with its last record.
+fn validated_checkpoints(out: &Path) -> Result<Vec<(PathBuf, ValRecord)>> {
     recover_checkpoints(out)?;
-    let saved: std::collections::BTreeMap<u64, PathBuf> = list_checkpoints(out)?.into_iter().collect();
+    let mut saved: std::collections::BTreeMap<u64, PathBuf> = list_checkpoints(out)?.into_iter().collect();
     let mut last = std::collections::BTreeMap::new();
     for r in read_log::<ValRecord>(&out.join(VAL_LOG)) {
         last.insert(r.step, r);
     }
+    Ok(last.into_iter().filter_map(|(step, r)| saved.remove(&step).map(|dir| (dir, r))).collect())
+}
+
+/// The checkpoint of the run in `out` whose validation MAE (`val_log.jsonl`) is the lowest, with
+/// that record; ties go to the earlier step. Only validated steps with a saved checkpoint count
+/// ([`validated_checkpoints`]). `None` when no validated step has a checkpoint. Choosing the
+/// checkpoint on held-out validation sequences (`validation_sequences`) keeps the test split out
+/// of the choice.
+pub fn best_validation_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
     let mut best: Option<(PathBuf, ValRecord, f64)> = None;
-    for (step, r) in last {
-        let (Some(mae), Some(dir)) = (r.mae_mm(), saved.get(&step)) else { continue };
+    for (dir, r) in validated_checkpoints(out)? {
+        let Some(mae) = r.mae_mm() else { continue };
         if mae.is_finite() && best.as_ref().is_none_or(|b| mae < b.2) {
-            best = Some((dir.clone(), r, mae));
+            best = Some((dir, r, mae));
         }
     }
     Ok(best.map(|(dir, r, _)| (dir, r)))
+}
+
+/// The authors' rule for keeping a checkpoint (`src/structMDC.py`, `validate`), over validations
+/// in step order: a validation becomes the best when its MAE and its RMSE, in millimetres rounded
+/// to 3 decimals (ties to even, as NumPy), are both at most the best's; so ties go to the later
+/// step and an improvement of one alone is not taken. Records without finite metrics never are.
+/// The index of the last validation taken, `None` if none.
+pub fn best_mae_rmse(records: &[ValRecord]) -> Option<usize> {
+    let rounded = |r: &ValRecord| {
+        let m = r.metrics.as_ref().filter(|m| m.mae_mm.is_finite() && m.rmse_mm.is_finite())?;
+        Some(((m.mae_mm * 1e3).round_ties_even(), (m.rmse_mm * 1e3).round_ties_even()))
+    };
+    let mut best: Option<(usize, (f64, f64))> = None;
+    for (i, r) in records.iter().enumerate() {
+        let Some((mae, rmse)) = rounded(r) else { continue };
+        if best.is_none_or(|(_, (b_mae, b_rmse))| mae <= b_mae && rmse <= b_rmse) {
+            best = Some((i, (mae, rmse)));
+        }
+    }
+    best.map(|(i, _)| i)
+}
+
+/// The checkpoint of the run in `out` that [`best_mae_rmse`] keeps among its validated steps with
+/// a saved checkpoint ([`validated_checkpoints`]) from the run's `validation_start_step` on (read
+/// from its `train_config.json`; 0 without one), with that record. `None` when none qualifies.
+pub fn best_mae_rmse_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
+    let config = out.join(CONFIG_COPY);
+    let start = match std::fs::read_to_string(&config) {
+        Ok(text) => serde_json::from_str::<serde_json::Value>(&text)
+            .map_err(|e| TrainError::data(&config, e.to_string()))?
+            .get("validation_start_step")
+            .and_then(|v| v.as_u64())
+            .unwrap_or(0),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => 0,
+        Err(e) => return Err(TrainError::io(&config, e)),
+    };
+    let mut candidates: Vec<(PathBuf, ValRecord)> = validated_checkpoints(out)?.into_iter().filter(|(_, r)| r.step >= start).collect();
+    let records: Vec<ValRecord> = candidates.iter().map(|(_, r)| r.clone()).collect();
+    Ok(best_mae_rmse(&records).map(|i| candidates.swap_remove(i)))
 }
 
 /// Redraws `loss_curve.png` from the logs.
@@ -241,14 +286,17 @@ pub fn validation_subset(frames: &[PreparedFrame], max: Option<usize>) -> Vec<Pr
     }
 }
 
-/// Runs the depth network on every frame at its full prepared size (no crop) and scores it
-/// against ground truth with the metrics crate.
+/// Runs the depth network on every frame, at its full prepared size or on its centre without
+/// `crop_margin` pixels a side (as `structmdc eval --crop-margin` does, only those pixels
+/// scored), and scores it against ground truth with the metrics crate.
+#[allow(clippy::too_many_arguments)]
 pub fn validate(
     model: &DepthCompletionModel,
     data: &PreparedData,
     frames: &[PreparedFrame],
     spec: &InputSpec,
     metrics: &structmdc_metrics::MetricsConfig,
+    crop_margin: u32,
     device: Device,
     step: u64,
 ) -> Result<ValRecord> {
@@ -266,8 +314,9 @@ pub fn validate(
         });
         for f in frames {
             let v = rx.recv().map_err(|_| TrainError::Loader("validation loader stopped".into()))??;
-            let pred = v.input.predict(model, device)?;
-            let m = evaluate_image(&pred, &v.ground_truth.data, None, metrics)
+            let pred = v.input.predict_centre(crop_margin, model, device)?;
+            let gt = structmdc_infer::centre_ground_truth(v.ground_truth, crop_margin);
+            let m = evaluate_image(&pred, &gt.data, None, metrics)
                 .map_err(|e| TrainError::data(f.path(&data.root, FileKind::GroundTruth), e.to_string()))?;
             acc.add(&m);
         }
@@ -697,7 +746,7 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         if val_frames.is_empty() {
             return Ok(());
         }
-        let r = validate(&tr.model, &tr.data, &val_frames, &tr.input, &cfg.metrics, tr.device, tr.step)?;
+        let r = validate(&tr.model, &tr.data, &val_frames, &tr.input, &cfg.metrics, cfg.val_crop_margin, tr.device, tr.step)?;
         append_json(val_log, &out.join(VAL_LOG), &r)?;
         validations.push(r);
         Ok(())
@@ -739,7 +788,8 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         }
         last = Some(rec);
         let at_end = tr.step == total_steps;
-        if (cfg.validate_every > 0 && tr.step % cfg.validate_every == 0) || at_end {
+        let periodic = cfg.validate_every > 0 && tr.step % cfg.validate_every == 0 && tr.step >= cfg.validation_start_step;
+        if periodic || at_end {
             do_validate(&tr, &mut validations, &mut val_log)?;
         }
         if (cfg.checkpoint_every > 0 && tr.step % cfg.checkpoint_every == 0) || at_end {
@@ -784,4 +834,49 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         },
         seconds: run_start.elapsed().as_secs_f64(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use structmdc_metrics::DepthErrors;
+
+    fn record(step: u64, errors: Option<(f64, f64)>) -> ValRecord {
+        let metrics = errors.map(|(mae_mm, rmse_mm)| DepthErrors {
+            mae_mm,
+            rmse_mm,
+            imae_per_km: 0.0,
+            irmse_per_km: 0.0,
+            delta_1_05: 0.0,
+            delta_1_10: 0.0,
+            delta_1_25: 0.0,
+            delta_1_25_2: 0.0,
+            delta_1_25_3: 0.0,
+        });
+        ValRecord { step, frames: 1, frames_without_valid_pixels: 0, metrics, seconds: 0.0 }
+    }
+
+    /// The authors' rule on a hand-made validation log (MAE, RMSE in mm).
+    #[test]
+    fn best_mae_rmse_takes_both_at_most_the_best_after_rounding_ties_to_the_later_step() {
+        let log = [
+            record(5000, Some((500.0, 800.0))),
+            // RMSE 0.0001 mm worse: equal at 3 decimals, so taken (MAE better).
+            record(6000, Some((400.0, 800.0001))),
+            // A far better MAE alone is not taken.
+            record(7000, Some((300.0, 900.0))),
+            // MAE 0.0004 mm worse, equal when rounded; RMSE better: taken.
+            record(8000, Some((400.0004, 799.0))),
+            // RMSE 0.0006 mm worse rounds to 799.001 > 799.000: not taken.
+            record(9000, Some((399.0, 799.0006))),
+            record(10000, None),
+            record(11000, Some((f64::NAN, 1.0))),
+        ];
+        assert_eq!(best_mae_rmse(&log), Some(3));
+        assert_eq!(best_mae_rmse(&log[..3]), Some(1));
+        // An exact tie goes to the later step.
+        assert_eq!(best_mae_rmse(&[record(1, Some((1.0, 2.0))), record(2, Some((1.0, 2.0)))]), Some(1));
+        assert_eq!(best_mae_rmse(&log[5..]), None, "no finite metrics");
+        assert_eq!(best_mae_rmse(&[]), None);
+    }
 }

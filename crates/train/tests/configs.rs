@@ -98,7 +98,12 @@ fn void_authors_follows_their_training_loop() {
     // Validation on the test list (no held-out sequences) every 1000 steps, 0.2 .. 5 m.
     assert!(c.validation_sequences.is_empty());
     assert_eq!((c.validate_every, c.checkpoint_every, c.validate_at_start), (1000, 1000, false));
+    assert_eq!((c.validation_start_step, c.val_crop_margin), (5000, 0), "from step 5000, on their whole 608x448 frames");
     assert_eq!((c.metrics.min_depth_m, c.metrics.max_depth_m), (0.2, 5.0));
+    assert!(c.metrics.authors_delta_rounding, "their eval_utils rounds each image's deltas");
+    // void-released.json validates as theirs too, on the centre of VOID's 640x480 frames.
+    let r = load("void-released.json");
+    assert_eq!((r.validate_every, r.checkpoint_every, r.validation_start_step, r.val_crop_margin), (1000, 1000, 5000, 16));
     // The option is off in every other configuration.
     for name in ["void.json", "void-released.json", "nyu.json", "nyu-released.json", "plad.json", "plad-released.json", "synth-tiny.json"] {
         assert!(!load(name).authors_training_k_offset, "{name}");

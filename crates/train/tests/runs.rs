@@ -123,27 +123,42 @@ fn the_best_validation_checkpoint_is_the_saved_step_with_the_lowest_mae() {
     let out = dir.path().join("run");
     let mut cfg = common::tiny_config(&data, &out, 6, [64, 96]);
     (cfg.checkpoint_every, cfg.validate_every, cfg.validate_at_start) = (2, 2, true);
+    // No periodic validation before step 3 (step 2's checkpoint is still saved).
+    cfg.validation_start_step = 3;
     assert_eq!(best_validation_checkpoint(&out).unwrap(), None, "no run yet");
     run_training(&cfg, &TrainOverrides::default()).unwrap();
     let logged: Vec<ValRecord> = read_log(&out.join(VAL_LOG));
-    assert_eq!(logged.iter().map(|r| r.step).collect::<Vec<_>>(), vec![0, 2, 4, 6]);
+    assert_eq!(logged.iter().map(|r| r.step).collect::<Vec<_>>(), vec![0, 4, 6]);
     let (dir_of, record) = best_validation_checkpoint(&out).unwrap().expect("a validated checkpoint");
     let lowest = logged[1..].iter().min_by(|a, b| a.mae_mm().unwrap().total_cmp(&b.mae_mm().unwrap())).unwrap();
     assert_eq!((dir_of.clone(), &record), (out.join("checkpoints").join(format!("step-{}", lowest.step)), lowest));
 
     // Planted MAEs: step 0 (no checkpoint) and step 8 (never saved) are lowest but not eligible;
     // step 2's first record is overruled by its second; 4 and 6 tie, the earlier wins.
-    let planted = [(0, 1.0), (2, 100.0), (4, 300.0), (6, 300.0), (8, 5.0), (2, 400.0)];
-    let lines: Vec<String> = planted
-        .iter()
-        .map(|&(step, mae)| {
-            let mut r = logged[0].clone();
-            r.step = step;
-            r.metrics.as_mut().unwrap().mae_mm = mae;
-            serde_json::to_string(&r).unwrap()
-        })
-        .collect();
-    std::fs::write(out.join(VAL_LOG), lines.join("\n") + "\n").unwrap();
+    let plant = |planted: &[(u64, f64, f64)]| {
+        let lines: Vec<String> = planted
+            .iter()
+            .map(|&(step, mae, rmse)| {
+                let mut r = logged[0].clone();
+                r.step = step;
+                let m = r.metrics.as_mut().unwrap();
+                (m.mae_mm, m.rmse_mm) = (mae, rmse);
+                serde_json::to_string(&r).unwrap()
+            })
+            .collect();
+        std::fs::write(out.join(VAL_LOG), lines.join("\n") + "\n").unwrap();
+    };
+    plant(&[(0, 1.0, 1.0), (2, 100.0, 1.0), (4, 300.0, 1.0), (6, 300.0, 1.0), (8, 5.0, 1.0), (2, 400.0, 1.0)]);
     let (dir_of, record) = best_validation_checkpoint(&out).unwrap().unwrap();
     assert_eq!((dir_of, record.step, record.mae_mm()), (out.join("checkpoints").join("step-4"), 4, Some(300.0)));
+
+    // `best-mae-rmse` from the run's validation_start_step (3): step 2 is best on both but before
+    // it; 4 and 6 are equal at 3 decimals, the later is kept; step 8 has no checkpoint.
+    use structmdc_train::best_mae_rmse_checkpoint;
+    plant(&[(2, 1.0, 1.0), (4, 300.0004, 500.0), (6, 299.9996, 500.0), (8, 5.0, 5.0)]);
+    let (dir_of, record) = best_mae_rmse_checkpoint(&out).unwrap().unwrap();
+    assert_eq!((dir_of, record.step), (out.join("checkpoints").join("step-6"), 6));
+    // Step 6's better MAE with a worse RMSE is not taken: step 4 stays.
+    plant(&[(4, 300.0, 500.0), (6, 200.0, 500.002)]);
+    assert_eq!(best_mae_rmse_checkpoint(&out).unwrap().unwrap().1.step, 4);
 }
