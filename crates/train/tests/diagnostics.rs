@@ -113,3 +113,37 @@ fn the_photometric_floor_is_below_a_wrong_depth_and_a_wrong_pose_and_a_run_gets_
     std::fs::create_dir_all(&empty).unwrap();
     assert!(run_diagnostics(&DiagnoseConfig::new(&data, &empty)).is_err());
 }
+
+/// `diagnose` reads the data as the run trained on it (`TrainConfig::open_data`): the run's
+/// held-out validation sequence gives no triplet, and with the authors' training K a triplet's K
+/// is the frame's moved by their 32 px.
+#[test]
+fn diagnose_reads_the_data_as_the_run_trained_on_it() {
+    tch::set_num_threads(2);
+    let dir = tempfile::tempdir().unwrap();
+    // Three synthetic sequences: two train, one test.
+    let data = common::prepared(dir.path(), 3, 8, 96, 64);
+    let mut prepared = PreparedData::open(&data).unwrap();
+    let sequences: std::collections::BTreeSet<String> = prepared.triplets.iter().map(|t| t.target.sequence.clone()).collect();
+    assert_eq!(sequences.len(), 2, "{sequences:?}");
+    let held = sequences.iter().next().unwrap().clone();
+    let run = dir.path().join("run");
+    let mut cfg = common::tiny_config(&data, &run, 1, [64, 96]);
+    cfg.validation_sequences = vec![held.clone()];
+    run_training(&cfg, &TrainOverrides::default()).unwrap();
+    let mut dc = DiagnoseConfig::new(&data, &run);
+    dc.triplets = prepared.triplets.len();
+    let report = run_diagnostics(&dc).unwrap();
+    let trained = prepared.triplets.iter().filter(|t| t.target.sequence != held).count();
+    assert!(trained > 0);
+    assert_eq!(report.triplets.len(), trained, "{:?}", report.triplets);
+    assert!(report.triplets.iter().all(|t| !t.contains(&format!("{held}/"))), "{:?}", report.triplets);
+
+    let t = prepared.triplets[0].clone();
+    let k = prepared.intrinsics(&t.target.sequence).unwrap();
+    let plain = load_triplet(&prepared, &t, Device::Cpu).unwrap().k_row;
+    prepared.authors_training_k_offset = true;
+    let shifted = load_triplet(&prepared, &t, Device::Cpu).unwrap().k_row;
+    assert_eq!((plain[2], plain[5]), (k.cx as f32, k.cy as f32));
+    assert_eq!((shifted[2], shifted[5]), ((k.cx - 32.0) as f32, (k.cy - 32.0) as f32));
+}
