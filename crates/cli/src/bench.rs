@@ -1,6 +1,7 @@
 //! `structmdc bench models`: forward latency of KBNet (P) and Struct-MDC (P+L+M+R) side by side in
 //! one run, the structural sketch's cost for Struct-MDC measured in the same run, and parameter
-//! counts per module.
+//! counts per module. `structmdc bench train`: one training step per variant
+//! (`structmdc_train::bench`).
 
 use anyhow::Result;
 use std::time::Instant;
@@ -131,6 +132,79 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
     if let Some(path) = a.json {
         structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
         eprintln!("bench-models: wrote {}", path.display());
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct BenchTrainArgs {
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    #[arg(long, default_value_t = 448)]
+    height: u32,
+    #[arg(long, default_value_t = 608)]
+    width: u32,
+    /// Timed steps per variant (the median is printed).
+    #[arg(long, default_value_t = 3)]
+    iters: usize,
+    /// Untimed steps first (libtorch's first passes allocate and pick kernels).
+    #[arg(long, default_value_t = 1)]
+    warmup: usize,
+    /// libtorch intra-op threads (default: libtorch's).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Variants to time, in this order.
+    #[arg(long, num_args = 1.., default_values = ["P", "P+L+M+R"])]
+    variants: Vec<Variant>,
+    /// The tiny networks instead of the paper's widths (a quick look, not the paper's cost).
+    #[arg(long)]
+    tiny: bool,
+    #[arg(long, default_value = "cpu", value_parser = crate::args::DeviceParser)]
+    device: String,
+    /// Write the rows as JSON here too.
+    #[arg(long)]
+    json: Option<std::path::PathBuf>,
+}
+
+pub fn run_train(a: BenchTrainArgs) -> Result<()> {
+    use structmdc_train::bench::{run_train_bench, TrainBenchArgs};
+    crate::devices::require(&a.device)?;
+    let args = TrainBenchArgs {
+        variants: a.variants.clone(),
+        batch_size: a.batch,
+        height: a.height,
+        width: a.width,
+        iters: a.iters.max(1),
+        warmup: a.warmup,
+        threads: a.threads,
+        device: a.device.clone(),
+        model_size: if a.tiny { structmdc_train::ModelSize::Tiny } else { structmdc_train::ModelSize::Paper },
+    };
+    eprintln!(
+        "bench-train: {}x{} batch {}, {} widths, {} steps after {} warm-up, {} threads, on {}",
+        a.width,
+        a.height,
+        a.batch,
+        if a.tiny { "tiny" } else { "paper" },
+        args.iters,
+        a.warmup,
+        a.threads.map_or_else(|| format!("{} (libtorch's)", tch::get_num_threads()), |t| t.to_string()),
+        a.device
+    );
+    let rows = run_train_bench(&args)?;
+    println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB |");
+    println!("|---|---|---|---|---|---|---|");
+    for r in &rows {
+        let rss = r.peak_rss_mib.map_or_else(|| "-".to_string(), |m| format!("{m:.0}"));
+        println!(
+            "| {} | {:.0} | {:.0} | {:.0} | {:.1} | {} | {} |",
+            r.variant, r.step_ms, r.forward_ms, r.backward_ms, r.optimiser_ms, r.parameters, rss
+        );
+    }
+    println!("(forward: depth network, one pose pass per neighbour and the loss; median of {} steps)", args.iters);
+    if let Some(path) = a.json {
+        structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&rows)?.as_bytes())?;
+        eprintln!("bench-train: wrote {}", path.display());
     }
     Ok(())
 }

@@ -68,6 +68,8 @@ enum Cmd {
 enum Bench {
     /// Forward latency of KBNet (P) and Struct-MDC (P+L+M+R) in one run, with the structural sketch's cost.
     Models(bench::BenchModelsArgs),
+    /// One training step (forward, two pose passes, loss, backward, Adam) per variant, with peak memory.
+    Train(bench::BenchTrainArgs),
 }
 
 fn main() -> ExitCode {
@@ -102,6 +104,7 @@ fn run(command: Cmd) -> Result<()> {
         Cmd::Eval(a) => eval::run(a),
         Cmd::Diagnose(a) => diagnose::run(a),
         Cmd::Bench { what: Bench::Models(a) } | Cmd::BenchModels(a) => bench::run(a),
+        Cmd::Bench { what: Bench::Train(a) } => bench::run_train(a),
         Cmd::Devices => devices::run(),
     }
 }

@@ -69,7 +69,7 @@ pub use png_io::{
     DEFAULT_MAX_IMAGE_PIXELS, DEPTH_PNG_MAX_M, DEPTH_PNG_SCALE, VALIDITY_PNG_VALID,
 };
 pub use rng::rng_for;
-pub use stats::median;
+pub use stats::{median, peak_rss_mib, reset_peak_rss};
 pub use text_io::{read_intrinsics, read_pose, validate_pose, write_intrinsics, write_pose, write_pose_3x4, POSE_ORTHONORMAL_TOLERANCE};
 pub use types::*;
 pub use void::{

@@ -9,12 +9,6 @@ use std::time::Instant;
 use structmdc_mesh::{build_mesh, MeshConfig};
 use structmdc_raster::{bench_frame, rasterize, FillMode};
 
-fn vm_hwm_mb() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kb: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
-}
-
 fn main() {
     let mut args = std::env::args().skip(1);
     let lines: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(8000);
@@ -24,7 +18,7 @@ fn main() {
     if std::env::var_os("UNCAPPED").is_some() {
         uncap(&mut cfg);
     }
-    let base = vm_hwm_mb().unwrap_or(0.0);
+    let base = structmdc_features::peak_rss_mib().unwrap_or(0.0);
     let t = Instant::now();
     let mesh = build_mesh(&ff, &cfg).expect("mesh");
     let mesh_s = t.elapsed().as_secs_f64();
@@ -34,7 +28,7 @@ fn main() {
     println!(
         "{lines} lines, {points} points: mesh {mesh_s:.3} s, fill {fill_s:.3} s, total {:.3} s; peak RSS {:.0} MB (before meshing {base:.0} MB)",
         mesh_s + fill_s,
-        vm_hwm_mb().unwrap_or(f64::NAN)
+        structmdc_features::peak_rss_mib().unwrap_or(f64::NAN)
     );
     let s = &mesh.stats;
     println!(

@@ -42,7 +42,7 @@ pub struct Triplet {
 }
 
 /// The prepared layout's lists and per-sequence intrinsics.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct PreparedData {
     pub root: PathBuf,
     pub triplets: Vec<Triplet>,

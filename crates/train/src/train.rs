@@ -375,16 +375,23 @@ impl Trainer {
     /// Builds networks (seeded by `cfg.seed`) and the optimiser; loads the data lists.
     pub fn new(cfg: &TrainConfig) -> Result<Self> {
         cfg.validate()?;
+        // The data as the configuration reads it (held-out sequences, the authors' training K).
+        let data = cfg.open_data()?;
+        if data.triplets.is_empty() {
+            return Err(TrainError::data(cfg.data.join(TRAIN_TRIPLETS_FILE), "no training triplets"));
+        }
+        Self::with_data(cfg, data)
+    }
+
+    /// [`Self::new`] on data already opened (or none: `PreparedData::default()`, for a benchmark
+    /// that feeds its own batches to [`Self::train_step`]).
+    pub fn with_data(cfg: &TrainConfig, data: crate::data::PreparedData) -> Result<Self> {
+        cfg.validate()?;
         let device = parse_device(&cfg.device)?;
         if let Some(t) = cfg.threads {
             tch::set_num_threads(t as i32);
         }
-        // The data as the configuration reads it (held-out sequences, the authors' training K).
-        let data = cfg.open_data()?;
         let data = Arc::new(data);
-        if data.triplets.is_empty() {
-            return Err(TrainError::data(cfg.data.join(TRAIN_TRIPLETS_FILE), "no training triplets"));
-        }
         if device.is_cuda() {
             // cuDNN times its convolution algorithms on the first batch of each shape and keeps
             // the fastest (crops give one shape); which one wins may differ run to run.
@@ -553,7 +560,7 @@ impl Trainer {
 
     /// Epochs done after `self.step` steps.
     fn epoch(&self) -> f64 {
-        self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len() as f64
+        self.step as f64 * self.cfg.batch_size as f64 / self.data.triplets.len().max(1) as f64
     }
 
     /// [`Self::train_step`] under [`Supervision::PoseOnMesh`]: the photometric term of the pose

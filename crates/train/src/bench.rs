@@ -1,0 +1,179 @@
+//! `structmdc bench train`: the time of one training step ([`Trainer::train_step`]: the depth
+//! network, the pose network on each neighbour, the loss, backward, Adam) per variant, split into
+//! forward, backward and optimiser, with the process's peak memory, on a synthetic batch (a textured
+//! plane seen by a panning camera, 150 features and, for the mesh variants, a mesh depth over 90% of
+//! the frame). The step is the authors' loop as `configs/void-authors.json` sets it (their weights,
+//! one pose pass per neighbour, paper widths); data loading is not timed (it runs beside training).
+
+use std::time::Instant;
+
+use structmdc_features::{median, peak_rss_mib, reset_peak_rss};
+use structmdc_models::Variant;
+
+use crate::config::{ModelSize, PosePairs, TrainConfig};
+use crate::data::PreparedData;
+use crate::error::Result;
+use crate::loader::Batch;
+use crate::train::Trainer;
+
+/// What to time.
+#[derive(Debug, Clone)]
+pub struct TrainBenchArgs {
+    pub variants: Vec<Variant>,
+    pub batch_size: usize,
+    pub height: u32,
+    pub width: u32,
+    /// Timed steps per variant, after `warmup` untimed ones.
+    pub iters: usize,
+    pub warmup: usize,
+    pub threads: Option<usize>,
+    pub device: String,
+    pub model_size: ModelSize,
+}
+
+/// One variant's step: medians over the timed steps, milliseconds.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TrainBenchRow {
+    pub variant: String,
+    pub step_ms: f64,
+    pub forward_ms: f64,
+    pub backward_ms: f64,
+    pub optimiser_ms: f64,
+    /// Trainable parameters of the depth and the pose network.
+    pub parameters: i64,
+    /// Peak resident memory while this variant was built and stepped (MiB); `None` where the
+    /// system cannot reset the peak between variants or does not report it.
+    pub peak_rss_mib: Option<f64>,
+}
+
+/// The training configuration a benchmark step runs under: `configs/void-authors.json`'s loop.
+pub fn bench_config(args: &TrainBenchArgs, variant: Variant) -> Result<TrainConfig> {
+    let text = serde_json::json!({
+        "comment": "structmdc bench train: the authors' VOID loop (train_void.sh)",
+        "data": "",
+        "variant": variant.name(),
+        "model_size": match args.model_size { ModelSize::Paper => "paper", ModelSize::Tiny => "tiny" },
+        "steps": (args.iters + args.warmup) as u64,
+        "batch_size": args.batch_size,
+        "crop": [args.height, args.width],
+        "lr_schedule": [[0.0, 1e-4]],
+        "schedule_unit": "steps",
+        "loss": {"weights": {"w_p": 1.0, "w_s": 2.0, "w_l": 2.0, "w_1": 0.15, "w_2": 0.95}},
+        "pose_pairs": "separate",
+        "checkpoint_every": 0,
+        "validate_every": 0,
+        "seed": 0,
+        "threads": args.threads,
+        "device": args.device,
+        "progress": false,
+    });
+    let cfg: TrainConfig = serde_json::from_value(text).map_err(|e| crate::TrainError::Config(format!("bench train: {e}")))?;
+    debug_assert_eq!(cfg.pose_pairs, PosePairs::Separate);
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// A synthetic batch for `variant` (deterministic).
+pub fn synthetic_batch(variant: Variant, batch_size: usize, height: u32, width: u32) -> Batch {
+    let (w, h) = (width as usize, height as usize);
+    let plane = |x: usize, y: usize| (1.0 / (0.3 + 0.6 * x as f64 / w as f64 + 0.4 * y as f64 / h as f64)) as f32;
+    let texture = |x: f64, y: f64, c: usize| {
+        let c = c as f64;
+        (0.5 + 0.3 * (x / (5.0 + c)).sin() * (y / (7.0 + 2.0 * c)).cos() + 0.15 * ((x + 2.0 * y) / 11.0).sin()) as f32
+    };
+    let image = |shift: f64| -> Vec<f32> {
+        let mut v = Vec::with_capacity(batch_size * 3 * w * h);
+        for b in 0..batch_size {
+            for c in 0..3 {
+                for y in 0..h {
+                    for x in 0..w {
+                        v.push(texture(x as f64 + shift + 13.0 * b as f64, y as f64, c));
+                    }
+                }
+            }
+        }
+        v
+    };
+    // 150 features on a grid, and the mesh's hull: the central 95% of each side.
+    let (gx, gy) = (15usize, 10usize);
+    let is_feature = |x: usize, y: usize| {
+        let (sx, sy) = (w / (gx + 1), h / (gy + 1));
+        x % sx == sx / 2 && y % sy == sy / 2 && x / sx < gx && y / sy < gy
+    };
+    let in_hull = |x: usize, y: usize| x >= w / 40 && x < w - w / 40 && y >= h / 40 && y < h - h / 40;
+    let mut sparse_depth = Vec::with_capacity(batch_size * w * h);
+    let mut sparse_validity = Vec::with_capacity(batch_size * w * h);
+    let mut mesh = Vec::with_capacity(batch_size * w * h);
+    let mut mesh_mask = Vec::with_capacity(batch_size * w * h);
+    for _ in 0..batch_size {
+        for y in 0..h {
+            for x in 0..w {
+                let f = is_feature(x, y);
+                sparse_depth.push(if f { plane(x, y) } else { 0.0 });
+                sparse_validity.push(f32::from(u8::from(f)));
+                let m = in_hull(x, y);
+                mesh.push(if m { plane(x, y) } else { 0.0 });
+                mesh_mask.push(f32::from(u8::from(m)));
+            }
+        }
+    }
+    let (input_depth, input_validity) =
+        if variant.uses_mesh_depth() { (mesh, mesh_mask) } else { (sparse_depth.clone(), sparse_validity.clone()) };
+    let f = 0.8 * width as f32;
+    let k_one = [f, 0.0, width as f32 / 2.0, 0.0, f, height as f32 / 2.0, 0.0, 0.0, 1.0];
+    let features = gx * gy * batch_size;
+    Batch {
+        index: 0,
+        batch_size,
+        height,
+        width,
+        image: image(0.0),
+        image_prev: image(-3.0),
+        image_next: image(3.0),
+        input_depth,
+        input_validity,
+        sparse_depth,
+        sparse_validity,
+        k: k_one.iter().copied().cycle().take(9 * batch_size).collect(),
+        ground_truth: Vec::new(),
+        true_poses: Vec::new(),
+        features_kept: features,
+        features_removed: 0,
+        build_seconds: 0.0,
+    }
+}
+
+/// Times every variant of `args` in turn, in this process.
+pub fn run_train_bench(args: &TrainBenchArgs) -> Result<Vec<TrainBenchRow>> {
+    let mut rows = Vec::new();
+    for &variant in &args.variants {
+        let can_reset = reset_peak_rss();
+        let cfg = bench_config(args, variant)?;
+        let mut trainer = Trainer::with_data(&cfg, PreparedData::default())?;
+        let batch = synthetic_batch(variant, args.batch_size, args.height, args.width);
+        let (_, parameters) = trainer.adam.sizes();
+        let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+        for i in 0..args.warmup + args.iters {
+            let start = Instant::now();
+            let record = trainer.train_step(&batch, start)?;
+            let step_s = start.elapsed().as_secs_f64();
+            if i >= args.warmup {
+                let t = &record.time;
+                for (v, s) in times.iter_mut().zip([step_s, t.forward_s, t.backward_s, t.optimizer_s]) {
+                    v.push(s * 1e3);
+                }
+            }
+        }
+        let [mut step, mut forward, mut backward, mut optimiser] = times;
+        rows.push(TrainBenchRow {
+            variant: variant.name().to_string(),
+            step_ms: median(&mut step),
+            forward_ms: median(&mut forward),
+            backward_ms: median(&mut backward),
+            optimiser_ms: median(&mut optimiser),
+            parameters,
+            peak_rss_mib: if can_reset { peak_rss_mib() } else { None },
+        });
+    }
+    Ok(rows)
+}
