@@ -43,6 +43,7 @@ pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
         seed: a.seed,
         density: a.density,
         noise: a.noise,
+        distortion: None,
     };
     eprintln!(
         "synth-void: rendering {} sequences x {} frames at {}x{} into {}",

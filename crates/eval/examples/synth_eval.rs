@@ -32,6 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         seed: 5,
         density: 150,
         noise: 0.01,
+        distortion: None,
     })?;
     let data = root.join("prepared");
     prepare_void(&PrepareVoidConfig {

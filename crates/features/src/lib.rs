@@ -35,6 +35,7 @@
 
 mod atomic;
 mod budget;
+pub mod distortion;
 mod error;
 mod exr_io;
 mod features_io;
@@ -52,6 +53,7 @@ mod void;
 
 pub use atomic::{atomic_write, atomic_write_bytes};
 pub use budget::{apply_budget, distance_to_segment, select_features, BudgetSelection, FeatureBudget};
+pub use distortion::{sample_rgb_bilinear, Distortion, DistortionError, UndistortMap};
 pub use error::{FeaturesError, Result};
 pub use exr_io::{read_depth_exr, write_depth_exr, DEPTH_EXR_CHANNEL};
 pub use features_io::{

@@ -42,12 +42,12 @@ use rand::Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use structmdc_features::{
-    atomic_write_bytes, density_dir_name, write_features_json, DepthMap, FeaturesError, FrameFeatures, Intrinsics, Mask, Pose, Split,
-    VoidSampleData, VoidWriter,
+    atomic_write_bytes, density_dir_name, write_features_json, DepthMap, Distortion, FeaturesError, FrameFeatures, Intrinsics, Mask, Pose,
+    Split, VoidSampleData, VoidWriter,
 };
 
 pub use generate_scene::{look_at, random_sequence, SequenceSpec, Trajectory};
-pub use render::{render_frame, RenderedFrame};
+pub use render::{render_frame, render_frame_through, RenderedFrame};
 pub use scene::{yaw_rotation, Decal, DecalKind, FaceFrame, Hit, Light, Material, PosterShape, Primitive, Scene, Shape};
 pub use sparse::{sparse_depth_map, vio_points};
 /// The workspace's seeded generator, moved to `structmdc-features` (same stream).
@@ -143,11 +143,27 @@ pub struct SynthConfig {
     pub density: usize,
     /// Standard deviation of Gaussian sensor noise on [0, 1] intensities (0 = none).
     pub noise: f32,
+    /// Lens distortion applied at render time (`None`, the default: a pinhole). Images, ground
+    /// truth depth and VIO points are then the distorted frame's, while `gt_lines/` stays the
+    /// pinhole projection (the undistorted frame's straight segments). Left out of
+    /// `synth_config.json` when `None`, so earlier sets keep their bytes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub distortion: Option<Distortion>,
 }
 
 impl Default for SynthConfig {
     fn default() -> Self {
-        Self { out: PathBuf::from("synth_void"), sequences: 4, frames: 40, width: 640, height: 480, seed: 0, density: 150, noise: 0.01 }
+        Self {
+            out: PathBuf::from("synth_void"),
+            sequences: 4,
+            frames: 40,
+            width: 640,
+            height: 480,
+            seed: 0,
+            density: 150,
+            noise: 0.01,
+            distortion: None,
+        }
     }
 }
 
@@ -252,7 +268,7 @@ pub use structmdc_features::PointFeature;
 pub fn synth_frame(spec: &SequenceSpec, cfg: &SynthConfig, seq: usize, frame: usize) -> SynthFrame {
     let k = intrinsics_for(cfg.width, cfg.height);
     let pose = spec.trajectory.pose(frame as f64);
-    let mut rendered = render_frame(&spec.scene, &pose, &k, cfg.width, cfg.height);
+    let mut rendered = render_frame_through(&spec.scene, &pose, &k, cfg.distortion.as_ref(), cfg.width, cfg.height);
     let mut rng = rng_for(&[cfg.seed, seq as u64, frame as u64, 0xf4a3e]);
     add_sensor_noise(&mut rendered.rgb, cfg.noise, &mut rng);
     let points = vio_points(&rendered, cfg.density, &mut rng);
@@ -290,6 +306,20 @@ fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {
     }
     if cfg.density > u32::MAX as usize {
         return bad(format!("density {} too large", cfg.density));
+    }
+    if let Some(d) = &cfg.distortion {
+        d.validate().map_err(|e| SynthError::InvalidConfig(e.to_string()))?;
+        // Every border pixel must bend back to a pinhole ray: a lens that folds over inside the
+        // frame has pixels no ray reaches.
+        let k = intrinsics_for(cfg.width, cfg.height);
+        let (w, h) = (f64::from(cfg.width) - 0.5, f64::from(cfg.height) - 0.5);
+        let border = (0..=cfg.width).flat_map(|x| [(f64::from(x) - 0.5, -0.5), (f64::from(x) - 0.5, h)]);
+        let border = border.chain((0..=cfg.height).flat_map(|y| [(-0.5, f64::from(y) - 0.5), (w, f64::from(y) - 0.5)]));
+        for (u, v) in border {
+            if d.undistort_pixel(&k, u, v).is_none() {
+                return bad(format!("distortion {d:?} folds over at pixel ({u}, {v}) of a {}x{} frame", cfg.width, cfg.height));
+            }
+        }
     }
     Ok(())
 }

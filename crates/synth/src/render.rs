@@ -7,7 +7,7 @@
 use glam::{DMat3, DVec3, Vec3};
 use image::RgbImage;
 use rayon::prelude::*;
-use structmdc_features::{DepthMap, Intrinsics, LineFeature, PointFeature, Pose};
+use structmdc_features::{DepthMap, Distortion, Intrinsics, LineFeature, PointFeature, Pose};
 
 use crate::cull::{self, Cone};
 use crate::scene::{Hit, Scene, SHADOW_T_MAX};
@@ -44,18 +44,57 @@ struct Camera {
     eye: DVec3,
     world_to_cam_rot: DMat3,
     k: Intrinsics,
+    /// The lens the image is seen through (`None`: a pinhole).
+    distortion: Option<Distortion>,
 }
 
 impl Camera {
-    fn new(pose: &Pose, k: &Intrinsics) -> Self {
+    fn new(pose: &Pose, k: &Intrinsics, distortion: Option<&Distortion>) -> Self {
         let m = pose.camera_to_world;
         let rot = DMat3::from_cols(m.x_axis.truncate(), m.y_axis.truncate(), m.z_axis.truncate());
-        Self { rot, eye: m.w_axis.truncate(), world_to_cam_rot: rot.transpose(), k: *k }
+        Self { rot, eye: m.w_axis.truncate(), world_to_cam_rot: rot.transpose(), k: *k, distortion: distortion.copied() }
     }
-    /// World direction of the ray through pixel `(x, y)`, scaled so its camera-frame z is 1.
+    /// The pinhole pixel of image pixel `(x, y)`: itself, or where the lens bends its ray from.
+    /// A pixel without an inverse (where the lens folds over; the configuration refuses such
+    /// frames) keeps its own position.
+    #[inline]
+    fn pinhole(&self, x: f64, y: f64) -> (f64, f64) {
+        match &self.distortion {
+            None => (x, y),
+            Some(d) => d.undistort_pixel(&self.k, x, y).unwrap_or((x, y)),
+        }
+    }
+    /// World direction of the ray through pinhole pixel `(x, y)`, scaled so its camera-frame z is 1.
+    #[inline]
+    fn pinhole_ray(&self, x: f64, y: f64) -> DVec3 {
+        self.rot * DVec3::new((x - self.k.cx) / self.k.fx, (y - self.k.cy) / self.k.fy, 1.0)
+    }
+    /// World direction of the ray through image pixel `(x, y)`, scaled so its camera-frame z is 1.
     #[inline]
     fn ray(&self, x: f64, y: f64) -> DVec3 {
-        self.rot * DVec3::new((x - self.k.cx) / self.k.fx, (y - self.k.cy) / self.k.fy, 1.0)
+        let (u, v) = self.pinhole(x, y);
+        self.pinhole_ray(u, v)
+    }
+    /// Rays round the image rectangle `[xa, xb] x [ya, yb]` that every ray through it lies
+    /// between (see `Cone::around`). A pinhole's are the corners' rays; through a lens the
+    /// rectangle's border bends, so the pinhole rectangle bounding its border (sampled every
+    /// pixel, grown by a pixel for the bend between samples) gives them.
+    fn bounding_rays(&self, xa: f64, ya: f64, xb: f64, yb: f64) -> [DVec3; 4] {
+        if self.distortion.is_none() {
+            return [self.ray(xa, ya), self.ray(xb, ya), self.ray(xa, yb), self.ray(xb, yb)];
+        }
+        let n = ((xb - xa).max(yb - ya).ceil() as usize).max(1);
+        let (mut lo, mut hi) = ((f64::INFINITY, f64::INFINITY), (f64::NEG_INFINITY, f64::NEG_INFINITY));
+        for i in 0..=n {
+            let t = i as f64 / n as f64;
+            let (x, y) = (xa + (xb - xa) * t, ya + (yb - ya) * t);
+            for (u, v) in [self.pinhole(x, ya), self.pinhole(x, yb), self.pinhole(xa, y), self.pinhole(xb, y)] {
+                lo = (lo.0.min(u), lo.1.min(v));
+                hi = (hi.0.max(u), hi.1.max(v));
+            }
+        }
+        let (lo, hi) = ((lo.0 - 1.0, lo.1 - 1.0), (hi.0 + 1.0, hi.1 + 1.0));
+        [self.pinhole_ray(lo.0, lo.1), self.pinhole_ray(hi.0, lo.1), self.pinhole_ray(lo.0, hi.1), self.pinhole_ray(hi.0, hi.1)]
     }
     fn to_camera(&self, p: DVec3) -> DVec3 {
         self.world_to_cam_rot * (p - self.eye)
@@ -67,7 +106,23 @@ const TILE: usize = 16;
 
 /// Renders `scene` from `pose` (camera to world, OpenCV axes: x right, y down, z forward).
 pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: u32, height: u32) -> RenderedFrame {
-    let cam = Camera::new(pose, intrinsics);
+    render_frame_through(scene, pose, intrinsics, None, width, height)
+}
+
+/// [`render_frame`] seen through a lens with `distortion` (`None`: a pinhole, the same frame):
+/// colour, depth and surface ids are the distorted image's (each pixel's ray bent by the lens,
+/// depth still its camera-frame z), while `lines` and `corners` stay the pinhole projection with
+/// `intrinsics`, where the 3D segments are straight: what an undistorted frame of the same camera
+/// shows.
+pub fn render_frame_through(
+    scene: &Scene,
+    pose: &Pose,
+    intrinsics: &Intrinsics,
+    distortion: Option<&Distortion>,
+    width: u32,
+    height: u32,
+) -> RenderedFrame {
+    let cam = Camera::new(pose, intrinsics, distortion);
     let (w, h) = (width as usize, height as usize);
 
     // Per frame: every primitive's bounding sphere, and per tile the primitives its camera rays
@@ -84,7 +139,7 @@ pub fn render_frame(scene: &Scene, pose: &Pose, intrinsics: &Intrinsics, width: 
         .map(|t| {
             let (x0, y0, x1, y1) = tile_rect(t);
             let (xa, ya, xb, yb) = (x0 as f64 - 0.5, y0 as f64 - 0.5, x1 as f64 - 0.5, y1 as f64 - 0.5);
-            let cone = Cone::around(cam.eye, &[cam.ray(xa, ya), cam.ray(xb, ya), cam.ray(xa, yb), cam.ray(xb, yb)]);
+            let cone = Cone::around(cam.eye, &cam.bounding_rays(xa, ya, xb, yb));
             cull::candidates(&cone, &spheres, |_| true)
         })
         .collect();

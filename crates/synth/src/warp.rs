@@ -5,7 +5,7 @@
 use glam::{DMat4, DVec3};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
-use structmdc_features::{DepthMap, Intrinsics};
+use structmdc_features::{sample_rgb_bilinear, DepthMap, Intrinsics};
 
 /// Result of [`photometric_error`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -16,21 +16,6 @@ pub struct WarpStats {
     pub pixels: usize,
     /// `pixels` over the target's pixel count.
     pub overlap: f64,
-}
-
-fn bilinear(img: &RgbImage, x: f64, y: f64) -> [f64; 3] {
-    let (w, h) = (img.width() as i64, img.height() as i64);
-    let (x0, y0) = (x.floor() as i64, y.floor() as i64);
-    let (fx, fy) = (x - x0 as f64, y - y0 as f64);
-    let px = |xx: i64, yy: i64| img.get_pixel(xx.clamp(0, w - 1) as u32, yy.clamp(0, h - 1) as u32).0;
-    let (a, b, c, d) = (px(x0, y0), px(x0 + 1, y0), px(x0, y0 + 1), px(x0 + 1, y0 + 1));
-    let mut out = [0.0; 3];
-    for ch in 0..3 {
-        let top = a[ch] as f64 * (1.0 - fx) + b[ch] as f64 * fx;
-        let bottom = c[ch] as f64 * (1.0 - fx) + d[ch] as f64 * fx;
-        out[ch] = (top * (1.0 - fy) + bottom * fy) / 255.0;
-    }
-    out
 }
 
 /// Target pixels visible in the source under `target_to_source` (target camera frame to source
@@ -84,7 +69,7 @@ pub fn photometric_error_masked(
             if q.x < 0.0 || q.y < 0.0 || q.x > (source.width() - 1) as f64 || q.y > (source.height() - 1) as f64 {
                 continue;
             }
-            let s = bilinear(source, q.x, q.y);
+            let s = sample_rgb_bilinear(source, q.x, q.y);
             let t = target.get_pixel(x, y).0;
             sum += (0..3).map(|c| (s[c] - t[c] as f64 / 255.0).abs()).sum::<f64>() / 3.0;
             n += 1;

@@ -188,7 +188,17 @@ fn sparse_points_take_ground_truth_depth() {
 }
 
 fn small(out: &Path) -> SynthConfig {
-    SynthConfig { out: out.to_path_buf(), sequences: 2, frames: 3, width: 64, height: 48, seed: 5, density: 40, noise: 0.01 }
+    SynthConfig {
+        out: out.to_path_buf(),
+        sequences: 2,
+        frames: 3,
+        width: 64,
+        height: 48,
+        seed: 5,
+        density: 40,
+        noise: 0.01,
+        distortion: None,
+    }
 }
 
 #[test]
@@ -346,4 +356,44 @@ fn existing_data_sets_are_not_overwritten() {
     let e = generate_with(&inside, &GenerateOptions { force: true }).unwrap_err();
     assert!(matches!(e, SynthError::NotOurs { .. }), "{e}");
     assert!(!d.path().join("void_40/data/void_40").exists());
+}
+
+#[test]
+fn a_lens_bends_each_pixel_to_its_pinhole_ray() {
+    // Through a barrel lens, pixel p sees what the pinhole camera sees at undistort(p): the same
+    // surface and, where undistort(p) is a pixel centre's neighbourhood on one surface, about the
+    // same depth. Checked at the pixels whose pinhole position rounds within 0.1 px.
+    let lens = structmdc_features::Distortion::new(-0.25, 0.06, 0.001, -0.0008, 0.0);
+    let spec = random_sequence(3, 0);
+    let k = intrinsics_for(W, H);
+    let pose = spec.trajectory.pose(5.0);
+    let pinhole = render_frame(&spec.scene, &pose, &k, W, H);
+    let bent = render_frame_through(&spec.scene, &pose, &k, Some(&lens), W, H);
+    assert_eq!(render_frame_through(&spec.scene, &pose, &k, None, W, H), pinhole);
+    assert_eq!(bent.lines, pinhole.lines, "GT lines stay the pinhole projection");
+    let (mut checked, mut same) = (0, 0);
+    for y in 0..H {
+        for x in 0..W {
+            let (u, v) = lens.undistort_pixel(&k, f64::from(x), f64::from(y)).unwrap();
+            let (ur, vr) = (u.round(), v.round());
+            if (u - ur).abs() > 0.1 || (v - vr).abs() > 0.1 || ur < 0.0 || vr < 0.0 || ur >= f64::from(W) || vr >= f64::from(H) {
+                continue;
+            }
+            let i = (y * W + x) as usize;
+            let j = (vr as u32 * W + ur as u32) as usize;
+            checked += 1;
+            if bent.surface[i] == pinhole.surface[j] && (bent.depth.data[i] - pinhole.depth.data[j]).abs() < 0.02 * pinhole.depth.data[j] {
+                same += 1;
+            }
+        }
+    }
+    assert!(checked > 200, "{checked}");
+    assert!(same as f64 > 0.97 * checked as f64, "{same} of {checked}");
+    // The corners moved: a pinhole image is not the bent one.
+    assert_ne!(bent.depth, pinhole.depth);
+    // A lens that folds over inside the frame is refused; None keeps synth_config.json's bytes.
+    let dir = tempfile::tempdir().unwrap();
+    let folding = structmdc_features::Distortion::new(-2.0, 0.0, 0.0, 0.0, 0.0);
+    assert!(matches!(generate(&SynthConfig { distortion: Some(folding), ..small(dir.path()) }), Err(SynthError::InvalidConfig(_))));
+    assert!(!serde_json::to_string(&small(dir.path())).unwrap().contains("distortion"));
 }
