@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use structmdc_detect::DetectConfig;
-use structmdc_features::FeatureBudget;
+use structmdc_features::{Distortion, FeatureBudget};
 use structmdc_mesh::MeshConfig;
 
 pub use structmdc_raster::FillMode;
@@ -67,6 +67,33 @@ impl Default for RunOptions {
     }
 }
 
+/// The paper's undistortion of VOID's frames before line extraction (sec. IV-A;
+/// docs/undistortion.md): each frame is remapped from the lens's distorted image into the pinhole
+/// image of the same `K`, then `crop_margin` pixels come off every side (640x480 -> 608x448) and
+/// `K`'s `cx`, `cy` shift by it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Undistort {
+    /// The camera's plumb-bob coefficients. VOID's are not given by its release or anywhere this
+    /// project can read, so there is no default: the caller gives them.
+    pub distortion: Distortion,
+    /// Pixels cropped from each side after undistortion ([`AUTHORS_CROPPED_MARGIN`], 16: the
+    /// paper's 608x448 of 640x480).
+    #[serde(default = "default_crop_margin")]
+    pub crop_margin: u32,
+}
+
+fn default_crop_margin() -> u32 {
+    AUTHORS_CROPPED_MARGIN
+}
+
+impl Undistort {
+    /// `distortion` with the paper's 16 px crop.
+    pub fn new(distortion: Distortion) -> Self {
+        Self { distortion, crop_margin: AUTHORS_CROPPED_MARGIN }
+    }
+}
+
 /// `cargo xtask prepare-void --root VOID_RELEASE_DIR --density 150 --out DIR [--points detect|void] [--offset 5]
 /// [--budget paper|unconstrained]`.
 ///
@@ -93,6 +120,10 @@ pub struct PrepareVoidConfig {
     pub mesh: MeshConfig,
     /// Mesh depth fill: `plane` (perspective-correct, default) or `image-linear` (the authors' code).
     pub mode: FillMode,
+    /// Undistort and crop every frame before feature extraction (`None`, the default: frames as
+    /// given; docs/undistortion.md says why).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub undistort: Option<Undistort>,
     #[serde(flatten)]
     pub run: RunOptions,
 }
@@ -109,6 +140,7 @@ impl Default for PrepareVoidConfig {
             detect: DetectConfig::default(),
             mesh: MeshConfig::default(),
             mode: FillMode::default(),
+            undistort: None,
             run: RunOptions::default(),
         }
     }

@@ -60,7 +60,7 @@ mod void_authors;
 pub use compare::{compare_sketch_to_scaffold, SketchComparison};
 pub use config::{
     BudgetPreset, FillMode, PointSource, PrepareNyuConfig, PreparePladConfig, PrepareVoidAuthorsConfig, PrepareVoidConfig, RunOptions,
-    AUTHORS_CROPPED_MARGIN, AUTHORS_VOID_DIR, PLAD_TEST_SEQUENCES,
+    Undistort, AUTHORS_CROPPED_MARGIN, AUTHORS_VOID_DIR, PLAD_TEST_SEQUENCES,
 };
 pub use engine::{CountRange, FeatureTotals, FrameStats, PerFrameCounts, PrepareReport, StageSeconds, Timing};
 pub use error::{FailedFrame, PrepareError, Result};

@@ -7,14 +7,14 @@ use serde::Serialize;
 use structmdc_detect::{detect_features, extract_features, sample_depth};
 use structmdc_features::{
     read_depth_png_sized, read_intrinsics, read_pose, read_validity_png_sized, BadVoidEntry, DepthMap, Mask, PointFeature, Split,
-    VoidDataset, VoidSample,
+    UndistortMap, VoidDataset, VoidSample,
 };
 
 use crate::common::{depth_points, masked_depth, probe_image_size, read_rgb_at, run_and_finish, RunSpec};
 use crate::engine::{validate_common, FrameDone, Job, PrepareReport, StageSeconds, TripletRule};
 use crate::error::{FrameError, PrepareError, Result};
 use crate::frame::{cdt_sketch, spread_order, write_frame, FrameOut, Maps, Source};
-use crate::{PointSource, PrepareVoidConfig};
+use crate::{PointSource, PrepareVoidConfig, Undistort};
 
 /// The part of the configuration the outputs depend on (not `out`, `offset`, threads, limit or
 /// progress): its hash stamps every frame.
@@ -29,6 +29,9 @@ struct Hashed<'a> {
     detect: &'a structmdc_detect::DetectConfig,
     mesh: &'a structmdc_mesh::MeshConfig,
     mode: crate::FillMode,
+    /// Absent without undistortion, so stamps of runs without it keep their hash.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    undistort: Option<&'a Undistort>,
     /// What the outputs hold (2: the features JSON is the ranked pool, the PNGs the budgeted
     /// P+L+M input; 1, unnamed: the shared 150 budget), so earlier stamps go stale.
     layout: u32,
@@ -82,6 +85,12 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         return Err(PrepareError::Dataset { root: ds.density_dir(), message: "the train and test lists name no frames".into() });
     }
     let size = probe_image_size(cfg.image_size, samples.iter().flatten().map(|s| &s.image));
+    if let Some(u) = &cfg.undistort {
+        // Bad coefficients or a margin larger than the frames stop the run before any frame.
+        let [w, h] = size.unwrap_or([640, 480]);
+        UndistortMap::new(&structmdc_features::Intrinsics::VOID, &u.distortion, w, h, u.crop_margin)
+            .map_err(|e| PrepareError::Config(format!("undistort: {e}")))?;
+    }
     let hashed = Hashed {
         dataset: "void",
         version: env!("CARGO_PKG_VERSION"),
@@ -92,6 +101,7 @@ pub fn prepare_void(cfg: &PrepareVoidConfig) -> Result<PrepareReport> {
         detect: &cfg.detect,
         mesh: &cfg.mesh,
         mode: cfg.mode,
+        undistort: cfg.undistort.as_ref(),
         layout: crate::engine::LAYOUT,
     };
     let spec = RunSpec {
@@ -116,6 +126,30 @@ fn void_points(sparse: DepthMap, validity: &Mask) -> Vec<PointFeature> {
     spread_order(depth_points(&masked_depth(sparse, validity)), w, h, None)
 }
 
+/// A frame undistorted and cropped (`Undistort`): image bilinear, ground truth nearest, `K`
+/// shifted; VIO points moved to where they undistort (exactly, not through a resampled map).
+struct Undistorted {
+    rgb: structmdc_features::RgbImage,
+    gt: DepthMap,
+    k: structmdc_features::Intrinsics,
+    vio: Option<Vec<PointFeature>>,
+}
+
+fn undistort_frame(
+    u: &Undistort,
+    k: &structmdc_features::Intrinsics,
+    rgb: &structmdc_features::RgbImage,
+    gt: &DepthMap,
+    vio: Option<Vec<PointFeature>>,
+) -> Result<Undistorted, String> {
+    let map = UndistortMap::new(k, &u.distortion, rgb.width(), rgb.height(), u.crop_margin).map_err(|e| e.to_string())?;
+    let vio = vio.map(|points| {
+        let moved = points.iter().filter_map(|p| map.map_point(p.x, p.y).map(|(x, y)| PointFeature { x, y, ..*p })).collect();
+        spread_order(moved, map.width, map.height, None)
+    });
+    Ok(Undistorted { rgb: map.remap_rgb(rgb), gt: map.remap_depth(gt), k: map.intrinsics, vio })
+}
+
 fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>) -> Result<FrameDone, FrameError> {
     let mut sec = StageSeconds::default();
     let t = Instant::now();
@@ -134,17 +168,27 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
     if let Some(p) = &s.absolute_pose {
         read_pose(p)?;
     }
+    // Features are extracted from the undistorted frame, as the paper does: lines are straight
+    // only there, and the sampled depth then lines up with the undistorted ground truth.
+    let undistorted = match &cfg.undistort {
+        None => None,
+        Some(u) => Some(undistort_frame(u, &k, &rgb, &gt, vio.clone()).map_err(|e| FrameError::about(&s.image, e))?),
+    };
+    let (rgb_used, gt_used, k_used, vio) = match &undistorted {
+        None => (&rgb, &gt, &k, vio),
+        Some(u) => (&u.rgb, &u.gt, &u.k, u.vio.clone()),
+    };
     sec.read = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
     let blame = |e: structmdc_detect::DetectError| FrameError::about(&s.image, e);
     let (features, stats) = match vio {
-        None => extract_features(&rgb, &gt, &k, &cfg.detect).map_err(blame)?,
+        None => extract_features(rgb_used, gt_used, k_used, &cfg.detect).map_err(blame)?,
         Some(points) => {
             // Lines only from detection (no corners): the pool's lines; every VIO point is kept.
-            let mut det = detect_features(&rgb, &cfg.detect).map_err(blame)?;
+            let mut det = detect_features(rgb_used, &cfg.detect).map_err(blame)?;
             det.corners.clear();
-            let (mut ff, st) = sample_depth(&det, &gt, &k, &cfg.detect).map_err(blame)?;
+            let (mut ff, st) = sample_depth(&det, gt_used, k_used, &cfg.detect).map_err(blame)?;
             ff.points = points;
             (ff, st)
         }
@@ -152,12 +196,16 @@ fn prepare_frame(cfg: &PrepareVoidConfig, s: &VoidSample, size: Option<[u32; 2]>
     sec.detect = t.elapsed().as_secs_f64();
 
     let (input, sketch) = cdt_sketch(&features, &cfg.detect.budget, &cfg.mesh, cfg.mode, &s.image, &mut sec)?;
+    let (image, ground_truth, intrinsics) = match &undistorted {
+        None => (Source::File(&s.image), Source::File(&s.ground_truth), Source::File(&s.intrinsics)),
+        Some(u) => (Source::Data(&u.rgb), Source::Data(&u.gt), Source::Data(&u.k)),
+    };
     let out = FrameOut {
         sequence: &s.sequence,
         timestamp: &s.timestamp,
-        image: Source::File(&s.image),
-        ground_truth: Source::File(&s.ground_truth),
-        intrinsics: Source::File(&s.intrinsics),
+        image,
+        ground_truth,
+        intrinsics,
         pose: s.absolute_pose.as_deref(),
         features: &features,
         input: &input,

@@ -17,7 +17,17 @@ use structmdc_synth::{generate, SynthConfig};
 use structmdc_train::{read_log, run_training, TrainConfig, TrainOverrides, TrainRecord};
 
 fn prepare(dir: &Path, sequences: usize, frames: usize, w: u32, h: u32) -> std::path::PathBuf {
-    let synth = SynthConfig { out: dir.join("release"), sequences, frames, width: w, height: h, seed: 1, density: 150, noise: 0.01, distortion: None };
+    let synth = SynthConfig {
+        out: dir.join("release"),
+        sequences,
+        frames,
+        width: w,
+        height: h,
+        seed: 1,
+        density: 150,
+        noise: 0.01,
+        distortion: None,
+    };
     generate(&synth).expect("synth");
     let out = dir.join("prepared");
     let cfg = PrepareVoidConfig {

@@ -8,7 +8,17 @@ use structmdc_synth::{generate, SynthConfig, SynthReport};
 
 /// `sequences x frames` synthetic frames at `w x h` in VOID's layout under `dir/release`.
 pub fn synth(dir: &Path, sequences: usize, frames: usize, w: u32, h: u32) -> SynthReport {
-    let cfg = SynthConfig { out: dir.join("release"), sequences, frames, width: w, height: h, seed: 7, density: 150, noise: 0.01, distortion: None };
+    let cfg = SynthConfig {
+        out: dir.join("release"),
+        sequences,
+        frames,
+        width: w,
+        height: h,
+        seed: 7,
+        density: 150,
+        noise: 0.01,
+        distortion: None,
+    };
     generate(&cfg).expect("synthetic VOID set")
 }
 

@@ -11,7 +11,17 @@ use structmdc_train::{ModelSize, TrainConfig};
 /// Generates `sequences x frames` synthetic frames at `w x h` and prepares them under
 /// `dir/prepared` (offset 1; VIO points from the synthetic sparse depth plus detected lines).
 pub fn prepared(dir: &Path, sequences: usize, frames: usize, w: u32, h: u32) -> PathBuf {
-    let synth = SynthConfig { out: dir.join("release"), sequences, frames, width: w, height: h, seed: 11, density: 150, noise: 0.01, distortion: None };
+    let synth = SynthConfig {
+        out: dir.join("release"),
+        sequences,
+        frames,
+        width: w,
+        height: h,
+        seed: 11,
+        density: 150,
+        noise: 0.01,
+        distortion: None,
+    };
     generate(&synth).expect("synthetic VOID set");
     let out = dir.join("prepared");
     let cfg = PrepareVoidConfig {
