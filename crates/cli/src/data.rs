@@ -31,6 +31,14 @@ pub struct SynthVoidArgs {
     /// Regenerate over an earlier synthetic set in --out (a real release is never overwritten).
     #[arg(long)]
     pub force: bool,
+    /// Render through a lens with these plumb-bob coefficients, k1,k2,p1,p2[,k3] (default: a
+    /// pinhole). gt_lines/ stays the pinhole projection (docs/undistortion.md).
+    #[arg(long, value_parser = parse_distortion, allow_hyphen_values = true)]
+    pub distortion: Option<structmdc_features::Distortion>,
+}
+
+fn parse_distortion(s: &str) -> Result<structmdc_features::Distortion, String> {
+    structmdc_features::Distortion::parse(s).map_err(|e| e.to_string())
 }
 
 pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
@@ -43,7 +51,7 @@ pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
         seed: a.seed,
         density: a.density,
         noise: a.noise,
-        distortion: None,
+        distortion: a.distortion,
     };
     eprintln!(
         "synth-void: rendering {} sequences x {} frames at {}x{} into {}",
@@ -165,11 +173,52 @@ pub struct PrepareVoidArgs {
     pub budget: Option<BudgetArg>,
     /// Pixels cropped from each side of the frames K.txt describes: cx and cy are shifted by it
     /// (--layout authors: 16 by default, as the authors' VOID scripts pass; their frames are the
-    /// 608x448 centre of the 640x480 ones).
+    /// 608x448 centre of the 640x480 ones; with --undistort: cropped after undistortion, 16 by
+    /// default, the paper's 608x448).
     #[arg(long)]
     pub cropped_margin: Option<u32>,
+    /// Undistort every frame (plumb-bob, coefficients from --distortion or --distortion-file) into
+    /// the pinhole frame of its K before feature extraction, then crop --cropped-margin from each
+    /// side, K shifted by it (docs/undistortion.md). Off by default: VOID's coefficients are not
+    /// known here.
+    #[arg(long)]
+    pub undistort: bool,
+    /// The camera's plumb-bob coefficients for --undistort: k1,k2,p1,p2[,k3] (OpenCV's order).
+    #[arg(long, value_parser = parse_distortion, allow_hyphen_values = true, conflicts_with = "distortion_file")]
+    pub distortion: Option<structmdc_features::Distortion>,
+    /// The same as a JSON file: {"k1": .., "k2": .., "p1": .., "p2": .., "k3": ..} (missing ones 0).
+    #[arg(long)]
+    pub distortion_file: Option<PathBuf>,
     #[command(flatten)]
     pub run: RunArgs,
+}
+
+/// `--undistort` with its coefficients and margin, or `None`; coefficients without `--undistort`
+/// are refused rather than silently unused.
+pub(crate) fn undistort_of(a: &PrepareVoidArgs) -> Result<Option<structmdc_prepare::Undistort>> {
+    let distortion = match (&a.distortion, &a.distortion_file) {
+        (Some(d), _) => Some(*d),
+        (None, Some(p)) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let d: structmdc_features::Distortion =
+                serde_json::from_str(&text).with_context(|| format!("{}: not a distortion object", p.display()))?;
+            d.validate().with_context(|| p.display().to_string())?;
+            Some(d)
+        }
+        (None, None) => None,
+    };
+    match (a.undistort, distortion) {
+        (false, None) => Ok(None),
+        (false, Some(_)) => bail!("prepare-void: --distortion/--distortion-file apply with --undistort"),
+        (true, None) => bail!(
+            "prepare-void --undistort needs the camera's coefficients (--distortion k1,k2,p1,p2[,k3] or --distortion-file): \
+             VOID's release gives none (docs/undistortion.md)"
+        ),
+        (true, Some(distortion)) => Ok(Some(structmdc_prepare::Undistort {
+            distortion,
+            crop_margin: a.cropped_margin.unwrap_or(structmdc_prepare::AUTHORS_CROPPED_MARGIN),
+        })),
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -223,10 +272,12 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
     if a.layout == LayoutArg::Authors {
         return prepare_void_authors(a);
     }
-    if a.cropped_margin.is_some_and(|m| m != 0) {
-        bail!("prepare-void: --cropped-margin applies to --layout authors (VOID's own frames are not cropped)");
+    let undistort = undistort_of(&a)?;
+    if undistort.is_none() && a.cropped_margin.is_some_and(|m| m != 0) {
+        bail!("prepare-void: --cropped-margin applies to --layout authors or --undistort (VOID's own frames are not cropped)");
     }
     let mut cfg = structmdc_prepare::PrepareVoidConfig {
+        undistort,
         root: a.root,
         density: a.density,
         out: a.out,
@@ -237,8 +288,12 @@ pub fn prepare_void(a: PrepareVoidArgs) -> Result<()> {
         ..Default::default()
     };
     cfg.detect.budget = structmdc_prepare::BudgetPreset::from(a.budget.unwrap_or(BudgetArg::Paper)).budget();
+    let undistorting = match &cfg.undistort {
+        None => String::new(),
+        Some(u) => format!(", undistorted with {:?} and cropped by {} px", u.distortion, u.crop_margin),
+    };
     eprintln!(
-        "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {} (budget {}, offset {})",
+        "prepare-void: detecting features, sampling depth, meshing {}/void_{} into {} (budget {}, offset {}{undistorting})",
         cfg.root.display(),
         cfg.density,
         cfg.out.display(),
@@ -259,6 +314,10 @@ fn prepare_void_authors(a: PrepareVoidArgs) -> Result<()> {
     }
     if a.mode != FillModeArg::Plane {
         ignored.push("--mode");
+    }
+    if a.undistort || a.distortion.is_some() || a.distortion_file.is_some() {
+        // Their frames are undistorted already.
+        ignored.push("--undistort");
     }
     if !ignored.is_empty() {
         bail!("prepare-void --layout authors takes no {}: its features and mesh depth are the release's own", ignored.join(" or "));

@@ -117,6 +117,34 @@ mod tests {
     }
 
     #[test]
+    fn undistort_takes_coefficients_from_the_command_line_or_a_file() {
+        let parse = |extra: &[&str]| {
+            let mut argv = vec!["structmdc", "prepare-void", "--root", "r", "--out", "o"];
+            argv.extend_from_slice(extra);
+            match Cli::try_parse_from(&argv).unwrap_or_else(|e| panic!("{argv:?}: {e}")).command {
+                Cmd::PrepareVoid(a) => data::undistort_of(&a),
+                _ => unreachable!(),
+            }
+        };
+        let u = parse(&["--undistort", "--distortion", "-0.1,0.02,0.001,-0.002"]).unwrap().unwrap();
+        assert_eq!(u.distortion, structmdc_features::Distortion::new(-0.1, 0.02, 0.001, -0.002, 0.0));
+        assert_eq!(u.crop_margin, 16);
+        let dir = std::env::temp_dir().join(format!("structmdc-cli-distortion-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("d.json");
+        std::fs::write(&file, r#"{"k1": -0.2, "k3": 0.01}"#).unwrap();
+        let u = parse(&["--undistort", "--distortion-file", file.to_str().unwrap(), "--cropped-margin", "8"]).unwrap().unwrap();
+        assert_eq!((u.distortion.k1, u.distortion.k3, u.crop_margin), (-0.2, 0.01, 8));
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(parse(&[]).unwrap().is_none());
+        // No coefficients (VOID's are unknown), or coefficients without --undistort: refused.
+        assert!(parse(&["--undistort"]).is_err());
+        assert!(parse(&["--distortion", "0,0,0,0"]).is_err());
+        let argv = ["structmdc", "prepare-void", "--root", "r", "--out", "o", "--undistort", "--distortion", "1,2"];
+        assert!(Cli::try_parse_from(argv).is_err());
+    }
+
+    #[test]
     fn fixed_choices_are_usage_errors_with_the_choices_listed() {
         let bad = [
             vec!["structmdc", "eval", "--data", "d", "--split", "validation"],
