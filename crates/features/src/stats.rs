@@ -16,6 +16,20 @@ pub fn median(values: &mut [f64]) -> f64 {
     }
 }
 
+/// This process's peak resident memory (Linux `VmHWM`, MiB); `None` where `/proc` does not say.
+pub fn peak_rss_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kib: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Resets [`peak_rss_mib`] to the current resident memory (Linux >= 4.0: `5` to
+/// `/proc/self/clear_refs`), so that one process can measure the peaks of several runs in turn.
+/// `false` where that is not possible (the peak then covers everything before too).
+pub fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -49,18 +63,4 @@ mod tests {
             prop_assert!(lo <= m && m <= hi);
         }
     }
-}
-
-/// This process's peak resident memory (Linux `VmHWM`, MiB); `None` where `/proc` does not say.
-pub fn peak_rss_mib() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let kib: f64 = s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// Resets [`peak_rss_mib`] to the current resident memory (Linux >= 4.0: `5` to
-/// `/proc/self/clear_refs`), so that one process can measure the peaks of several runs in turn.
-/// `false` where that is not possible (the peak then covers everything before too).
-pub fn reset_peak_rss() -> bool {
-    std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
