@@ -71,12 +71,33 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
     }
     let sketch = structmdc_features::median(&mut sketch_ms);
 
-    println!("| model | forward median ms | min | max | parameters |");
-    println!("|---|---|---|---|---|");
+    let peak = report.gemm_gflops;
+    println!("| model | forward median ms | min | max | parameters | GMAC | GFLOP/s | of GEMM peak |");
+    println!("|---|---|---|---|---|---|---|---|");
     for e in &report.entries {
-        println!("| {} | {:.2} | {:.2} | {:.2} | {} |", e.variant.name(), e.median_ms, e.min_ms, e.max_ms, e.parameters);
+        println!(
+            "| {} | {:.2} | {:.2} | {:.2} | {} | {:.2} | {:.1} | {:.0}% |",
+            e.variant.name(),
+            e.median_ms,
+            e.min_ms,
+            e.max_ms,
+            e.parameters,
+            e.macs() as f64 / 1e9,
+            e.gflops(),
+            100.0 * e.gflops() / peak
+        );
     }
-    println!("| structural sketch ({} features, mesh + raster) | {:.2} | | | 0 |", a.features, sketch);
+    println!("| structural sketch ({} features, mesh + raster) | {:.2} | | | 0 | | | |", a.features, sketch);
+    println!();
+    println!("GEMM peak (libtorch, 2048 x 2048 float32 matmul, {} threads): {peak:.1} GFLOP/s", report.threads);
+    println!();
+    println!("| model | stage | GMAC | share of the forward's multiply-adds |");
+    println!("|---|---|---|---|");
+    for e in &report.entries {
+        for (name, m) in ["front end", "encoder", "decoder + head"].iter().zip(e.macs_by_stage) {
+            println!("| {} | {} | {:.3} | {:.0}% |", e.variant.name(), name, m as f64 / 1e9, 100.0 * m as f64 / e.macs().max(1) as f64);
+        }
+    }
     if a.reference {
         println!();
         println!("Reference vs fast forward path ({} threads, {} interleaved iterations of each):", report.threads, a.iters);
@@ -90,11 +111,21 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         }
         if report.entries.iter().any(|e| !e.stages.is_empty()) {
             println!();
-            println!("| model | stage | reference median ms | fast median ms | fast / reference |");
-            println!("|---|---|---|---|---|");
+            println!("| model | stage | reference median ms | fast median ms | fast / reference | fast GFLOP/s | of GEMM peak |");
+            println!("|---|---|---|---|---|---|---|");
             for e in &report.entries {
-                for (stage, r, f) in &e.stages {
-                    println!("| {} | {} | {:.1} | {:.1} | {:.3} |", e.variant.name(), stage, r, f, f / r);
+                for ((stage, r, f), m) in e.stages.iter().zip(e.macs_by_stage) {
+                    let gflops = 2.0 * m as f64 / (f * 1e-3) / 1e9;
+                    println!(
+                        "| {} | {} | {:.1} | {:.1} | {:.3} | {:.1} | {:.0}% |",
+                        e.variant.name(),
+                        stage,
+                        r,
+                        f,
+                        f / r,
+                        gflops,
+                        100.0 * gflops / peak
+                    );
                 }
             }
         }
@@ -192,16 +223,28 @@ pub fn run_train(a: BenchTrainArgs) -> Result<()> {
         a.device
     );
     let rows = run_train_bench(&args)?;
-    println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB |");
-    println!("|---|---|---|---|---|---|---|");
+    let device = structmdc_models::parse_device(&a.device)?;
+    let peak = structmdc_models::gemm_gflops(2048, 5, device);
+    println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB | forward GMAC | step GFLOP/s | of GEMM peak |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         let rss = r.peak_rss_mib.map_or_else(|| "-".to_string(), |m| format!("{m:.0}"));
         println!(
-            "| {} | {:.0} | {:.0} | {:.0} | {:.1} | {} | {} |",
-            r.variant, r.step_ms, r.forward_ms, r.backward_ms, r.optimiser_ms, r.parameters, rss
+            "| {} | {:.0} | {:.0} | {:.0} | {:.1} | {} | {} | {:.1} | {:.1} | {:.0}% |",
+            r.variant,
+            r.step_ms,
+            r.forward_ms,
+            r.backward_ms,
+            r.optimiser_ms,
+            r.parameters,
+            rss,
+            r.forward_macs as f64 / 1e9,
+            r.step_gflops(),
+            100.0 * r.step_gflops() / peak
         );
     }
     println!("(forward: depth network, one pose pass per neighbour and the loss; median of {} steps)", args.iters);
+    println!("(step GFLOP/s counts the backward as twice the forward; GEMM peak: a 2048 x 2048 float32 matmul, {peak:.1} GFLOP/s)");
     if let Some(path) = a.json {
         structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&rows)?.as_bytes())?;
         eprintln!("bench-train: wrote {}", path.display());

@@ -84,18 +84,20 @@ impl Conv {
 
     /// The convolution without its activation (the pose net inserts batch norm in between).
     pub(crate) fn linear(&self, x: &Tensor) -> Tensor {
-        self.conv.forward(x)
+        let y = self.conv.forward(x);
+        crate::macs::record_conv(&y, &self.conv.ws);
+        y
     }
 
     pub(crate) fn forward(&self, x: &Tensor) -> Tensor {
-        self.act.apply(&self.conv.forward(x))
+        self.act.apply(&self.linear(x))
     }
 
     /// The forward of `path` (the fast path fuses the activation into one op).
     pub(crate) fn forward_path(&self, x: &Tensor, path: ForwardPath) -> Tensor {
         match path {
             ForwardPath::Reference => self.forward(x),
-            ForwardPath::Fast => self.act.apply_fast(&self.conv.forward(x)),
+            ForwardPath::Fast => self.act.apply_fast(&self.linear(x)),
         }
     }
 
@@ -111,6 +113,7 @@ impl Conv {
     /// stride s, this on `x[.., ::s, ::s]` gives exactly its output (those are the only pixels it reads).
     pub(crate) fn forward_1x1_unstrided(&self, x: &Tensor) -> Tensor {
         let y = x.conv2d(&self.conv.ws, None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
+        crate::macs::record_conv(&y, &self.conv.ws);
         self.act.apply_fast(&y)
     }
 
@@ -145,7 +148,9 @@ impl Conv {
         let wp = Tensor::cat(&phases, 0); // [4 c_out, c_in, 2, 2], phases (0,0), (0,1), (1,0), (1,1)
         let (h, wd) = hw(x);
         // Padding 1 with a 2x2 kernel: (h + 1) x (w + 1) outputs; output row p reads input rows p-1, p.
-        let y = self.act.apply_fast(&x.conv2d(&wp, None::<Tensor>, [1, 1], [1, 1], [1, 1], 1));
+        let y = x.conv2d(&wp, None::<Tensor>, [1, 1], [1, 1], [1, 1], 1);
+        crate::macs::record_conv(&y, &wp);
+        let y = self.act.apply_fast(&y);
         let os = out.size();
         let dst = out.narrow(1, 0, c_out).view([os[0], c_out, h, 2, wd, 2]);
         for a in 0..2 {

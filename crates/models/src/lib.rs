@@ -21,6 +21,7 @@ mod front_end;
 pub mod host;
 mod import;
 mod layers;
+pub mod macs;
 mod mdr;
 mod model;
 mod pose;
@@ -51,7 +52,7 @@ pub use model::{
 };
 pub use pose::{pose_from_params, rotation_from_axis_angle, PoseNet};
 pub use report::{
-    bench_latency, bench_latency_with, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs, BenchArgs,
-    BenchReport, LatencyEntry, ParameterReport,
+    bench_latency, bench_latency_with, gemm_gflops, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs,
+    BenchArgs, BenchReport, LatencyEntry, ParameterReport,
 };
 pub use seed::{init_on_cpu, seed_generator, SeededGenerator};

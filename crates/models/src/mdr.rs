@@ -114,7 +114,12 @@ impl MeshDepthRefinement {
 
         let w = self.conv_last1.weight();
         let (nb, n4, n7) = (b.size()[1], c4.size()[1], c7.size()[1]);
-        let lin = |x: &Tensor, from: i64, n: i64| x.conv2d(&w.narrow(1, from, n), None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
+        let lin = |x: &Tensor, from: i64, n: i64| {
+            let part = w.narrow(1, from, n);
+            let y = x.conv2d(&part, None::<Tensor>, [1, 1], [0, 0], [1, 1], 1);
+            crate::macs::record_conv(&y, &part);
+            y
+        };
         let pre = lin(&b, 0, nb) + upsample_bilinear(&lin(&c4, nb, n4), size) + upsample_bilinear(&lin(&c7, nb + n4, n7), size);
         let x = self.conv_last1.activation().apply_fast(&pre);
         self.conv_last3.forward_path(&self.conv_last2.forward_path(&x, p), p)

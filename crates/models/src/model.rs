@@ -146,6 +146,18 @@ impl DepthCompletionModel {
         self.forward_stages(path, image, depth, validity, k, |_| {})
     }
 
+    /// The multiply-adds of the (fast) forward's front end, encoder and decoder with the head
+    /// ([`crate::macs::count_macs`]).
+    pub fn macs_by_stage(&self, image: &Tensor, depth: &Tensor, validity: &Tensor, k: &Tensor) -> [u64; 3] {
+        let mut at = [0u64; 3];
+        let _ = tch::no_grad(|| {
+            crate::macs::count_macs(|| {
+                self.forward_stages(ForwardPath::Fast, image, depth, validity, k, |stage| at[stage] = crate::macs::macs_so_far())
+            })
+        });
+        [at[0], at[1] - at[0], at[2] - at[1]]
+    }
+
     /// [`Self::forward_with`] with the milliseconds spent in the front end, the encoder and the
     /// decoder with the head (for the benchmark's per-stage table). On CUDA each stage's clock is
     /// read after the device has finished the stage ([`crate::host::synchronize`]), not when its

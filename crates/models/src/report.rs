@@ -101,6 +101,40 @@ pub struct LatencyEntry {
     /// encoder and the decoder with the head, from separately timed passes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stages: Vec<(String, f64, f64)>,
+    /// Multiply-adds of one forward (fast path) by stage: front end, encoder, decoder with the head.
+    #[serde(default)]
+    pub macs_by_stage: [u64; 3],
+}
+
+impl LatencyEntry {
+    /// Multiply-adds of one forward.
+    pub fn macs(&self) -> u64 {
+        self.macs_by_stage.iter().sum()
+    }
+
+    /// Achieved GFLOP/s of the forward (2 flops a multiply-add) at its median time.
+    pub fn gflops(&self) -> f64 {
+        2.0 * self.macs() as f64 / (self.median_ms * 1e-3) / 1e9
+    }
+}
+
+/// The machine's single-precision peak as libtorch reaches it: the median GFLOP/s of an `n x n`
+/// by `n x n` matrix product on `device` with the current thread count (what a convolution lowered
+/// to GEMM can at best run at).
+pub fn gemm_gflops(n: i64, iters: usize, device: Device) -> f64 {
+    let a = Tensor::randn([n, n], (Kind::Float, device));
+    let b = Tensor::randn([n, n], (Kind::Float, device));
+    let mut times = Vec::with_capacity(iters);
+    for i in 0..iters + 2 {
+        let start = Instant::now();
+        let c = a.matmul(&b);
+        crate::host::synchronize(device);
+        std::hint::black_box(&c);
+        if i >= 2 {
+            times.push(start.elapsed().as_secs_f64());
+        }
+    }
+    2.0 * (n as f64).powi(3) / median(&mut times) / 1e9
 }
 
 /// Forward latency (batch 1, no_grad, after warm-up) of several variants in one run.
@@ -114,6 +148,9 @@ pub struct BenchReport {
     pub entries: Vec<LatencyEntry>,
     /// median(P+L+M+R) / median(P) when both ran (paper: 32.19 / 15.46 = 2.08 on a TITAN V).
     pub ratio_struct_mdc_over_kbnet: Option<f64>,
+    /// [`gemm_gflops`] of a 2048 x 2048 product in the same run, threads and device.
+    #[serde(default)]
+    pub gemm_gflops: f64,
 }
 
 /// Synthetic inputs of the right kind for a variant: an image, sparse (about 0.5 % of pixels) or mesh
@@ -221,6 +258,7 @@ fn bench_paths(
             }
         });
         let parameters = vs.trainable_variables().iter().map(|t| t.numel()).sum();
+        let macs_by_stage = model.macs_by_stage(&image, &depth, &validity, &k);
         let (min_ms, max_ms) = min_max(&fast);
         let median_ms = median(&mut fast);
         let (reference_median_ms, reference_min_ms, reference_max_ms, fast_over_reference) = if reference {
@@ -249,6 +287,7 @@ fn bench_paths(
             reference_max_ms,
             fast_over_reference,
             stages,
+            macs_by_stage,
         });
     }
     let find = |v: Variant| entries.iter().find(|e| e.variant == v).map(|e| e.median_ms);
@@ -264,6 +303,7 @@ fn bench_paths(
         warmup,
         entries,
         ratio_struct_mdc_over_kbnet: ratio,
+        gemm_gflops: gemm_gflops(2048, iters.max(5), device),
     })
 }
 

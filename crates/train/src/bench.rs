@@ -44,6 +44,17 @@ pub struct TrainBenchRow {
     /// Peak resident memory while this variant was built and stepped (MiB); `None` where the
     /// system cannot reset the peak between variants or does not report it.
     pub peak_rss_mib: Option<f64>,
+    /// Multiply-adds of the step's forward: the depth network and both pose passes
+    /// (`structmdc_models::macs`; the loss's elementwise work is not counted).
+    pub forward_macs: u64,
+}
+
+impl TrainBenchRow {
+    /// Achieved GFLOP/s of the step, counting its backward as twice its forward (a convolution's
+    /// input gradient and weight gradient each cost its forward), 2 flops a multiply-add.
+    pub fn step_gflops(&self) -> f64 {
+        2.0 * 3.0 * self.forward_macs as f64 / (self.step_ms * 1e-3) / 1e9
+    }
 }
 
 /// The training configuration a benchmark step runs under: `configs/void-authors.json`'s loop.
@@ -153,9 +164,12 @@ pub fn run_train_bench(args: &TrainBenchArgs) -> Result<Vec<TrainBenchRow>> {
         let batch = synthetic_batch(variant, args.batch_size, args.height, args.width);
         let (_, parameters) = trainer.adam.sizes();
         let mut times = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+        let mut forward_macs = 0;
         for i in 0..args.warmup + args.iters {
             let start = Instant::now();
-            let record = trainer.train_step(&batch, start)?;
+            let (record, macs) = structmdc_models::macs::count_macs(|| trainer.train_step(&batch, start));
+            let record = record?;
+            forward_macs = macs;
             let step_s = start.elapsed().as_secs_f64();
             if i >= args.warmup {
                 let t = &record.time;
@@ -173,6 +187,7 @@ pub fn run_train_bench(args: &TrainBenchArgs) -> Result<Vec<TrainBenchRow>> {
             optimiser_ms: median(&mut optimiser),
             parameters,
             peak_rss_mib: if can_reset { peak_rss_mib() } else { None },
+            forward_macs,
         });
     }
     Ok(rows)
