@@ -1,6 +1,7 @@
 //! A 5x7 bitmap font for tile titles, colour-bar labels and the loss curve's labels, at any integer
-//! scale, flat or turned up for y-axis titles. Written by hand: a text-rendering
-//! crate would bring a TrueType font and a rasteriser for a few dozen upper-case labels.
+//! scale, flat or turned up for y-axis titles. Upper and lower case are distinct, so units print as
+//! written ("mm", "m", not "MM" and mega). Written by hand: a text-rendering crate would bring a
+//! TrueType font and a rasteriser for a few dozen short labels.
 
 use image::RgbImage;
 
@@ -8,7 +9,7 @@ use crate::draw::put_pixel_clipped;
 
 /// Rows of a glyph, 5 bits each (bit 4 = leftmost column).
 fn glyph(c: char) -> [u8; 7] {
-    match c.to_ascii_uppercase() {
+    match c {
         '0' => [0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E],
         '1' => [0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E],
         '2' => [0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F],
@@ -45,6 +46,33 @@ fn glyph(c: char) -> [u8; 7] {
         'X' => [0x11, 0x11, 0x0A, 0x04, 0x0A, 0x11, 0x11],
         'Y' => [0x11, 0x11, 0x11, 0x0A, 0x04, 0x04, 0x04],
         'Z' => [0x1F, 0x01, 0x02, 0x04, 0x08, 0x10, 0x1F],
+        // Lower case: x-height of 5 rows; g, p, q and y sit a row higher to fit their tails.
+        'a' => [0, 0, 0x0E, 0x01, 0x0F, 0x11, 0x0F],
+        'b' => [0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x1E],
+        'c' => [0, 0, 0x0E, 0x10, 0x10, 0x11, 0x0E],
+        'd' => [0x01, 0x01, 0x0D, 0x13, 0x11, 0x11, 0x0F],
+        'e' => [0, 0, 0x0E, 0x11, 0x1F, 0x10, 0x0E],
+        'f' => [0x06, 0x09, 0x08, 0x1C, 0x08, 0x08, 0x08],
+        'g' => [0, 0x0F, 0x11, 0x11, 0x0F, 0x01, 0x0E],
+        'h' => [0x10, 0x10, 0x16, 0x19, 0x11, 0x11, 0x11],
+        'i' => [0x04, 0, 0x0C, 0x04, 0x04, 0x04, 0x0E],
+        'j' => [0x02, 0, 0x06, 0x02, 0x02, 0x12, 0x0C],
+        'k' => [0x10, 0x10, 0x12, 0x14, 0x18, 0x14, 0x12],
+        'l' => [0x0C, 0x04, 0x04, 0x04, 0x04, 0x04, 0x0E],
+        'm' => [0, 0, 0x1A, 0x15, 0x15, 0x11, 0x11],
+        'n' => [0, 0, 0x16, 0x19, 0x11, 0x11, 0x11],
+        'o' => [0, 0, 0x0E, 0x11, 0x11, 0x11, 0x0E],
+        'p' => [0, 0x1E, 0x11, 0x11, 0x1E, 0x10, 0x10],
+        'q' => [0, 0x0F, 0x11, 0x11, 0x0F, 0x01, 0x01],
+        'r' => [0, 0, 0x16, 0x19, 0x10, 0x10, 0x10],
+        's' => [0, 0, 0x0F, 0x10, 0x0E, 0x01, 0x1E],
+        't' => [0x08, 0x08, 0x1C, 0x08, 0x08, 0x09, 0x06],
+        'u' => [0, 0, 0x11, 0x11, 0x11, 0x13, 0x0D],
+        'v' => [0, 0, 0x11, 0x11, 0x11, 0x0A, 0x04],
+        'w' => [0, 0, 0x11, 0x11, 0x15, 0x15, 0x0A],
+        'x' => [0, 0, 0x11, 0x0A, 0x04, 0x0A, 0x11],
+        'y' => [0, 0x11, 0x11, 0x11, 0x0F, 0x01, 0x0E],
+        'z' => [0, 0, 0x1F, 0x02, 0x04, 0x08, 0x1F],
         ' ' => [0; 7],
         '.' => [0, 0, 0, 0, 0, 0x0C, 0x0C],
         ',' => [0, 0, 0, 0, 0x0C, 0x04, 0x08],
@@ -122,15 +150,18 @@ mod tests {
 
     #[test]
     fn glyphs_are_distinct_and_drawn_where_asked() {
-        let chars = "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZ.,:-+=_/|()[]";
+        let chars = "0123456789ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz.,:-+=_/|()[]";
         let glyphs: Vec<[u8; 7]> = chars.chars().map(glyph).collect();
+        let unknown = glyph('\u{3b4}');
         for (i, a) in glyphs.iter().enumerate() {
-            assert!(a.iter().all(|&r| r < 32), "{:?} has a row wider than 5", chars.chars().nth(i));
-            for b in &glyphs[i + 1..] {
-                assert_ne!(a, b);
+            let c = chars.chars().nth(i);
+            assert!(a.iter().all(|&r| r < 32), "{c:?} has a row wider than 5");
+            // Every listed character has its own glyph, not the fallback.
+            assert_ne!(*a, unknown, "{c:?} has no glyph");
+            for (j, b) in glyphs.iter().enumerate().skip(i + 1) {
+                assert_ne!(a, b, "{c:?} and {:?} look the same", chars.chars().nth(j));
             }
         }
-        assert_eq!(glyph('a'), glyph('A'));
         let mut img = RgbImage::new(20, 10);
         draw_text(&mut img, 1, 1, "1", 1, [255, 255, 255]);
         // '1' has its stem in column 2: pixel (1+2, 1+1) is set, (1, 1) is not.
@@ -140,6 +171,23 @@ mod tests {
         // Drawing off the image does not panic.
         draw_text(&mut img, -50, -50, "XYZ", 3, [1, 2, 3]);
         draw_text(&mut img, 15, 5, "WWW", 3, [1, 2, 3]);
+    }
+
+    #[test]
+    fn lower_case_labels_are_not_drawn_upper_case() {
+        let render = |text: &str| {
+            let mut img = RgbImage::new(text_width(text, 1), line_height(1));
+            draw_text(&mut img, 0, 0, text, 1, [255, 255, 255]);
+            img
+        };
+        assert_ne!(render("mm"), render("MM"));
+        assert_ne!(render("0.50 m"), render("0.50 M"));
+        assert_ne!(render("val MAE (mm)"), render("VAL MAE (MM)"));
+        // 'm' is three strokes on the x-height: its top two rows are empty, M's are not.
+        let m = render("m");
+        assert!((0..5).all(|x| m.get_pixel(x, 0).0 == [0, 0, 0] && m.get_pixel(x, 1).0 == [0, 0, 0]));
+        assert_eq!(m.get_pixel(0, 2).0, [255, 255, 255]);
+        assert_eq!(render("M").get_pixel(0, 0).0, [255, 255, 255]);
     }
 
     #[test]
