@@ -22,6 +22,8 @@
 //! - The range test is done in `f32`, the type the depth maps hold, so a ground truth stored as
 //!   `0.2f32` is excluded by the default `0.2` bound as one would expect.
 //! - Per-image RMSE values are averaged (not pooled over all pixels), as KBNet's evaluation does.
+//! - [`evaluate_split`] scores an image's pixels inside a region (the mesh's hull) and outside it
+//!   separately: two [`ImageMetrics`], aggregated like any other.
 //! - An image with no valid pixel has `valid_pixels: 0` and no metrics (`None`, never NaN); the
 //!   aggregate skips it in the means and counts it in `images_without_valid_pixels`.
 //!
@@ -210,6 +212,47 @@ pub fn evaluate_image(
             delta_1_25_3: pct(4),
         }),
     })
+}
+
+/// One image scored twice: on its valid pixels inside a region (the mesh's hull, for the tables'
+/// "where the error is" columns) and on those outside it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RegionSplit {
+    pub inside: ImageMetrics,
+    pub outside: ImageMetrics,
+}
+
+impl RegionSplit {
+    /// Percent of the valid pixels inside the region; `None` when the image has none.
+    pub fn inside_percent(&self) -> Option<f64> {
+        let all = self.inside.valid_pixels + self.outside.valid_pixels;
+        (all > 0).then(|| 100.0 * self.inside.valid_pixels as f64 / all as f64)
+    }
+}
+
+/// [`evaluate_image`] on the pixels of `mask` (all, if `None`) inside `region` (`true` = inside),
+/// and on those outside it; together they are exactly the pixels [`evaluate_image`] scores.
+pub fn evaluate_split(
+    prediction: &[f32],
+    ground_truth: &[f32],
+    mask: Option<&[bool]>,
+    region: &[bool],
+    config: &MetricsConfig,
+) -> Result<RegionSplit, MetricsError> {
+    if region.len() != ground_truth.len() {
+        return Err(MetricsError::LengthMismatch { what: "region", expected: ground_truth.len(), found: region.len() });
+    }
+    let part = |want: bool| -> Result<ImageMetrics, MetricsError> {
+        let m: Vec<bool> = match mask {
+            Some(m) if m.len() != region.len() => {
+                return Err(MetricsError::LengthMismatch { what: "mask", expected: region.len(), found: m.len() })
+            }
+            Some(m) => m.iter().zip(region).map(|(&m, &r)| m && r == want).collect(),
+            None => region.iter().map(|&r| r == want).collect(),
+        };
+        evaluate_image(prediction, ground_truth, Some(&m), config)
+    };
+    Ok(RegionSplit { inside: part(true)?, outside: part(false)? })
 }
 
 /// Metrics averaged over images.

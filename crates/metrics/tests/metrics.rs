@@ -207,3 +207,52 @@ fn authors_delta_rounding_rounds_each_image_before_the_mean() {
     assert!(close(mean(&authors), 23.8), "{}", mean(&authors));
     assert!(close(mean(&MetricsConfig::default()), (100.0 / 3.0 + 100.0 / 7.0) / 2.0));
 }
+
+#[test]
+fn split_by_a_known_rectangle() {
+    // 8x6, the region is the rectangle x in 2..6, y in 1..4 (12 pixels); ground truth 2 m with a
+    // hole inside, at (3, 2), and one outside, at (0, 0). The prediction errs by 125 mm inside
+    // and by -250 mm outside (all exact in binary).
+    let (w, h) = (8usize, 6usize);
+    let inside = |x: usize, y: usize| (2..6).contains(&x) && (1..4).contains(&y);
+    let mut gt = vec![2.0f32; w * h];
+    gt[2 * w + 3] = 0.0;
+    gt[0] = 0.0;
+    let region: Vec<bool> = (0..w * h).map(|i| inside(i % w, i / w)).collect();
+    let pred: Vec<f32> = (0..w * h).map(|i| if region[i] { 2.125 } else { 1.75 }).collect();
+    let cfg = MetricsConfig::default();
+    let s = evaluate_split(&pred, &gt, None, &region, &cfg).unwrap();
+    assert_eq!((s.inside.valid_pixels, s.outside.valid_pixels), (11, 35));
+    assert_eq!(s.inside.errors.unwrap().mae_mm, 125.0);
+    assert_eq!(s.outside.errors.unwrap().mae_mm, 250.0);
+    assert_eq!(s.inside_percent(), Some(100.0 * 11.0 / 46.0));
+    // Together the two parts are the whole image's pixels.
+    let whole = evaluate_image(&pred, &gt, None, &cfg).unwrap();
+    assert_eq!(whole.valid_pixels, 46);
+    assert_eq!(whole.errors.unwrap().mae_mm, (11.0 * 125.0 + 35.0 * 250.0) / 46.0);
+
+    // An extra mask (drop the bottom row) applies to both parts; the region to neither beyond it.
+    let mask: Vec<bool> = (0..w * h).map(|i| i / w != h - 1).collect();
+    let s2 = evaluate_split(&pred, &gt, Some(&mask), &region, &cfg).unwrap();
+    assert_eq!((s2.inside.valid_pixels, s2.outside.valid_pixels), (11, 27));
+    assert_eq!(s2.inside_percent(), Some(100.0 * 11.0 / 38.0));
+
+    // A region covering nothing valid: no inside metrics, share 0; an empty image: no share.
+    let none = vec![false; w * h];
+    let s3 = evaluate_split(&pred, &gt, None, &none, &cfg).unwrap();
+    assert_eq!((s3.inside.valid_pixels, s3.inside.errors), (0, None));
+    assert_eq!(s3.inside_percent(), Some(0.0));
+    let s4 = evaluate_split(&pred, &vec![0.0; w * h], None, &region, &cfg).unwrap();
+    assert_eq!(s4.inside_percent(), None);
+
+    // Per image, then the mean over images, as the whole-image MAE: the inside means of s (125 mm)
+    // and of an image erring by 375 mm inside is 250 mm; the empty part of s3 is left out.
+    let pred2: Vec<f32> = pred.iter().map(|&p| if p == 2.125 { 2.375 } else { p }).collect();
+    let s5 = evaluate_split(&pred2, &gt, None, &region, &cfg).unwrap();
+    let agg = aggregate([&s.inside, &s5.inside, &s3.inside]);
+    assert_eq!((agg.images, agg.images_without_valid_pixels), (3, 1));
+    assert_eq!(agg.mean.unwrap().mae_mm, 250.0);
+
+    assert!(matches!(evaluate_split(&pred, &gt, None, &region[1..], &cfg), Err(MetricsError::LengthMismatch { what: "region", .. })));
+    assert!(matches!(evaluate_split(&pred, &gt, Some(&mask[1..]), &region, &cfg), Err(MetricsError::LengthMismatch { what: "mask", .. })));
+}
