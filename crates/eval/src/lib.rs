@@ -18,6 +18,9 @@
 //!   fill), and of the CDT of points and lines in `plane` and in `image-linear` mode. Mesh depth is
 //!   0 outside the hull, so each is scored twice: on the pixels it covers, and on all pixels with
 //!   0 (an error) outside. Their time is mesh + raster.
+//! - **Where the error is.** Every row's pixels are also scored inside the hull of the frame's CDT
+//!   sketch and outside it, with the share inside ([`HullSplit`]); the tables show the two MAEs
+//!   and the share.
 //! - **Outputs** under `out`: `per_frame/<method>.jsonl`, `summary.json`, `table.{md,tex}`,
 //!   `ablation.{md,tex}`, `figures/<frame>.png` and `figures/<frame>/<method>.ply`, each written
 //!   atomically (temp file, then rename).
@@ -36,6 +39,6 @@ pub mod table;
 pub use config::{EvalConfig, EvalSplit, FigureSelect, PlyFormat, RunCheckpoint, TableFormat};
 pub use error::{EvalError, Result};
 pub use figures::{read_ply, write_ply};
-pub use report::{Coverage, EvalReport, FigureReport, FrameResult, MethodKind, MethodReport, PointCloudFile, Scaffold};
+pub use report::{Coverage, EvalReport, FigureReport, FrameResult, HullSplit, MethodKind, MethodReport, PointCloudFile, Scaffold};
 pub use run::{best_model, checkpoint_label, classical_name, run_eval, split_frames, CLASSICAL};
 pub use table::{paper_name, render_ablation_table, render_table};

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
-use structmdc_metrics::{AggregateMetrics, DepthErrors, MetricsConfig};
+use structmdc_metrics::{AggregateMetrics, DepthErrors, MetricsConfig, RegionSplit};
 use structmdc_models::Variant;
 use structmdc_raster::FillMode;
 
@@ -63,6 +63,22 @@ pub struct FrameResult {
     pub ms: f64,
     /// Percent of the in-range ground-truth pixels the mesh covers (classical rows).
     pub covered_percent: Option<f64>,
+    /// The scored pixels inside the hull of the frame's mesh and outside it (see [`HullSplit`]).
+    pub hull: RegionSplit,
+}
+
+/// Where a row's error is: its scored pixels split by the hull of each frame's mesh, the pixels
+/// the mesh depth of the frame's CDT sketch covers (the evaluation's budget, mesh settings and fill
+/// mode: the classical CDT rows' covered pixels), the same pixels for every row of a frame. Tells
+/// "worse where the mesh is right" (inside) from "does not extrapolate" (outside).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HullSplit {
+    /// Image-weighted means over the frames with valid pixels inside the hull.
+    pub inside: AggregateMetrics,
+    /// ... outside the hull.
+    pub outside: AggregateMetrics,
+    /// Mean over the frames with valid pixels of the percent of them inside the hull.
+    pub mean_inside_percent: Option<f64>,
 }
 
 /// One row of the tables.
@@ -81,6 +97,8 @@ pub struct MethodReport {
     pub ms_per_frame: f64,
     /// Mean of the per-frame covered percentages (classical rows).
     pub mean_covered_percent: Option<f64>,
+    /// The metrics inside and outside the mesh's hull.
+    pub hull: HullSplit,
     /// Per-frame results, in frame order (written to `per_frame/<slug>.jsonl`, not to the summary).
     #[serde(skip)]
     pub per_frame: Vec<FrameResult>,

@@ -7,10 +7,10 @@ use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use structmdc_features::layout::{FileKind, PreparedFrame};
-use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures};
+use structmdc_features::{atomic_write, atomic_write_bytes, read_depth_png, read_features_json, read_rgb, DepthMap, FrameFeatures, Mask};
 use structmdc_infer::{centre_ground_truth, InputSpec};
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
-use structmdc_metrics::{evaluate_image, ImageMetrics, MetricsAccumulator, MetricsConfig};
+use structmdc_metrics::{aggregate, evaluate_image, evaluate_split, ImageMetrics, MetricsAccumulator, MetricsConfig, RegionSplit};
 use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
 use structmdc_raster::{fill_nearest, rasterize, FillMode};
 use structmdc_train::data::{load_val_frame, PreparedData};
@@ -20,7 +20,7 @@ use tch::Device;
 use crate::config::{EvalConfig, EvalSplit, FigureSelect, RunCheckpoint, TableFormat};
 use crate::error::{EvalError, Result};
 use crate::figures::{slug, write_figure, FigureInputs};
-use crate::report::{Coverage, EvalReport, FrameResult, MethodKind, MethodReport, Scaffold};
+use crate::report::{Coverage, EvalReport, FrameResult, HullSplit, MethodKind, MethodReport, Scaffold};
 use crate::table::{paper_name, render_ablation_table, render_table};
 
 /// The frames of a split: `test_frames.txt`, or the distinct middle frames of the training triplets.
@@ -109,6 +109,33 @@ fn score(pred: &[f32], gt: &DepthMap, mask: Option<&[bool]>, m: &MetricsConfig, 
     evaluate_image(pred, &gt.data, mask, m).map_err(|source| EvalError::Metrics { path: gt_path.to_path_buf(), source })
 }
 
+/// The pixels inside the hull of a frame's mesh: the coverage of its CDT sketch under the
+/// evaluation's budget, mesh settings and fill mode (the classical CDT rows' covered pixels), so
+/// every row of a frame is split by the same pixels whatever sketch its input was made with.
+pub fn hull_of(ff: &FrameFeatures, cfg: &EvalConfig) -> Result<Mask> {
+    let ff = structmdc_features::apply_budget(ff, &cfg.budget, true);
+    Ok(rasterize(&build_mesh(&ff, &cfg.mesh)?, ff.width, ff.height, cfg.fill_mode).mask)
+}
+
+/// A frame's result: `pred` scored on `mask` (all pixels if `None`), and split by `hull`; no
+/// covered percentage (the classical rows set theirs).
+#[allow(clippy::too_many_arguments)]
+fn frame_result(
+    frame: &PreparedFrame,
+    pred: &[f32],
+    gt: &DepthMap,
+    mask: Option<&[bool]>,
+    hull: &Mask,
+    m: &MetricsConfig,
+    gt_path: &Path,
+    ms: f64,
+) -> Result<FrameResult> {
+    let im = score(pred, gt, mask, m, gt_path)?;
+    let hull: RegionSplit =
+        evaluate_split(pred, &gt.data, mask, &hull.data, m).map_err(|source| EvalError::Metrics { path: gt_path.to_path_buf(), source })?;
+    Ok(FrameResult { frame: frame.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: None, hull })
+}
+
 struct Row {
     name: String,
     kind: MethodKind,
@@ -125,6 +152,12 @@ impl Row {
         let ms_per_frame = self.per_frame.iter().map(|r| r.ms).sum::<f64>() / n;
         let cov: Vec<f64> = self.per_frame.iter().filter_map(|r| r.covered_percent).collect();
         let mean_covered_percent = (!cov.is_empty()).then(|| cov.iter().sum::<f64>() / cov.len() as f64);
+        let share: Vec<f64> = self.per_frame.iter().filter_map(|r| r.hull.inside_percent()).collect();
+        let hull = HullSplit {
+            inside: aggregate(self.per_frame.iter().map(|r| &r.hull.inside)),
+            outside: aggregate(self.per_frame.iter().map(|r| &r.hull.outside)),
+            mean_inside_percent: (!share.is_empty()).then(|| share.iter().sum::<f64>() / share.len() as f64),
+        };
         MethodReport {
             slug: slug(&self.name),
             name: self.name,
@@ -132,6 +165,7 @@ impl Row {
             metrics: acc.finish(),
             ms_per_frame,
             mean_covered_percent,
+            hull,
             per_frame: self.per_frame,
         }
     }
@@ -180,6 +214,7 @@ fn classical_rows(
     }
     for f in frames {
         let (ff, gt) = read_frame(data, f)?;
+        let hull = hull_of(&ff, cfg)?;
         // The mesh P+L+M and Struct-MDC are given: the budgeted points and lines.
         let ff = structmdc_features::apply_budget(&ff, &cfg.budget, true);
         let gt = centre_ground_truth(gt, cfg.crop_margin);
@@ -189,18 +224,13 @@ fn classical_rows(
             let mesh = mesh_of(*scaffold, &ff, &cfg.mesh)?;
             let md = rasterize(&mesh, ff.width, ff.height, *mode);
             let ms = start.elapsed().as_secs_f64() * 1e3;
-            let covered = score(&md.depth.data, &gt, Some(&md.mask.data), m, &gp)?;
-            let all = score(&md.depth.data, &gt, None, m, &gp)?;
-            let filled = score(&fill_nearest(&md.depth, &md.mask).data, &gt, None, m, &gp)?;
+            let result = |pred: &[f32], mask: Option<&[bool]>| frame_result(f, pred, &gt, mask, &hull, m, &gp, ms);
+            let covered = result(&md.depth.data, Some(&md.mask.data))?;
+            let all = result(&md.depth.data, None)?;
+            let filled = result(&fill_nearest(&md.depth, &md.mask).data, None)?;
             let pct = (all.valid_pixels > 0).then(|| 100.0 * covered.valid_pixels as f64 / all.valid_pixels as f64);
-            for (r, im) in [(3 * k, covered), (3 * k + 1, all), (3 * k + 2, filled)] {
-                rows[r].per_frame.push(FrameResult {
-                    frame: f.to_string(),
-                    valid_pixels: im.valid_pixels,
-                    errors: im.errors,
-                    ms,
-                    covered_percent: pct,
-                });
+            for (r, fr) in [(3 * k, covered), (3 * k + 1, all), (3 * k + 2, filled)] {
+                rows[r].per_frame.push(FrameResult { covered_percent: pct, ..fr });
             }
         }
         bar.inc(1);
@@ -248,8 +278,9 @@ fn model_row(
         let start = Instant::now();
         let pred = forward()?;
         let ms = start.elapsed().as_secs_f64() * 1e3;
-        let im = score(&pred, &v.ground_truth, None, m, &f.path(&data.root, FileKind::GroundTruth))?;
-        per_frame.push(FrameResult { frame: f.to_string(), valid_pixels: im.valid_pixels, errors: im.errors, ms, covered_percent: None });
+        let hull = hull_of(&read_features_json(f.path(&data.root, FileKind::Features))?, cfg)?;
+        let gp = f.path(&data.root, FileKind::GroundTruth);
+        per_frame.push(frame_result(f, &pred, &v.ground_truth, None, &hull, m, &gp, ms)?);
         if keep.contains(f) {
             kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.input.width, v.input.height, pred)));
         }
@@ -424,4 +455,56 @@ fn write_outputs(
     files.push(out.join("summary.json"));
     report.files = files;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use structmdc_features::{Intrinsics, PointFeature};
+
+    use super::*;
+
+    #[test]
+    fn hull_split_of_a_mesh_covering_a_known_rectangle() {
+        // Four points around the pixel centres x in 11..=19, y in 6..=9 (36 of 32x16 pixels; the
+        // corners are off the pixel grid, so no centre lies on an edge), plus the points' own
+        // pixels, which the sketch draws too: 40 pixels.
+        let (w, h) = (32u32, 16u32);
+        let mut ff = FrameFeatures::new(w, h, Intrinsics { fx: 30.0, fy: 30.0, cx: 15.5, cy: 7.5 });
+        for (u, v) in [(10.3, 5.3), (19.7, 5.3), (10.3, 9.7), (19.7, 9.7)] {
+            ff.points.push(PointFeature::new(u, v, 2.0));
+        }
+        let cfg = EvalConfig::default();
+        let hull = hull_of(&ff, &cfg).unwrap();
+        let in_rect = |i: usize| {
+            let (x, y) = (i as u32 % w, i as u32 / w);
+            ((11..=19).contains(&x) && (6..=9).contains(&y)) || ([10, 20].contains(&x) && [5, 10].contains(&y))
+        };
+        assert_eq!(hull.data, (0..(w * h) as usize).map(in_rect).collect::<Vec<_>>());
+
+        // Ground truth 2 m everywhere; the prediction errs by `inside` m in the hull, -0.5 m out.
+        let gt = DepthMap::from_vec(w, h, vec![2.0; (w * h) as usize]);
+        let frame = |inside: f32| {
+            let pred: Vec<f32> = (0..(w * h) as usize).map(|i| if in_rect(i) { 2.0 + inside } else { 1.5 }).collect();
+            let f = PreparedFrame::new("s", "0");
+            frame_result(&f, &pred, &gt, None, &hull, &MetricsConfig::default(), Path::new("gt.png"), 1.0).unwrap()
+        };
+        let r = frame(0.125);
+        assert_eq!((r.hull.inside.valid_pixels, r.hull.outside.valid_pixels, r.valid_pixels), (40, 472, 512));
+        assert_eq!(r.hull.inside.errors.unwrap().mae_mm, 125.0);
+        assert_eq!(r.hull.outside.errors.unwrap().mae_mm, 500.0);
+        assert_eq!(r.hull.inside_percent(), Some(100.0 * 40.0 / 512.0));
+        assert_eq!(r.errors.unwrap().mae_mm, (40.0 * 125.0 + 472.0 * 500.0) / 512.0);
+
+        // The row's means are over images, as its MAE: (125 + 375) / 2 inside, 500 outside.
+        let row = Row {
+            name: "r".into(),
+            kind: MethodKind::Classical { scaffold: Scaffold::Cdt, fill_mode: FillMode::Plane, coverage: Coverage::All },
+            per_frame: vec![r, frame(0.375)],
+        }
+        .finish();
+        assert_eq!(row.hull.inside.mean.unwrap().mae_mm, 250.0);
+        assert_eq!(row.hull.outside.mean.unwrap().mae_mm, 500.0);
+        assert_eq!(row.hull.mean_inside_percent, Some(7.8125));
+        assert_eq!(row.hull.inside.images, 2);
+    }
 }

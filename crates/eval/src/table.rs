@@ -1,9 +1,10 @@
 //! The paper's tables from an [`EvalReport`]: Method, MAE, RMSE (mm), delta < 1.05, 1.10, 1.25^3 (%),
-//! then iMAE, iRMSE (1/km) and ms per frame, in Markdown or LaTeX. The best value of each column is
-//! bold, as in the paper, among the rows scored on all pixels (the classical "covered pixels" rows
-//! are scored on a subset and would not be a fair comparison).
+//! then iMAE, iRMSE (1/km), where the error is (MAE inside the mesh's hull and outside it, and the
+//! share of pixels inside; see [`crate::HullSplit`]) and ms per frame, in Markdown or LaTeX. The
+//! best value of each column is bold, as in the paper, among the rows scored on all pixels (the
+//! classical "covered pixels" rows are scored on a subset and would not be a fair comparison).
 
-use structmdc_metrics::DepthErrors;
+use structmdc_metrics::{AggregateMetrics, DepthErrors};
 use structmdc_models::Variant;
 
 use crate::config::TableFormat;
@@ -19,22 +20,68 @@ pub fn paper_name(v: Variant) -> &'static str {
     }
 }
 
+/// Which value of a column is bold.
+#[derive(Clone, Copy, PartialEq)]
+enum Best {
+    Lowest,
+    Highest,
+    /// A share, neither better nor worse.
+    None,
+}
+
 struct Column {
     md: &'static str,
     latex: &'static str,
-    value: fn(&DepthErrors) -> f64,
-    lower_is_better: bool,
+    value: fn(&MethodReport) -> Option<f64>,
+    best: Best,
     decimals: usize,
 }
 
-const COLUMNS: [Column; 7] = [
-    Column { md: "MAE [mm]", latex: "MAE [mm]", value: |e| e.mae_mm, lower_is_better: true, decimals: 3 },
-    Column { md: "RMSE [mm]", latex: "RMSE [mm]", value: |e| e.rmse_mm, lower_is_better: true, decimals: 3 },
-    Column { md: "δ<1.05 [%]", latex: "$\\delta < 1.05$ [\\%]", value: |e| e.delta_1_05, lower_is_better: false, decimals: 3 },
-    Column { md: "δ<1.10 [%]", latex: "$\\delta < 1.10$ [\\%]", value: |e| e.delta_1_10, lower_is_better: false, decimals: 3 },
-    Column { md: "δ<1.25³ [%]", latex: "$\\delta < 1.25^3$ [\\%]", value: |e| e.delta_1_25_3, lower_is_better: false, decimals: 3 },
-    Column { md: "iMAE [1/km]", latex: "iMAE [1/km]", value: |e| e.imae_per_km, lower_is_better: true, decimals: 3 },
-    Column { md: "iRMSE [1/km]", latex: "iRMSE [1/km]", value: |e| e.irmse_per_km, lower_is_better: true, decimals: 3 },
+fn mean(a: &AggregateMetrics, f: fn(&DepthErrors) -> f64) -> Option<f64> {
+    a.mean.as_ref().map(f)
+}
+
+const COLUMNS: [Column; 10] = [
+    Column { md: "MAE [mm]", latex: "MAE [mm]", value: |m| mean(&m.metrics, |e| e.mae_mm), best: Best::Lowest, decimals: 3 },
+    Column { md: "RMSE [mm]", latex: "RMSE [mm]", value: |m| mean(&m.metrics, |e| e.rmse_mm), best: Best::Lowest, decimals: 3 },
+    Column {
+        md: "δ<1.05 [%]",
+        latex: "$\\delta < 1.05$ [\\%]",
+        value: |m| mean(&m.metrics, |e| e.delta_1_05),
+        best: Best::Highest,
+        decimals: 3,
+    },
+    Column {
+        md: "δ<1.10 [%]",
+        latex: "$\\delta < 1.10$ [\\%]",
+        value: |m| mean(&m.metrics, |e| e.delta_1_10),
+        best: Best::Highest,
+        decimals: 3,
+    },
+    Column {
+        md: "δ<1.25³ [%]",
+        latex: "$\\delta < 1.25^3$ [\\%]",
+        value: |m| mean(&m.metrics, |e| e.delta_1_25_3),
+        best: Best::Highest,
+        decimals: 3,
+    },
+    Column { md: "iMAE [1/km]", latex: "iMAE [1/km]", value: |m| mean(&m.metrics, |e| e.imae_per_km), best: Best::Lowest, decimals: 3 },
+    Column { md: "iRMSE [1/km]", latex: "iRMSE [1/km]", value: |m| mean(&m.metrics, |e| e.irmse_per_km), best: Best::Lowest, decimals: 3 },
+    Column {
+        md: "MAE in hull [mm]",
+        latex: "MAE in hull [mm]",
+        value: |m| mean(&m.hull.inside, |e| e.mae_mm),
+        best: Best::Lowest,
+        decimals: 3,
+    },
+    Column {
+        md: "MAE outside hull [mm]",
+        latex: "MAE outside hull [mm]",
+        value: |m| mean(&m.hull.outside, |e| e.mae_mm),
+        best: Best::Lowest,
+        decimals: 3,
+    },
+    Column { md: "in hull [%]", latex: "in hull [\\%]", value: |m| m.hull.mean_inside_percent, best: Best::None, decimals: 1 },
 ];
 
 /// Escapes LaTeX's special characters in a row label.
@@ -60,20 +107,19 @@ fn render(rows: &[(String, &MethodReport)], footer: &str, format: TableFormat) -
     let best: Vec<Option<f64>> = COLUMNS
         .iter()
         .map(|c| {
-            let vals = rows.iter().filter(|(_, m)| m.on_all_pixels()).filter_map(|(_, m)| m.metrics.mean.as_ref().map(c.value));
-            if c.lower_is_better {
-                vals.fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.min(v))))
-            } else {
-                vals.fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.max(v))))
+            let vals = rows.iter().filter(|(_, m)| m.on_all_pixels()).filter_map(|(_, m)| (c.value)(m));
+            match c.best {
+                Best::Lowest => vals.fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.min(v)))),
+                Best::Highest => vals.fold(None, |a: Option<f64>, v| Some(a.map_or(v, |a| a.max(v)))),
+                Best::None => None,
             }
         })
         .collect();
     let cell = |m: &MethodReport, k: usize| -> (String, bool) {
-        match &m.metrics.mean {
+        let c = &COLUMNS[k];
+        match (c.value)(m) {
             None => ("n/a".into(), false),
-            Some(e) => {
-                let c = &COLUMNS[k];
-                let v = (c.value)(e);
+            Some(v) => {
                 let s = format!("{v:.*}", c.decimals);
                 // Bold by the printed value, so equal-looking numbers are bold together.
                 let is_best = m.on_all_pixels() && best[k].is_some_and(|b| format!("{b:.*}", c.decimals) == s);
@@ -127,7 +173,7 @@ fn render(rows: &[(String, &MethodReport)], footer: &str, format: TableFormat) -
 
 fn footer(report: &EvalReport) -> String {
     format!(
-        "{} frames of the {} split at {}x{}, ground truth in ({}, {}) m, device {}; bold: best among rows scored on all pixels.",
+        "{} frames of the {} split at {}x{}, ground truth in ({}, {}) m, device {}; hull: the pixels the frame's CDT sketch covers; bold: best among rows scored on all pixels.",
         report.frames.len(),
         report.split,
         report.image_size[0],

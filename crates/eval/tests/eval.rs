@@ -85,6 +85,7 @@ fn classical_rows_match_a_hand_computed_frame() {
     let ff = read_features_json(data.join("s0/features/001.json")).unwrap();
     let md = rasterize(&build_mesh(&ff, &MeshConfig::default()).unwrap(), W, H, FillMode::Plane);
     let (mut sum_cov, mut n_cov, mut sum_all, mut n_all) = (0.0f64, 0u64, 0.0f64, 0u64);
+    let mut sum_out = 0.0f64;
     for y in 0..H {
         for x in 0..W {
             let g = gt.get(x, y);
@@ -98,6 +99,8 @@ fn classical_rows_match_a_hand_computed_frame() {
             if md.mask.get(x, y) {
                 sum_cov += e;
                 n_cov += 1;
+            } else {
+                sum_out += e;
             }
         }
     }
@@ -117,6 +120,20 @@ fn classical_rows_match_a_hand_computed_frame() {
     assert!(rel_close(from_file_all[1].errors.unwrap().mae_mm, mae_all, 1e-9));
     let pct = 100.0 * n_cov as f64 / n_all as f64;
     assert!(rel_close(from_file[1].covered_percent.unwrap(), pct, 1e-12));
+    // Where the error is: this mesh is the frame's hull. Its covered row lies wholly inside; the
+    // row with 0 outside errs there by the ground truth itself.
+    let hull = from_file[1].hull;
+    assert_eq!((hull.inside.valid_pixels, hull.outside.valid_pixels, hull.outside.errors), (n_cov, 0, None));
+    assert!(rel_close(hull.inside.errors.unwrap().mae_mm, mae_cov, 1e-9));
+    assert_eq!(hull.inside_percent(), Some(100.0));
+    let hull_all = from_file_all[1].hull;
+    assert_eq!((hull_all.inside.valid_pixels, hull_all.outside.valid_pixels), (n_cov, n_all - n_cov));
+    assert!(rel_close(hull_all.inside.errors.unwrap().mae_mm, mae_cov, 1e-9));
+    assert!(rel_close(hull_all.outside.errors.unwrap().mae_mm, 1000.0 * sum_out / (n_all - n_cov) as f64, 1e-9));
+    assert!(rel_close(hull_all.inside_percent().unwrap(), pct, 1e-12));
+    assert!(rel_close(all.hull.mean_inside_percent.unwrap(), all.mean_covered_percent.unwrap(), 1e-12));
+    let inside_mean: f64 = from_file_all.iter().map(|r| r.hull.inside.errors.unwrap().mae_mm).sum::<f64>() / 3.0;
+    assert!(rel_close(all.hull.inside.mean.unwrap().mae_mm, inside_mean, 1e-12));
     // The aggregate is the image-weighted mean of the per-frame values.
     let mean: f64 = from_file.iter().map(|r| r.errors.unwrap().mae_mm).sum::<f64>() / 3.0;
     assert!(rel_close(cov.metrics.mean.unwrap().mae_mm, mean, 1e-12));
@@ -151,10 +168,16 @@ fn classical_rows_match_a_hand_computed_frame() {
         assert!(md_table.contains(&m.name), "{md_table}");
         assert!(tex.contains(&m.name), "{tex}");
     }
-    assert!(md_table.starts_with("| Method | MAE [mm] | RMSE [mm] | δ<1.05 [%] | δ<1.10 [%] | δ<1.25³ [%] | iMAE"));
+    assert!(md_table.starts_with(
+        "| Method | MAE [mm] | RMSE [mm] | δ<1.05 [%] | δ<1.10 [%] | δ<1.25³ [%] | iMAE [1/km] | iRMSE [1/km] | MAE in hull [mm] | \
+         MAE outside hull [mm] | in hull [%] | ms/frame |"
+    ));
+    // The covered row has no pixel outside the hull.
+    let cov_line = md_table.lines().find(|l| l.starts_with(&format!("| {} |", cov.name))).unwrap();
+    assert!(cov_line.contains(&format!(" {:.3} | n/a | 100.0 |", cov.hull.inside.mean.unwrap().mae_mm)), "{cov_line}");
     assert_eq!(md_table.lines().filter(|l| l.starts_with('|')).count(), 2 + 9);
-    assert!(tex.contains("\\begin{tabular}{lcccccccc}") && tex.contains("\\end{tabular}"));
-    assert!(tex.matches("\\textbf{").count() >= 7);
+    assert!(tex.contains("\\begin{tabular}{lccccccccccc}") && tex.contains("MAE in hull [mm] & MAE outside hull [mm] & in hull [\\%]"));
+    assert!(tex.matches("\\textbf{").count() >= 9);
     assert!(render_ablation_table(&report, TableFormat::Md).is_none());
     assert_eq!(std::fs::read_to_string(out.join("table.md")).unwrap(), md_table);
     assert!(!out.join("ablation.md").exists());
@@ -210,6 +233,13 @@ fn two_variants_tables_figures_and_point_clouds() {
         assert!(m.ms_per_frame > 0.0);
         assert_eq!(m.metrics.total_valid_pixels, 3 * ((W * H) as u64 - 3));
         assert_eq!(per_frame(&out, &m.slug).len(), 3);
+        // Every pixel scored is inside the hull or outside it, the hull the classical CDT rows'.
+        let cdt = report.method(&classical_name("CDT, plane", Coverage::Covered)).unwrap();
+        for (r, c) in m.per_frame.iter().zip(&cdt.per_frame) {
+            assert_eq!(r.hull.inside.valid_pixels + r.hull.outside.valid_pixels, r.valid_pixels);
+            assert_eq!(r.hull.inside.valid_pixels, c.valid_pixels);
+        }
+        assert!(m.hull.inside.mean.is_some() && m.hull.outside.mean.is_some());
     }
     assert!(
         matches!(&report.methods[0].kind, MethodKind::Model { variant: Variant::PLMR, checkpoint, step: None, .. } if checkpoint.ends_with("step-0"))
