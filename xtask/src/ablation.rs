@@ -238,7 +238,10 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let report = json!({
         "config": cfg_path, "seeds": seeds, "wall_s": wall,
         "stages": times.iter().map(|(n, s)| json!({"stage": n, "seconds": s})).collect::<Vec<_>>(),
-        "rows": table.iter().map(|r| json!({"method": r.name, "mae_mm": r.mae, "rmse_mm": r.rmse, "imae_per_km": r.imae, "irmse_per_km": r.irmse})).collect::<Vec<_>>(),
+        "rows": table.iter().map(|r| json!({
+            "method": r.name, "mae_mm": r.mae, "rmse_mm": r.rmse, "imae_per_km": r.imae, "irmse_per_km": r.irmse,
+            "mae_in_hull_mm": r.mae_in_hull, "mae_outside_hull_mm": r.mae_outside_hull, "in_hull_percent": r.in_hull_percent,
+        })).collect::<Vec<_>>(),
         "diagnostics": diagnostics,
     });
     write_atomic(&out.join("ablation.json"), &(serde_json::to_string_pretty(&report)? + "\n"))?;
@@ -301,6 +304,11 @@ struct Row {
     rmse: Vec<f64>,
     imae: Vec<f64>,
     irmse: Vec<f64>,
+    /// Where the error is (eval's `hull`): MAE inside the mesh's hull and outside it, and the
+    /// percent of pixels inside.
+    mae_in_hull: Vec<f64>,
+    mae_outside_hull: Vec<f64>,
+    in_hull_percent: Vec<f64>,
 }
 
 /// Rows by method over the seeds' summaries: the models by the runs' order (their names in each
@@ -315,10 +323,23 @@ fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
             let scored = (i < runs.len()).then(|| m["step"].as_u64().map(|s| format!("step-{s}"))).flatten();
             let e = &m["metrics"]["mean"];
             let get = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
+            // Absent (no pixel of a frame there, or a summary from before the split): NaN, "n/a".
+            let hull = &m["hull"];
+            let hull_mae = |part: &str| hull[part]["mean"]["mae_mm"].as_f64().unwrap_or(f64::NAN);
             let row = match rows.iter_mut().position(|r| r.name == name) {
                 Some(j) => &mut rows[j],
                 None => {
-                    rows.push(Row { name, scored: vec![], mae: vec![], rmse: vec![], imae: vec![], irmse: vec![] });
+                    rows.push(Row {
+                        name,
+                        scored: vec![],
+                        mae: vec![],
+                        rmse: vec![],
+                        imae: vec![],
+                        irmse: vec![],
+                        mae_in_hull: vec![],
+                        mae_outside_hull: vec![],
+                        in_hull_percent: vec![],
+                    });
                     rows.last_mut().unwrap()
                 }
             };
@@ -327,21 +348,46 @@ fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
             row.rmse.push(get("rmse_mm"));
             row.imae.push(get("imae_per_km"));
             row.irmse.push(get("irmse_per_km"));
+            row.mae_in_hull.push(hull_mae("inside"));
+            row.mae_outside_hull.push(hull_mae("outside"));
+            row.in_hull_percent.push(hull["mean_inside_percent"].as_f64().unwrap_or(f64::NAN));
         }
     }
     Ok(rows)
 }
 
 fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_checkpoint: &str) -> String {
+    let missing = |v: &[f64]| v.is_empty() || v.iter().any(|x| x.is_nan());
     let cell = |v: &[f64]| {
+        if missing(v) {
+            return "n/a".to_string();
+        }
         let (m, sd) = mean_sd(v);
         format!("{m:.1} ± {sd:.1}")
     };
-    let mut s = String::from("| Method | MAE [mm] | RMSE [mm] | iMAE [1/km] | iRMSE [1/km] |\n|:---|---:|---:|---:|---:|\n");
+    // The share inside the hull is the test frames' and the row's coverage, not the seed's.
+    let share = |v: &[f64]| if missing(v) { "n/a".to_string() } else { format!("{:.1}", mean_sd(v).0) };
+    let mut s = String::from(
+        "| Method | MAE [mm] | RMSE [mm] | iMAE [1/km] | iRMSE [1/km] | MAE in hull [mm] | MAE outside hull [mm] | in hull [%] |\n\
+         |:---|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
     for r in rows {
-        s += &format!("| {} | {} | {} | {} | {} |\n", r.name, cell(&r.mae), cell(&r.rmse), cell(&r.imae), cell(&r.irmse));
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            r.name,
+            cell(&r.mae),
+            cell(&r.rmse),
+            cell(&r.imae),
+            cell(&r.irmse),
+            cell(&r.mae_in_hull),
+            cell(&r.mae_outside_hull),
+            share(&r.in_hull_percent)
+        );
     }
-    s += &format!("\nMean ± sample standard deviation over {seeds} seed(s), held-out test sequences.\n");
+    s += &format!(
+        "\nMean ± sample standard deviation over {seeds} seed(s), held-out test sequences. Hull: the pixels the frame's CDT \
+         sketch covers (mesh depth > 0); in hull: the share of valid pixels there.\n"
+    );
     let scored: Vec<String> = rows.iter().filter(|r| !r.scored.is_empty()).map(|r| format!("{} {}", r.name, r.scored.join(", "))).collect();
     if !scored.is_empty() {
         s += &format!("Checkpoints scored ({run_checkpoint}, per seed): {}.\n", scored.join("; "));
@@ -401,7 +447,9 @@ mod tests {
             // The training step of each row's checkpoint, as eval's summary.json gives it (none: a
             // checkpoint outside a training run, or a classical row).
             let steps = [json!(1200), Value::Null, Value::Null, json!(800), Value::Null];
-            json!({"methods": names.iter().zip(maes).zip(steps).map(|((n, m), step)| json!({"name": n, "step": step, "metrics": {"mean": {"mae_mm": m, "rmse_mm": 2.0 * m, "imae_per_km": 1.0, "irmse_per_km": 1.0}}})).collect::<Vec<_>>()})
+            // Half the MAE inside the hull, twice it outside, 80% of the pixels inside.
+            let hull = |m: f64| json!({"inside": {"mean": {"mae_mm": 0.5 * m}}, "outside": {"mean": {"mae_mm": 2.0 * m}}, "mean_inside_percent": 80.0});
+            json!({"methods": names.iter().zip(maes).zip(steps).map(|((n, m), step)| json!({"name": n, "step": step, "metrics": {"mean": {"mae_mm": m, "rmse_mm": 2.0 * m, "imae_per_km": 1.0, "irmse_per_km": 1.0}}, "hull": hull(m)})).collect::<Vec<_>>()})
         };
         let rows = aggregate(&runs, &[summary([400.0, 380.0, 350.0, 300.0, 320.0]), summary([420.0, 390.0, 360.0, 310.0, 330.0])]).unwrap();
         assert_eq!(rows.len(), 5);
@@ -411,12 +459,29 @@ mod tests {
         assert!(rows[1].scored.is_empty() && rows[4].scored.is_empty());
         let md = render(&rows, 2, 1.0, &[], "best-validation");
         assert!(md.contains("Checkpoints scored (best-validation, per seed): P step-1200, step-1200; P+L+M+R step-800, step-800."), "{md}");
-        assert!(md.contains("| P | 410.0 ± 14.1 |"), "{md}");
+        assert!(md.contains("| P | 410.0 ± 14.1 | 820.0 ± 28.3 | 1.0 ± 0.0 | 1.0 ± 0.0 | 205.0 ± 7.1 | 820.0 ± 28.3 | 80.0 |\n"), "{md}");
+        assert!(md.starts_with("| Method | MAE [mm] | RMSE [mm] | iMAE [1/km] | iRMSE [1/km] | MAE in hull [mm] | MAE outside hull [mm] | in hull [%] |\n|:---|---:|---:|---:|---:|---:|---:|---:|\n"), "{md}");
         assert!(md.contains("Struct-MDC / KBNet MAE: 0.744"), "{md}");
         assert!(md.contains("beats the classical dense row"), "{md}");
         assert!(md.contains("Ordering P > P+L > P+L+M > P+L+M+R in MAE: holds"), "{md}");
         let rows = aggregate(&runs, &[summary([400.0, 420.0, 350.0, 330.0, 320.0])]).unwrap();
         let md = render(&rows, 1, 1.0, &[], "latest");
         assert!(md.contains("does not beat") && md.contains("does not hold"), "{md}");
+    }
+
+    #[test]
+    fn a_row_without_pixels_outside_the_hull_or_without_the_split_prints_n_a() {
+        // The covered-pixels row has nothing outside the hull (eval's `outside.mean` is null); a
+        // summary from before the split has no `hull` at all.
+        let covered = json!({"name": "CDT, plane [covered pixels]", "metrics": {"mean": {"mae_mm": 10.0, "rmse_mm": 20.0, "imae_per_km": 1.0, "irmse_per_km": 2.0}},
+            "hull": {"inside": {"mean": {"mae_mm": 10.0}}, "outside": {"mean": null}, "mean_inside_percent": 100.0}});
+        let old = json!({"name": "old", "metrics": {"mean": {"mae_mm": 5.0, "rmse_mm": 6.0, "imae_per_km": 1.0, "irmse_per_km": 2.0}}});
+        let rows = aggregate(&[], &[json!({"methods": [covered, old]})]).unwrap();
+        let md = render(&rows, 1, 1.0, &[], "latest");
+        assert!(
+            md.contains("| CDT, plane [covered pixels] | 10.0 ± 0.0 | 20.0 ± 0.0 | 1.0 ± 0.0 | 2.0 ± 0.0 | 10.0 ± 0.0 | n/a | 100.0 |\n"),
+            "{md}"
+        );
+        assert!(md.contains("| old | 5.0 ± 0.0 | 6.0 ± 0.0 | 1.0 ± 0.0 | 2.0 ± 0.0 | n/a | n/a | n/a |\n"), "{md}");
     }
 }
