@@ -192,6 +192,9 @@ pub struct BenchTrainArgs {
     tiny: bool,
     #[arg(long, default_value = "cpu", value_parser = crate::args::DeviceParser)]
     device: String,
+    /// Also time the depth network, the pose network and the loss apart (forward and backward each).
+    #[arg(long)]
+    parts: bool,
     /// Write the rows as JSON here too.
     #[arg(long)]
     json: Option<std::path::PathBuf>,
@@ -222,9 +225,9 @@ pub fn run_train(a: BenchTrainArgs) -> Result<()> {
         a.threads.map_or_else(|| format!("{} (libtorch's)", tch::get_num_threads()), |t| t.to_string()),
         a.device
     );
-    let rows = run_train_bench(&args)?;
     let device = structmdc_models::parse_device(&a.device)?;
-    let peak = structmdc_models::gemm_gflops(2048, 5, device);
+    let peak = structmdc_models::gemm_gflops(2048, 10, device);
+    let rows = run_train_bench(&args)?;
     println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB | forward GMAC | step GFLOP/s | of GEMM peak |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
@@ -245,8 +248,27 @@ pub fn run_train(a: BenchTrainArgs) -> Result<()> {
     }
     println!("(forward: depth network, one pose pass per neighbour and the loss; median of {} steps)", args.iters);
     println!("(step GFLOP/s counts the backward as twice the forward; GEMM peak: a 2048 x 2048 float32 matmul, {peak:.1} GFLOP/s)");
+    let mut summary = serde_json::json!({ "rows": rows, "gemm_gflops": peak });
+    if a.parts {
+        let parts = structmdc_train::bench::time_step_parts(&args)?;
+        let gf = |macs: u64, ms: f64| 2.0 * macs as f64 / (ms * 1e-3) / 1e9;
+        println!();
+        println!("| variant | part | forward ms | backward ms | GMAC | forward GFLOP/s | backward GFLOP/s (2x) |");
+        println!("|---|---|---|---|---|---|---|");
+        for p in &parts {
+            for (name, f, b, m) in [
+                ("depth network", p.depth_forward_ms, p.depth_backward_ms, p.depth_macs),
+                ("pose network, both passes", p.pose_forward_ms, p.pose_backward_ms, p.pose_macs),
+                ("loss", p.loss_forward_ms, p.loss_backward_ms, 0),
+            ] {
+                let (fg, bg) = if m > 0 { (format!("{:.1}", gf(m, f)), format!("{:.1}", gf(2 * m, b))) } else { ("-".into(), "-".into()) };
+                println!("| {} | {name} | {f:.0} | {b:.0} | {:.1} | {fg} | {bg} |", p.variant, m as f64 / 1e9);
+            }
+        }
+        summary["parts"] = serde_json::to_value(&parts)?;
+    }
     if let Some(path) = a.json {
-        structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&rows)?.as_bytes())?;
+        structmdc_features::atomic_write_bytes(&path, serde_json::to_string_pretty(&summary)?.as_bytes())?;
         eprintln!("bench-train: wrote {}", path.display());
     }
     Ok(())

@@ -16,6 +16,7 @@ mod devices;
 mod diagnose;
 mod eval;
 mod import;
+mod malloc;
 mod report;
 mod train;
 
@@ -73,6 +74,7 @@ enum Bench {
 }
 
 fn main() -> ExitCode {
+    malloc::tune();
     // An error of this binary is the user's (a bad file or flag) and ends with its message and
     // cause chain (`report::print_error`), never a backtrace. anyhow captures one for every error
     // while RUST_BACKTRACE is set, which then is only cost (a stack walk per error, per failed frame

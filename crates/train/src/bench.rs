@@ -192,3 +192,105 @@ pub fn run_train_bench(args: &TrainBenchArgs) -> Result<Vec<TrainBenchRow>> {
     }
     Ok(rows)
 }
+
+/// The step's parts timed apart (medians, milliseconds): where a step's time goes.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StepParts {
+    pub variant: String,
+    /// The depth network: forward, and backward of its output's sum.
+    pub depth_forward_ms: f64,
+    pub depth_backward_ms: f64,
+    /// Both pose passes: forward, and backward of their sum.
+    pub pose_forward_ms: f64,
+    pub pose_backward_ms: f64,
+    /// The loss on a depth map and poses that require gradients (no network): forward, backward.
+    pub loss_forward_ms: f64,
+    pub loss_backward_ms: f64,
+    /// Multiply-adds of the depth network's forward and of both pose passes.
+    pub depth_macs: u64,
+    pub pose_macs: u64,
+}
+
+/// Times the depth network, the pose network and the loss of a step separately, each forward and
+/// backward (the same networks, inputs and loss as [`run_train_bench`]'s step).
+pub fn time_step_parts(args: &TrainBenchArgs) -> Result<Vec<StepParts>> {
+    use structmdc_losses::{total_loss, LossInputs, Neighbour};
+    let mut rows = Vec::new();
+    for &variant in &args.variants {
+        let cfg = bench_config(args, variant)?;
+        let trainer = Trainer::with_data(&cfg, PreparedData::default())?;
+        let batch = synthetic_batch(variant, args.batch_size, args.height, args.width);
+        let t = batch.to_tensors(trainer.device, cfg.precision.kind());
+        let sync = || structmdc_models::host::synchronize(trainer.device);
+        let mut ms = [(); 6].map(|_| Vec::new());
+        let (mut depth_macs, mut pose_macs) = (0, 0);
+        for i in 0..args.warmup + args.iters {
+            let mut lap = [0.0; 6];
+            let clock = Instant::now();
+            let validity = structmdc_infer::network_validity(&trainer.input, &t.input_depth, &t.input_validity)?;
+            let (depth, macs) = structmdc_models::macs::count_macs(|| trainer.model.try_forward(&t.image, &t.input_depth, &validity, &t.k));
+            let depth = depth?;
+            depth_macs = macs;
+            sync();
+            lap[0] = clock.elapsed().as_secs_f64();
+            let clock = Instant::now();
+            depth.sum(depth.kind()).backward();
+            sync();
+            lap[1] = clock.elapsed().as_secs_f64();
+
+            let clock = Instant::now();
+            let ((prev, next), macs) = structmdc_models::macs::count_macs(|| {
+                (trainer.pose.forward_t(&t.image, &t.image_prev, true), trainer.pose.forward_t(&t.image, &t.image_next, true))
+            });
+            pose_macs = macs;
+            sync();
+            lap[2] = clock.elapsed().as_secs_f64();
+            let clock = Instant::now();
+            (prev.sum(prev.kind()) + next.sum(next.kind())).backward();
+            sync();
+            lap[3] = clock.elapsed().as_secs_f64();
+
+            // The loss alone: leaves in place of the networks' outputs.
+            let depth = depth.detach().set_requires_grad(true);
+            let (prev, next) = (prev.detach().set_requires_grad(true), next.detach().set_requires_grad(true));
+            let clock = Instant::now();
+            let neighbours = [
+                Neighbour { image: &t.image_prev, pose_target_to_source: &prev },
+                Neighbour { image: &t.image_next, pose_target_to_source: &next },
+            ];
+            let inputs = LossInputs {
+                image: &t.image,
+                depth: &depth,
+                sparse_depth: &t.sparse_depth,
+                validity: Some(&t.sparse_validity),
+                intrinsics: &t.k,
+                neighbours: &neighbours,
+            };
+            let terms = total_loss(&inputs, &cfg.loss)?;
+            sync();
+            lap[4] = clock.elapsed().as_secs_f64();
+            let clock = Instant::now();
+            terms.total.backward();
+            sync();
+            lap[5] = clock.elapsed().as_secs_f64();
+            if i >= args.warmup {
+                for (v, s) in ms.iter_mut().zip(lap) {
+                    v.push(s * 1e3);
+                }
+            }
+        }
+        let [mut a, mut b, mut c, mut d, mut e, mut f] = ms;
+        rows.push(StepParts {
+            variant: variant.name().to_string(),
+            depth_forward_ms: median(&mut a),
+            depth_backward_ms: median(&mut b),
+            pose_forward_ms: median(&mut c),
+            pose_backward_ms: median(&mut d),
+            loss_forward_ms: median(&mut e),
+            loss_backward_ms: median(&mut f),
+            depth_macs,
+            pose_macs,
+        });
+    }
+    Ok(rows)
+}
