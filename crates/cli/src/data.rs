@@ -31,7 +31,7 @@ pub struct SynthVoidArgs {
     /// Regenerate over an earlier synthetic set in --out (a real release is never overwritten).
     #[arg(long)]
     pub force: bool,
-    /// Render through a lens with these plumb-bob coefficients, k1,k2,p1,p2[,k3] (default: a
+    /// Render through a lens with these plumb-bob coefficients, k1,k2,p1,p2 and optionally k3 (default: a
     /// pinhole). gt_lines/ stays the pinhole projection (docs/undistortion.md).
     #[arg(long, value_parser = parse_distortion, allow_hyphen_values = true)]
     pub distortion: Option<structmdc_features::Distortion>,
@@ -183,7 +183,7 @@ pub struct PrepareVoidArgs {
     /// known here.
     #[arg(long)]
     pub undistort: bool,
-    /// The camera's plumb-bob coefficients for --undistort: k1,k2,p1,p2[,k3] (OpenCV's order).
+    /// The camera's plumb-bob coefficients for --undistort: k1,k2,p1,p2 and optionally k3 (OpenCV's order).
     #[arg(long, value_parser = parse_distortion, allow_hyphen_values = true, conflicts_with = "distortion_file")]
     pub distortion: Option<structmdc_features::Distortion>,
     /// The same as a JSON file: {"k1": .., "k2": .., "p1": .., "p2": .., "k3": ..} (missing ones 0).

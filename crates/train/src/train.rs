@@ -195,7 +195,7 @@ fn validated_checkpoints(out: &Path) -> Result<Vec<(PathBuf, ValRecord)>> {
 
 /// The checkpoint of the run in `out` whose validation MAE (`val_log.jsonl`) is the lowest, with
 /// that record; ties go to the earlier step. Only validated steps with a saved checkpoint count
-/// ([`validated_checkpoints`]). `None` when no validated step has a checkpoint. Choosing the
+/// (`validated_checkpoints`). `None` when no validated step has a checkpoint. Choosing the
 /// checkpoint on held-out validation sequences (`validation_sequences`) keeps the test split out
 /// of the choice.
 pub fn best_validation_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
@@ -230,7 +230,7 @@ pub fn best_mae_rmse(records: &[ValRecord]) -> Option<usize> {
 }
 
 /// The checkpoint of the run in `out` that [`best_mae_rmse`] keeps among its validated steps with
-/// a saved checkpoint ([`validated_checkpoints`]) from the run's `validation_start_step` on (read
+/// a saved checkpoint (`validated_checkpoints`) from the run's `validation_start_step` on (read
 /// from its `train_config.json`; 0 without one), with that record. `None` when none qualifies.
 pub fn best_mae_rmse_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
     let config = out.join(CONFIG_COPY);
