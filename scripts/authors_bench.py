@@ -9,7 +9,10 @@ grid, for Struct-MDC a mesh depth over the central 95% of each side). Each varia
 process, so its peak RSS (`ru_maxrss`) is its own.
 
 usage: python scripts/authors_bench.py STRUCTMDC_SRC KBNET_SRC [--batch 4] [--height 448] [--width 608]
-       [--iters 3] [--warmup 1] [--threads 2] [--variants P P+L+M+R]
+       [--iters 3] [--warmup 1] [--threads 2] [--variants P P+L+M+R] [--forward]
+
+--forward times their inference instead (`structmdc bench models`' counterpart): the depth network alone in
+eval mode under `no_grad`, on the batch's first sample unless --batch is given, median of --iters passes.
 """
 import argparse, json, resource, subprocess, sys, time, types
 
@@ -73,6 +76,22 @@ def run_variant(a, variant):
     outliers = OutlierRemoval(kernel_size=7, threshold=1.5)
     image0, image1, image2, depth, sparse, validity, K = batch_inputs(torch, a.batch, a.height, a.width,
                                                                        variant == "P+L+M+R")
+    if a.forward:
+        model.eval()
+        times = []
+        with torch.no_grad():
+            for i in range(a.warmup + a.iters):
+                t0 = time.perf_counter()
+                if variant == "P+L+M+R":
+                    model.forward(image=image0, mesh_depth=depth, validity_map_depth=validity, intrinsics=K)
+                else:
+                    model.forward(image=image0, sparse_depth=sparse, validity_map_depth=validity, intrinsics=K)
+                if i >= a.warmup:
+                    times.append(time.perf_counter() - t0)
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+        print(json.dumps(dict(variant=variant, forward_ms=float(np.median(times) * 1e3), peak_rss_mib=rss,
+                              threads=torch.get_num_threads(), torch=torch.__version__)))
+        return
     times = []
     for i in range(a.warmup + a.iters):
         t0 = time.perf_counter()
@@ -107,20 +126,32 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("structmdc_src")
     ap.add_argument("kbnet_src")
-    ap.add_argument("--batch", type=int, default=4)
+    ap.add_argument("--batch", type=int, default=None, help="4 for the step, 1 with --forward")
     ap.add_argument("--height", type=int, default=448)
     ap.add_argument("--width", type=int, default=608)
     ap.add_argument("--iters", type=int, default=3)
     ap.add_argument("--warmup", type=int, default=1)
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--variants", nargs="+", default=["P", "P+L+M+R"], choices=["P", "P+L+M+R"])
+    ap.add_argument("--forward", action="store_true", help="time the depth network's inference instead of a step")
     ap.add_argument("--one", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    if a.batch is None:
+        a.batch = 1 if a.forward else 4
     if a.one:
         run_variant(a, a.one)
         return
-    print(f"authors' training step: {a.width}x{a.height} batch {a.batch}, {a.iters} steps after {a.warmup}, "
+    what = "inference (eval, no_grad)" if a.forward else "training step"
+    print(f"authors' {what}: {a.width}x{a.height} batch {a.batch}, {a.iters} after {a.warmup} warm-up, "
           f"threads {a.threads or 'torch default'}", file=sys.stderr)
+    if a.forward:
+        print("| variant | forward ms | peak RSS MiB |")
+        print("|---|---|---|")
+        for v in a.variants:
+            r = subprocess.run([sys.executable] + sys.argv + ["--one", v], check=True, capture_output=True, text=True)
+            d = json.loads(r.stdout.strip().splitlines()[-1])
+            print(f"| {v} | {d['forward_ms']:.0f} | {d['peak_rss_mib']:.0f} |", flush=True)
+        return
     print("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB |")
     print("|---|---|---|---|---|---|---|")
     for v in a.variants:

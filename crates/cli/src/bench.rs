@@ -71,8 +71,8 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
     }
     let sketch = structmdc_features::median(&mut sketch_ms);
 
-    let peak = report.gemm_gflops;
-    println!("| model | forward median ms | min | max | parameters | GMAC | GFLOP/s | of GEMM peak |");
+    let peak = report.peak.best();
+    println!("| model | forward median ms | min | max | parameters | GMAC | GFLOP/s | of peak |");
     println!("|---|---|---|---|---|---|---|---|");
     for e in &report.entries {
         println!(
@@ -89,7 +89,7 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
     }
     println!("| structural sketch ({} features, mesh + raster) | {:.2} | | | 0 | | | |", a.features, sketch);
     println!();
-    println!("GEMM peak (libtorch, 2048 x 2048 float32 matmul, {} threads): {peak:.1} GFLOP/s", report.threads);
+    println!("{}", peak_line(&report.peak, report.threads));
     println!();
     println!("| model | stage | GMAC | share of the forward's multiply-adds |");
     println!("|---|---|---|---|");
@@ -111,7 +111,7 @@ pub fn run(a: BenchModelsArgs) -> Result<()> {
         }
         if report.entries.iter().any(|e| !e.stages.is_empty()) {
             println!();
-            println!("| model | stage | reference median ms | fast median ms | fast / reference | fast GFLOP/s | of GEMM peak |");
+            println!("| model | stage | reference median ms | fast median ms | fast / reference | fast GFLOP/s | of peak |");
             println!("|---|---|---|---|---|---|---|");
             for e in &report.entries {
                 for ((stage, r, f), m) in e.stages.iter().zip(e.macs_by_stage) {
@@ -200,6 +200,14 @@ pub struct BenchTrainArgs {
     json: Option<std::path::PathBuf>,
 }
 
+/// The measured peak, both kernels named ("of peak" columns are of the larger).
+fn peak_line(p: &structmdc_models::MeasuredPeak, threads: i32) -> String {
+    format!(
+        "peak ({threads} threads, float32): libtorch's 2048^3 matmul {:.1} GFLOP/s, its 3x3 convolution 256 -> 256 at 56x76 channels-last {:.1} GFLOP/s; \"of peak\" is of the larger",
+        p.matmul_gflops, p.conv_gflops
+    )
+}
+
 pub fn run_train(a: BenchTrainArgs) -> Result<()> {
     use structmdc_train::bench::{run_train_bench, TrainBenchArgs};
     crate::devices::require(&a.device)?;
@@ -226,9 +234,10 @@ pub fn run_train(a: BenchTrainArgs) -> Result<()> {
         a.device
     );
     let device = structmdc_models::parse_device(&a.device)?;
-    let peak = structmdc_models::gemm_gflops(2048, 10, device);
+    let measured = structmdc_models::measured_peak(10, device);
+    let peak = measured.best();
     let rows = run_train_bench(&args)?;
-    println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB | forward GMAC | step GFLOP/s | of GEMM peak |");
+    println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB | forward GMAC | step GFLOP/s | of peak |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
         let rss = r.peak_rss_mib.map_or_else(|| "-".to_string(), |m| format!("{m:.0}"));
@@ -247,8 +256,9 @@ pub fn run_train(a: BenchTrainArgs) -> Result<()> {
         );
     }
     println!("(forward: depth network, one pose pass per neighbour and the loss; median of {} steps)", args.iters);
-    println!("(step GFLOP/s counts the backward as twice the forward; GEMM peak: a 2048 x 2048 float32 matmul, {peak:.1} GFLOP/s)");
-    let mut summary = serde_json::json!({ "rows": rows, "gemm_gflops": peak });
+    println!("(step GFLOP/s counts the backward as twice the forward)");
+    println!("{}", peak_line(&measured, tch::get_num_threads()));
+    let mut summary = serde_json::json!({ "rows": rows, "peak": measured });
     if a.parts {
         let parts = structmdc_train::bench::time_step_parts(&args)?;
         let gf = |macs: u64, ms: f64| 2.0 * macs as f64 / (ms * 1e-3) / 1e9;

@@ -52,7 +52,7 @@ pub use model::{
 };
 pub use pose::{pose_from_params, rotation_from_axis_angle, PoseNet};
 pub use report::{
-    bench_latency, bench_latency_with, gemm_gflops, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs,
-    BenchArgs, BenchReport, LatencyEntry, ParameterReport,
+    bench_latency, bench_latency_with, measured_peak, parameter_counts, parameter_table, pose_net_parameters, run_bench, synthetic_inputs,
+    BenchArgs, BenchReport, LatencyEntry, MeasuredPeak, ParameterReport,
 };
 pub use seed::{init_on_cpu, seed_generator, SeededGenerator};

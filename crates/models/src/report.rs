@@ -118,23 +118,54 @@ impl LatencyEntry {
     }
 }
 
-/// The machine's single-precision peak as libtorch reaches it: the median GFLOP/s of an `n x n`
-/// by `n x n` matrix product on `device` with the current thread count (what a convolution lowered
-/// to GEMM can at best run at).
-pub fn gemm_gflops(n: i64, iters: usize, device: Device) -> f64 {
+/// The machine's single-precision peak as libtorch reaches it, measured by its two dense kernels:
+/// a matrix product (MKL's GEMM on x86-64) and a 3x3 convolution in channels-last memory (oneDNN,
+/// which the networks' convolutions run on). They differ by machine: MKL picks its AVX-512 code
+/// only on Intel CPUs, oneDNN on AMD ones too, so on an AVX-512 AMD CPU the convolution reaches
+/// about twice the product's GFLOP/s and a network's layers can run above the GEMM figure.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MeasuredPeak {
+    /// Median GFLOP/s of a 2048 x 2048 by 2048 x 2048 float32 product.
+    pub matmul_gflops: f64,
+    /// Median GFLOP/s of a 3x3 convolution, 256 to 256 channels at 56 x 76 (the decoder's 1/8
+    /// level at 448x608), channels-last, no_grad.
+    pub conv_gflops: f64,
+}
+
+impl MeasuredPeak {
+    /// The larger of the two: the figure "of peak" percentages are taken of.
+    pub fn best(&self) -> f64 {
+        self.matmul_gflops.max(self.conv_gflops)
+    }
+}
+
+/// [`MeasuredPeak`] on `device` with the current thread count, median of `iters` runs of each
+/// kernel after two warm-up runs.
+pub fn measured_peak(iters: usize, device: Device) -> MeasuredPeak {
+    let median_secs = |f: &dyn Fn() -> Tensor| {
+        let mut times = Vec::with_capacity(iters);
+        for i in 0..iters + 2 {
+            let start = Instant::now();
+            let y = f();
+            crate::host::synchronize(device);
+            std::hint::black_box(&y);
+            if i >= 2 {
+                times.push(start.elapsed().as_secs_f64());
+            }
+        }
+        median(&mut times)
+    };
+    let _guard = tch::no_grad_guard();
+    let n = 2048i64;
     let a = Tensor::randn([n, n], (Kind::Float, device));
     let b = Tensor::randn([n, n], (Kind::Float, device));
-    let mut times = Vec::with_capacity(iters);
-    for i in 0..iters + 2 {
-        let start = Instant::now();
-        let c = a.matmul(&b);
-        crate::host::synchronize(device);
-        std::hint::black_box(&c);
-        if i >= 2 {
-            times.push(start.elapsed().as_secs_f64());
-        }
-    }
-    2.0 * (n as f64).powi(3) / median(&mut times) / 1e9
+    let matmul_gflops = 2.0 * (n as f64).powi(3) / median_secs(&|| a.matmul(&b)) / 1e9;
+    let (c, h, w) = (256i64, 56i64, 76i64);
+    let x = crate::layers::channels_last(&Tensor::randn([1, c, h, w], (Kind::Float, device)));
+    let k = Tensor::randn([c, c, 3, 3], (Kind::Float, device));
+    let conv = || x.conv2d(&k, None::<Tensor>, [1, 1], [1, 1], [1, 1], 1);
+    let conv_gflops = 2.0 * (c * c * 9 * h * w) as f64 / median_secs(&conv) / 1e9;
+    MeasuredPeak { matmul_gflops, conv_gflops }
 }
 
 /// Forward latency (batch 1, no_grad, after warm-up) of several variants in one run.
@@ -148,9 +179,9 @@ pub struct BenchReport {
     pub entries: Vec<LatencyEntry>,
     /// median(P+L+M+R) / median(P) when both ran (paper: 32.19 / 15.46 = 2.08 on a TITAN V).
     pub ratio_struct_mdc_over_kbnet: Option<f64>,
-    /// [`gemm_gflops`] of a 2048 x 2048 product in the same run, threads and device.
+    /// [`measured_peak`] in the same run, threads and device.
     #[serde(default)]
-    pub gemm_gflops: f64,
+    pub peak: MeasuredPeak,
 }
 
 /// Synthetic inputs of the right kind for a variant: an image, sparse (about 0.5 % of pixels) or mesh
@@ -303,7 +334,7 @@ fn bench_paths(
         warmup,
         entries,
         ratio_struct_mdc_over_kbnet: ratio,
-        gemm_gflops: gemm_gflops(2048, iters.max(5), device),
+        peak: measured_peak(iters.max(5), device),
     })
 }
 
