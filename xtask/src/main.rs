@@ -23,7 +23,7 @@ use std::process::ExitCode;
 
 /// The `structmdc` commands xtask forwards (their flags: `cargo xtask <command> --help`).
 const FORWARDED: &str =
-    "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, diagnose, bench models, devices";
+    "complete, import, sketch, synth-void, prepare-void, prepare-nyu, prepare-plad, train, eval, diagnose, bench models, bench train, devices";
 
 #[derive(Parser)]
 #[command(
@@ -76,8 +76,8 @@ enum Cmd {
     /// The paper's ablation at CPU scale: synthetic benchmark -> preparation -> P, P+L, P+L+M, P+L+M+R (and a
     /// supervised bound) over seeds -> diagnostics -> evaluation -> the table with spreads.
     Ablation(ablation::AblationArgs),
-    /// `bench sketch`: criterion, structural sketch vs a locate-every-pixel rasteriser; `bench models ...`: the
-    /// structmdc binary's network benchmark.
+    /// `bench sketch`: criterion, structural sketch vs a locate-every-pixel rasteriser; `bench models ...`, `bench train ...`:
+    /// the structmdc binary's network and training-step benchmarks.
     #[command(disable_help_flag = true)]
     Bench {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
