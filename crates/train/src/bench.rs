@@ -214,7 +214,6 @@ pub struct StepParts {
 /// Times the depth network, the pose network and the loss of a step separately, each forward and
 /// backward (the same networks, inputs and loss as [`run_train_bench`]'s step).
 pub fn time_step_parts(args: &TrainBenchArgs) -> Result<Vec<StepParts>> {
-    use structmdc_losses::{total_loss, LossInputs, Neighbour};
     let mut rows = Vec::new();
     for &variant in &args.variants {
         let cfg = bench_config(args, variant)?;
@@ -254,19 +253,7 @@ pub fn time_step_parts(args: &TrainBenchArgs) -> Result<Vec<StepParts>> {
             let depth = depth.detach().set_requires_grad(true);
             let (prev, next) = (prev.detach().set_requires_grad(true), next.detach().set_requires_grad(true));
             let clock = Instant::now();
-            let neighbours = [
-                Neighbour { image: &t.image_prev, pose_target_to_source: &prev },
-                Neighbour { image: &t.image_next, pose_target_to_source: &next },
-            ];
-            let inputs = LossInputs {
-                image: &t.image,
-                depth: &depth,
-                sparse_depth: &t.sparse_depth,
-                validity: Some(&t.sparse_validity),
-                intrinsics: &t.k,
-                neighbours: &neighbours,
-            };
-            let terms = total_loss(&inputs, &cfg.loss)?;
+            let terms = crate::train::unsupervised_objective(&t, &depth, &prev, &next, &cfg.loss)?;
             sync();
             lap[4] = clock.elapsed().as_secs_f64();
             let clock = Instant::now();

@@ -478,19 +478,7 @@ impl Trainer {
             Some((prev, next)) => (prev.shallow_clone(), next.shallow_clone()),
             None => self.predicted_poses(&t),
         };
-        let neighbours = [
-            Neighbour { image: &t.image_prev, pose_target_to_source: &pose_prev },
-            Neighbour { image: &t.image_next, pose_target_to_source: &pose_next },
-        ];
-        let inputs = LossInputs {
-            image: &t.image,
-            depth: &depth,
-            sparse_depth: &t.sparse_depth,
-            validity: Some(&t.sparse_validity),
-            intrinsics: &t.k,
-            neighbours: &neighbours,
-        };
-        let terms = total_loss(&inputs, &self.cfg.loss)?;
+        let terms = unsupervised_objective(&t, &depth, &pose_prev, &pose_next, &self.cfg.loss)?;
         let forward_s = self.seconds_since(t0);
         let backward_s = self.backward(&terms.total);
         // The step's one host read: the loss and every term of its record.
@@ -640,6 +628,30 @@ impl Trainer {
         let time = StepTimes { loading_s, forward_s, backward_s, optimizer_s, worker_build_s: batch.build_seconds };
         Ok(TrainRecord { valid_fraction, ground_truth_l1: Some(loss), ..self.record_without_terms(batch, lr, loss, time) })
     }
+}
+
+/// The paper's objective (Eq. 10) on a batch: the photometric terms against both neighbours under
+/// the given target-to-source poses, the sparse term at the batch's validity pixels, smoothness.
+pub(crate) fn unsupervised_objective(
+    t: &crate::loader::BatchTensors,
+    depth: &tch::Tensor,
+    pose_prev: &tch::Tensor,
+    pose_next: &tch::Tensor,
+    loss: &structmdc_losses::LossConfig,
+) -> Result<structmdc_losses::LossTerms> {
+    let neighbours = [
+        Neighbour { image: &t.image_prev, pose_target_to_source: pose_prev },
+        Neighbour { image: &t.image_next, pose_target_to_source: pose_next },
+    ];
+    let inputs = LossInputs {
+        image: &t.image,
+        depth,
+        sparse_depth: &t.sparse_depth,
+        validity: Some(&t.sparse_validity),
+        intrinsics: &t.k,
+        neighbours: &neighbours,
+    };
+    Ok(total_loss(&inputs, loss)?)
 }
 
 /// Refuses an output folder that would overwrite an input (the prepared data, the `--init`
