@@ -147,18 +147,15 @@ def main():
     if a.forward:
         print("| variant | forward ms | peak RSS MiB |")
         print("|---|---|---|")
-        for v in a.variants:
-            r = subprocess.run([sys.executable] + sys.argv + ["--one", v], check=True, capture_output=True, text=True)
-            d = json.loads(r.stdout.strip().splitlines()[-1])
-            print(f"| {v} | {d['forward_ms']:.0f} | {d['peak_rss_mib']:.0f} |", flush=True)
-        return
-    print("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB |")
-    print("|---|---|---|---|---|---|---|")
+        row = lambda v, d: f"| {v} | {d['forward_ms']:.0f} | {d['peak_rss_mib']:.0f} |"
+    else:
+        print("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB |")
+        print("|---|---|---|---|---|---|---|")
+        row = lambda v, d: (f"| {v} | {d['step_ms']:.0f} | {d['forward_ms']:.0f} | {d['backward_ms']:.0f} "
+                            f"| {d['optimiser_ms']:.1f} | {d['parameters']} | {d['peak_rss_mib']:.0f} |")
     for v in a.variants:
         r = subprocess.run([sys.executable] + sys.argv + ["--one", v], check=True, capture_output=True, text=True)
-        d = json.loads(r.stdout.strip().splitlines()[-1])
-        print(f"| {v} | {d['step_ms']:.0f} | {d['forward_ms']:.0f} | {d['backward_ms']:.0f} | {d['optimiser_ms']:.1f} "
-              f"| {d['parameters']} | {d['peak_rss_mib']:.0f} |", flush=True)
+        print(row(v, json.loads(r.stdout.strip().splitlines()[-1])), flush=True)
 
 
 if __name__ == "__main__":

@@ -234,9 +234,10 @@ pub fn run_train(a: BenchTrainArgs) -> Result<()> {
         a.device
     );
     let device = structmdc_models::parse_device(&a.device)?;
+    let rows = run_train_bench(&args)?;
+    // After the steps: the trainer has set libtorch's thread count, so the peak is the step's.
     let measured = structmdc_models::measured_peak(10, device);
     let peak = measured.best();
-    let rows = run_train_bench(&args)?;
     println!("| variant | step ms | forward ms | backward ms | optimiser ms | parameters | peak RSS MiB | forward GMAC | step GFLOP/s | of peak |");
     println!("|---|---|---|---|---|---|---|---|---|---|");
     for r in &rows {
