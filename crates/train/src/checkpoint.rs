@@ -19,6 +19,7 @@ use structmdc_models::{load_var_store_checked, save_checkpoint, save_var_store, 
 use tch::nn::VarStore;
 
 use crate::adam::Adam;
+use crate::average::WeightAverage;
 use crate::config::TrainConfig;
 use crate::error::{Result, TrainError};
 
@@ -26,6 +27,9 @@ pub const CHECKPOINTS_DIR: &str = "checkpoints";
 pub const LATEST_FILE: &str = "latest";
 pub const POSE_NET_FILE: &str = "pose_net.safetensors";
 pub const ADAM_FILE: &str = "adam.safetensors";
+/// The weights the optimiser steps, when `model.safetensors` holds their average
+/// ([`crate::average`]).
+pub const RAW_MODEL_FILE: &str = "model_raw.safetensors";
 pub const STATE_FILE: &str = structmdc_infer::TRAINING_STATE_FILE;
 
 /// `state.json` of a checkpoint.
@@ -50,21 +54,39 @@ fn sync_file(path: &Path) -> Result<()> {
     std::fs::File::open(path).and_then(|f| f.sync_all()).map_err(|e| TrainError::io(path, e))
 }
 
-/// Writes a checkpoint of step `state.step` atomically and points `latest` at it.
-pub fn save_training_checkpoint(out: &Path, state: &TrainState, model_vs: &VarStore, pose_vs: &VarStore, adam: &Adam) -> Result<PathBuf> {
+/// Writes a checkpoint of step `state.step` atomically and points `latest` at it. With a weight
+/// average, `model.safetensors` holds the average and [`RAW_MODEL_FILE`] the raw weights.
+pub fn save_training_checkpoint(
+    out: &Path,
+    state: &TrainState,
+    model_vs: &VarStore,
+    pose_vs: &VarStore,
+    adam: &Adam,
+    average: Option<&mut WeightAverage>,
+) -> Result<PathBuf> {
     let root = out.join(CHECKPOINTS_DIR);
     std::fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
     recover_checkpoints(out)?;
     let name = format!("step-{}", state.step);
     let partial = root.join(format!(".{name}.partial-{}", std::process::id()));
     std::fs::create_dir_all(&partial).map_err(|e| TrainError::io(&partial, e))?;
-    let files = save_checkpoint(&partial, model_vs, &state.model)?;
+    let mut written = Vec::new();
+    let files = match average {
+        None => save_checkpoint(&partial, model_vs, &state.model)?,
+        Some(avg) => {
+            save_var_store(&partial.join(RAW_MODEL_FILE), model_vs)?;
+            written.push(partial.join(RAW_MODEL_FILE));
+            avg.with_average_in(model_vs, || save_checkpoint(&partial, model_vs, &state.model))?
+        }
+    };
     save_var_store(&partial.join(POSE_NET_FILE), pose_vs)?;
     adam.save(&partial.join(ADAM_FILE))?;
     let state_path = partial.join(STATE_FILE);
     let json = serde_json::to_string_pretty(state).map_err(|e| TrainError::checkpoint(&state_path, e))?;
     std::fs::write(&state_path, json + "\n").map_err(|e| TrainError::io(&state_path, e))?;
-    for f in [&files.weights, &files.config, &partial.join(POSE_NET_FILE), &partial.join(ADAM_FILE), &state_path] {
+    for f in
+        [&files.weights, &files.config, &partial.join(POSE_NET_FILE), &partial.join(ADAM_FILE), &state_path].into_iter().chain(&written)
+    {
         sync_file(f)?;
     }
     let dest = root.join(&name);
@@ -172,13 +194,15 @@ pub fn read_state(dir: &Path) -> Result<TrainState> {
 }
 
 /// Loads a checkpoint into existing var stores and optimiser (names and shapes checked; the
-/// configurations must be those of the run). Returns its state.
+/// configurations must be those of the run). With a weight average, the store gets the raw
+/// weights and the average the checkpoint's `model.safetensors`. Returns its state.
 pub fn load_training_checkpoint(
     dir: &Path,
     model_vs: &mut VarStore,
     pose_vs: &mut VarStore,
     adam: &mut Adam,
     expect_model: &ModelConfig,
+    average: Option<&mut WeightAverage>,
 ) -> Result<TrainState> {
     let state = read_state(dir)?;
     if &state.model != expect_model {
@@ -189,6 +213,20 @@ pub fn load_training_checkpoint(
         return Err(TrainError::checkpoint(dir, "config.json differs from state.json"));
     }
     load_var_store_checked(model_vs, &structmdc_models::weights_path(dir)?, expect_model.variant.name())?;
+    let raw = dir.join(RAW_MODEL_FILE);
+    match average {
+        Some(avg) => {
+            if !raw.is_file() {
+                return Err(TrainError::checkpoint(dir, format!("the run averages its weights but {RAW_MODEL_FILE} is missing")));
+            }
+            avg.set_from(model_vs);
+            load_var_store_checked(model_vs, &raw, expect_model.variant.name())?;
+        }
+        None if raw.is_file() => {
+            return Err(TrainError::checkpoint(dir, format!("{RAW_MODEL_FILE} is there but the run does not average its weights")));
+        }
+        None => {}
+    }
     load_var_store_checked(pose_vs, &dir.join(POSE_NET_FILE), "pose net")?;
     adam.load(&dir.join(ADAM_FILE))?;
     if adam.step_count() != state.step {
@@ -207,7 +245,8 @@ pub fn verify_checkpoint(dir: &Path) -> Result<TrainState> {
     let _pose = structmdc_models::PoseNet::new(&pose_vs.root(), &state.pose_net);
     let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], state.config.adam);
     let model = state.model.clone();
-    load_training_checkpoint(dir, &mut model_vs, &mut pose_vs, &mut adam, &model)
+    let mut average = state.config.weight_average_decay.map(|d| WeightAverage::new(&model_vs, d));
+    load_training_checkpoint(dir, &mut model_vs, &mut pose_vs, &mut adam, &model, average.as_mut())
 }
 
 /// The pose network's configuration of an `--init` folder: `pose_net.json` (an import) or the

@@ -228,6 +228,12 @@ pub struct TrainConfig {
     /// two and carries no depth (docs/results/ablation-synth-small.md).
     #[serde(default = "one")]
     pub mdr_lr_scale: f64,
+    /// Validate and checkpoint an exponential moving average of the depth network's weights with
+    /// this decay per step (`None`, the default: the raw weights, as the authors do). A
+    /// checkpoint's `model.safetensors` then holds the average and `model_raw.safetensors` the
+    /// weights the optimiser steps ([`crate::average`]); `val_log.jsonl` scores both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weight_average_decay: Option<f64>,
     /// Sequences held out of training for validation: their triplets are not trained on and
     /// validation scores their frames instead of `test_frames.txt`, so choices (steps, learning
     /// rates) are made without looking at the test split. Empty: validate on `test_frames.txt`.
@@ -510,6 +516,11 @@ impl TrainConfig {
         }
         if !(self.mdr_lr_scale.is_finite() && self.mdr_lr_scale > 0.0) {
             return bad(format!("mdr_lr_scale must be finite and > 0, got {}", self.mdr_lr_scale));
+        }
+        if let Some(d) = self.weight_average_decay {
+            if !(d > 0.0 && d < 1.0) {
+                return bad(format!("weight_average_decay must lie in (0, 1), got {d}"));
+            }
         }
         if self.lr_schedule.is_empty() || self.lr_schedule[0][0] != 0.0 {
             return bad("lr_schedule must start with a [0, lr] entry".into());

@@ -38,6 +38,7 @@
 //! gives determinism independent of the number of workers) and the checkpoint layout.
 
 pub mod adam;
+pub mod average;
 pub mod bench;
 pub mod checkpoint;
 pub mod config;

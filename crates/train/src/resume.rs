@@ -169,6 +169,7 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
         pose_pairs,
         pose_lr_scale,
         mdr_lr_scale,
+        weight_average_decay,
         validation_sequences,
         mesh,
         fill_mode,
@@ -238,6 +239,8 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
     c.shapes("precision", &old.precision, precision);
     c.shapes("pose_lr_scale", &old.pose_lr_scale, pose_lr_scale);
     c.shapes("mdr_lr_scale", &old.mdr_lr_scale, mdr_lr_scale);
+    // What a checkpoint's model.safetensors holds, and the average's memory of the steps taken.
+    c.shapes("weight_average_decay", &old.weight_average_decay, weight_average_decay);
 
     // The learning-rate schedule: the steps already taken must have had the same rate; a
     // schedule that differs only from the checkpoint's step on continues the run.

@@ -15,6 +15,7 @@ use tch::nn::VarStore;
 use tch::Device;
 
 use crate::adam::Adam;
+use crate::average::WeightAverage;
 use crate::checkpoint::{
     latest_checkpoint, list_checkpoints, load_training_checkpoint, read_state, recover_checkpoints, save_training_checkpoint, TrainState,
     CHECKPOINTS_DIR,
@@ -26,7 +27,9 @@ use crate::loader::{Loader, LoaderSpec};
 use crate::resume::{check_resume, ResumeRecord, RESUME_LOG};
 use structmdc_features::layout::{FileKind, PreparedFrame, TRAIN_TRIPLETS_FILE};
 use structmdc_infer::InputSpec;
-use structmdc_viz::plot::{write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR};
+use structmdc_viz::plot::{
+    write_loss_curve, Series, PHOTOMETRIC_COLOR, SMOOTHNESS_COLOR, SPARSE_COLOR, TOTAL_COLOR, VAL_COLOR, VAL_RAW_COLOR,
+};
 
 pub const TRAIN_LOG: &str = "train_log.jsonl";
 pub const VAL_LOG: &str = "val_log.jsonl";
@@ -106,6 +109,10 @@ pub struct ValRecord {
     pub frames: usize,
     pub frames_without_valid_pixels: u64,
     pub metrics: Option<DepthErrors>,
+    /// With a weight average ([`TrainConfig::weight_average_decay`]), `metrics` score the average
+    /// (what the checkpoint's `model.safetensors` holds) and these the raw weights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub raw_metrics: Option<DepthErrors>,
     pub seconds: f64,
 }
 
@@ -270,11 +277,19 @@ pub fn redraw_loss_curve(out: &Path) -> Result<()> {
             series("smoothness", |r| r.smoothness, SMOOTHNESS_COLOR),
         ]
     };
-    let v = vec![Series {
-        name: "val MAE (mm)".into(),
+    let averaged = val.iter().any(|r| r.raw_metrics.is_some());
+    let mut v = vec![Series {
+        name: if averaged { "val MAE, weight average (mm)" } else { "val MAE (mm)" }.into(),
         points: val.iter().filter_map(|r| r.mae_mm().map(|m| (r.step as f64, m))).collect(),
         color: VAL_COLOR,
     }];
+    if averaged {
+        v.push(Series {
+            name: "val MAE, raw weights (mm)".into(),
+            points: val.iter().filter_map(|r| r.raw_metrics.as_ref().map(|m| (r.step as f64, m.mae_mm))).collect(),
+            color: VAL_RAW_COLOR,
+        });
+    }
     Ok(write_loss_curve(&out.join(LOSS_CURVE), &t, &v)?)
 }
 
@@ -330,6 +345,7 @@ pub fn validate(
         frames: frames.len(),
         frames_without_valid_pixels: agg.images_without_valid_pixels,
         metrics: agg.mean,
+        raw_metrics: None,
         seconds: start.elapsed().as_secs_f64(),
     })
 }
@@ -367,6 +383,8 @@ pub struct Trainer {
     pub pose_vs: VarStore,
     pub pose: PoseNet,
     pub adam: Adam,
+    /// The depth network's weight average, when the configuration asks for one.
+    pub average: Option<WeightAverage>,
     pub input: InputSpec,
     pub step: u64,
 }
@@ -420,7 +438,9 @@ impl Trainer {
         let mut adam = Adam::new(&[("model.", &model_vs), ("pose_net.", &pose_vs)], cfg.adam);
         adam.scale_lr("pose_net.", cfg.pose_lr_scale);
         adam.scale_lr(&format!("model.{}.", structmdc_models::MDR_PREFIX), cfg.mdr_lr_scale);
-        Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, input: cfg.input_spec(), step: 0 })
+        // The average starts at the starting weights, in the training precision.
+        let average = cfg.weight_average_decay.map(|d| WeightAverage::new(&model_vs, d));
+        Ok(Trainer { cfg: cfg.clone(), device, data, model_vs, model, pose_vs, pose, adam, average, input: cfg.input_spec(), step: 0 })
     }
 
     pub fn state(&self) -> TrainState {
@@ -450,7 +470,8 @@ impl Trainer {
     /// Restores a checkpoint folder.
     pub fn load(&mut self, dir: &Path) -> Result<TrainState> {
         let model_cfg = self.model.config().clone();
-        let state = load_training_checkpoint(dir, &mut self.model_vs, &mut self.pose_vs, &mut self.adam, &model_cfg)?;
+        let state =
+            load_training_checkpoint(dir, &mut self.model_vs, &mut self.pose_vs, &mut self.adam, &model_cfg, self.average.as_mut())?;
         if state.seed != self.cfg.seed {
             return Err(TrainError::checkpoint(dir, format!("seed {} differs from the configuration's {}", state.seed, self.cfg.seed)));
         }
@@ -541,8 +562,11 @@ impl Trainer {
         }
         let start = Instant::now();
         self.adam.step(lr);
-        let optimizer_s = self.seconds_since(start);
         self.step += 1;
+        if let Some(avg) = &mut self.average {
+            avg.update(&self.model_vs, self.step);
+        }
+        let optimizer_s = self.seconds_since(start);
         Ok(optimizer_s)
     }
 
@@ -767,17 +791,28 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
     let mut val_log = open_append(&out.join(VAL_LOG))?;
     let mut validations = Vec::new();
     let start_step = tr.step;
-    let do_validate = |tr: &Trainer, validations: &mut Vec<ValRecord>, val_log: &mut std::fs::File| -> Result<()> {
+    let do_validate = |tr: &mut Trainer, validations: &mut Vec<ValRecord>, val_log: &mut std::fs::File| -> Result<()> {
         if val_frames.is_empty() {
             return Ok(());
         }
-        let r = validate(&tr.model, &tr.data, &val_frames, &tr.input, &cfg.metrics, cfg.val_crop_margin, tr.device, tr.step)?;
+        let Trainer { model, model_vs, data, input, device, step, average, .. } = tr;
+        let run = || validate(model, data, &val_frames, input, &cfg.metrics, cfg.val_crop_margin, *device, *step);
+        let r = match average {
+            None => run()?,
+            Some(avg) => {
+                let raw = run()?;
+                let mut r = avg.with_average_in(model_vs, run)?;
+                r.raw_metrics = raw.metrics;
+                r.seconds += raw.seconds;
+                r
+            }
+        };
         append_json(val_log, &out.join(VAL_LOG), &r)?;
         validations.push(r);
         Ok(())
     };
     if start_step == 0 && cfg.validate_at_start {
-        do_validate(&tr, &mut validations, &mut val_log)?;
+        do_validate(&mut tr, &mut validations, &mut val_log)?;
     }
 
     let bar = if cfg.progress { ProgressBar::new(total_steps) } else { ProgressBar::hidden() };
@@ -815,10 +850,11 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
         let at_end = tr.step == total_steps;
         let periodic = cfg.validate_every > 0 && tr.step % cfg.validate_every == 0 && tr.step >= cfg.validation_start_step;
         if periodic || at_end {
-            do_validate(&tr, &mut validations, &mut val_log)?;
+            do_validate(&mut tr, &mut validations, &mut val_log)?;
         }
         if (cfg.checkpoint_every > 0 && tr.step % cfg.checkpoint_every == 0) || at_end {
-            final_checkpoint = Some(save_training_checkpoint(&out, &tr.state(), &tr.model_vs, &tr.pose_vs, &tr.adam)?);
+            let state = tr.state();
+            final_checkpoint = Some(save_training_checkpoint(&out, &state, &tr.model_vs, &tr.pose_vs, &tr.adam, tr.average.as_mut())?);
             redraw_loss_curve(&out)?;
         }
     }
@@ -878,7 +914,7 @@ mod tests {
             delta_1_25_2: 0.0,
             delta_1_25_3: 0.0,
         });
-        ValRecord { step, frames: 1, frames_without_valid_pixels: 0, metrics, seconds: 0.0 }
+        ValRecord { step, frames: 1, frames_without_valid_pixels: 0, metrics, raw_metrics: None, seconds: 0.0 }
     }
 
     /// The authors' rule on a hand-made validation log (MAE, RMSE in mm).

@@ -37,6 +37,8 @@ pub const SPARSE_COLOR: [u8; 3] = [210, 30, 30];
 pub const SMOOTHNESS_COLOR: [u8; 3] = [20, 150, 40];
 /// Colour of the validation MAE.
 pub const VAL_COLOR: [u8; 3] = [240, 140, 0];
+/// Colour of the validation MAE of the raw weights, when the run validates their average.
+pub const VAL_RAW_COLOR: [u8; 3] = [150, 90, 200];
 
 /// Title of the x axes.
 pub const X_TITLE: &str = "step";
