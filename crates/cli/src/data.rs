@@ -35,6 +35,17 @@ pub struct SynthVoidArgs {
     /// pinhole). gt_lines/ stays the pinhole projection (docs/undistortion.md).
     #[arg(long, value_parser = parse_distortion, allow_hyphen_values = true)]
     pub distortion: Option<structmdc_features::Distortion>,
+    /// Hold out these sequences for testing, FIRST-LAST (inclusive, e.g. 51-63; default: the last fifth).
+    /// Scenes depend on the seed and the sequence's number only, so a set grown by more sequences
+    /// keeps an earlier set's test rooms by naming them.
+    #[arg(long, value_parser = parse_sequence_range)]
+    pub test_sequences: Option<[usize; 2]>,
+}
+
+fn parse_sequence_range(s: &str) -> Result<[usize; 2], String> {
+    let (a, b) = s.split_once('-').ok_or_else(|| format!("{s:?}: expected FIRST-LAST, e.g. 51-63"))?;
+    let n = |t: &str| t.trim().parse::<usize>().map_err(|e| format!("{s:?}: {t:?} is not a sequence number ({e})"));
+    Ok([n(a)?, n(b)?])
 }
 
 fn parse_distortion(s: &str) -> Result<structmdc_features::Distortion, String> {
@@ -52,6 +63,7 @@ pub fn synth_void(a: SynthVoidArgs) -> Result<()> {
         density: a.density,
         noise: a.noise,
         distortion: a.distortion,
+        test_sequences: a.test_sequences,
     };
     eprintln!(
         "synth-void: rendering {} sequences x {} frames at {}x{} into {}",

@@ -33,6 +33,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         density: 150,
         noise: 0.01,
         distortion: None,
+        test_sequences: None,
     })?;
     let data = root.join("prepared");
     prepare_void(&PrepareVoidConfig {

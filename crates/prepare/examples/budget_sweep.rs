@@ -131,7 +131,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // (label, image, gt, K) of every frame to score.
     let mut frames_in: Vec<(String, RgbImage, DepthMap, Intrinsics)> = Vec::new();
     if let Some(dir) = &synth_dir {
-        let cfg = SynthConfig { out: dir.clone(), sequences, frames, width, height, seed, density: 150, noise: 0.01, distortion: None };
+        let cfg = SynthConfig {
+            out: dir.clone(),
+            sequences,
+            frames,
+            width,
+            height,
+            seed,
+            density: 150,
+            noise: 0.01,
+            distortion: None,
+            test_sequences: None,
+        };
         let r = generate_with(&cfg, &GenerateOptions { force: true })?;
         let ds = VoidDataset::open(&r.root, 150)?;
         let splits: Vec<Split> = match split.as_str() {

@@ -37,7 +37,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
     // A scratch folder: regenerating over an earlier run's synthetic set is intended.
     let synth = generate_with(
-        &SynthConfig { out: dir.join("release"), sequences, frames, width, height, seed: 1, density: 150, noise: 0.01, distortion: None },
+        &SynthConfig {
+            out: dir.join("release"),
+            sequences,
+            frames,
+            width,
+            height,
+            seed: 1,
+            density: 150,
+            noise: 0.01,
+            distortion: None,
+            test_sequences: None,
+        },
         &GenerateOptions { force: true },
     )?;
     eprintln!("synthetic set: {} frames in {:.1} s", synth.frames_written, t.elapsed().as_secs_f64());

@@ -149,6 +149,12 @@ pub struct SynthConfig {
     /// `synth_config.json` when `None`, so earlier sets keep their bytes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub distortion: Option<Distortion>,
+    /// The sequences held out for testing, `[first, last]` (inclusive); `None`, the default: the
+    /// last `ceil(sequences / 5)`. Scenes depend on `(seed, sequence)` only, so a set grown by
+    /// more sequences keeps an earlier set's test rooms by naming them here. Left out of
+    /// `synth_config.json` when `None`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub test_sequences: Option<[usize; 2]>,
 }
 
 impl Default for SynthConfig {
@@ -163,6 +169,7 @@ impl Default for SynthConfig {
             density: 150,
             noise: 0.01,
             distortion: None,
+            test_sequences: None,
         }
     }
 }
@@ -211,14 +218,15 @@ pub fn timestamp(seq: usize, frame: usize) -> String {
     format!("{secs}.{:04}", ticks % 10_000)
 }
 
-/// Splits of sequence `seq` of `n`: the last `ceil(n / 5)` are held out for testing; a single
-/// sequence is listed in both splits (so a one-sequence run can still train and evaluate).
-pub fn splits_of(seq: usize, n: usize) -> Vec<Split> {
+/// Splits of sequence `seq` of `n`: those of `test` (`[first, last]`), else the last
+/// `ceil(n / 5)`, are held out for testing; a single sequence is listed in both splits (so a
+/// one-sequence run can still train and evaluate).
+pub fn splits_of(seq: usize, n: usize, test: Option<[usize; 2]>) -> Vec<Split> {
     if n <= 1 {
         return vec![Split::Train, Split::Test];
     }
-    let test = n.div_ceil(5);
-    if seq >= n - test {
+    let [first, last] = test.unwrap_or([n - n.div_ceil(5), n - 1]);
+    if (first..=last).contains(&seq) {
         vec![Split::Test]
     } else {
         vec![Split::Train]
@@ -304,6 +312,14 @@ fn validate(cfg: &SynthConfig) -> Result<(), SynthError> {
     if !cfg.noise.is_finite() || cfg.noise < 0.0 || cfg.noise > 1.0 {
         return bad(format!("noise {} outside [0, 1]", cfg.noise));
     }
+    if let Some([first, last]) = cfg.test_sequences {
+        if first > last || last >= cfg.sequences || last - first + 1 >= cfg.sequences {
+            return bad(format!(
+                "test sequences {first}-{last} must be an ordered range inside 0..{} that leaves a sequence to train on",
+                cfg.sequences
+            ));
+        }
+    }
     if cfg.density > u32::MAX as usize {
         return bad(format!("density {} too large", cfg.density));
     }
@@ -377,7 +393,7 @@ pub fn generate_with(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<SynthR
                 intrinsics: &k,
                 pose: &d.synth.pose,
             };
-            for split in splits_of(d.seq, cfg.sequences) {
+            for split in splits_of(d.seq, cfg.sequences, cfg.test_sequences) {
                 writer.write_sample(split, &sequence_name(d.seq), &timestamp(d.seq, d.frame), &data)?;
             }
             stats.0 += 1;
@@ -419,7 +435,7 @@ pub fn generate_with(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<SynthR
         sequences: (0..cfg.sequences)
             .map(|s| SequenceReport {
                 name: sequence_name(s),
-                split: *splits_of(s, cfg.sequences).last().unwrap_or(&Split::Train),
+                split: *splits_of(s, cfg.sequences, cfg.test_sequences).last().unwrap_or(&Split::Train),
                 frames: cfg.frames,
             })
             .collect(),
@@ -435,4 +451,26 @@ pub fn generate_with(cfg: &SynthConfig, opts: &GenerateOptions) -> Result<SynthR
 /// `void_<density>/data/<seq>/gt_lines/<ts>.json`.
 pub fn gt_lines_path(density_dir: &Path, sequence: &str, timestamp: &str) -> PathBuf {
     density_dir.join("data").join(sequence).join("gt_lines").join(format!("{timestamp}.json"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_test_split_is_the_last_fifth_or_the_named_range() {
+        let test_of =
+            |n: usize, range: Option<[usize; 2]>| -> Vec<usize> { (0..n).filter(|&s| splits_of(s, n, range) == [Split::Test]).collect() };
+        assert_eq!(test_of(64, None), (51..64).collect::<Vec<_>>());
+        // Grown to 69 sequences, the same 13 test rooms by name; the five new ones train.
+        assert_eq!(test_of(69, Some([51, 63])), (51..64).collect::<Vec<_>>());
+        assert_eq!(test_of(69, None), (55..69).collect::<Vec<_>>());
+        assert_eq!(splits_of(0, 1, None), [Split::Train, Split::Test]);
+        let cfg = |test_sequences| SynthConfig { sequences: 10, test_sequences, ..SynthConfig::default() };
+        for bad in [[5, 4], [3, 10], [0, 9]] {
+            let e = validate(&cfg(Some(bad))).unwrap_err().to_string();
+            assert!(e.contains("test sequences"), "{bad:?}: {e}");
+        }
+        validate(&cfg(Some([7, 9]))).unwrap();
+    }
 }

@@ -27,6 +27,7 @@ fn prepare(dir: &Path, sequences: usize, frames: usize, w: u32, h: u32) -> std::
         density: 150,
         noise: 0.01,
         distortion: None,
+        test_sequences: None,
     };
     generate(&synth).expect("synth");
     let out = dir.join("prepared");

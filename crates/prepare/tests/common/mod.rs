@@ -18,6 +18,7 @@ pub fn synth(dir: &Path, sequences: usize, frames: usize, w: u32, h: u32) -> Syn
         density: 150,
         noise: 0.01,
         distortion: None,
+        test_sequences: None,
     };
     generate(&cfg).expect("synthetic VOID set")
 }
