@@ -46,6 +46,14 @@ pub struct EvalArgs {
     /// authors' VOID and NYUv2 protocol: 16, i.e. 608x448 of 640x480; 0 for PLAD).
     #[arg(long, default_value_t = 16)]
     pub crop_margin: u32,
+    /// Only the frames of these sequences (comma-separated). With --split train and a run's
+    /// validation_sequences: the frames its validation scored, to choose on without the test split.
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Vec<String>,
+    /// Also score every checkpoint with its prediction corrected by the residual at the CDT's
+    /// vertices, interpolated over the triangles (rows "... + CDT residual"; needs --crop-margin 0).
+    #[arg(long)]
+    pub cdt_residual: bool,
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
@@ -65,6 +73,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
         out: a.out,
         figures,
         crop_margin: a.crop_margin,
+        sequences: a.sequences,
+        cdt_residual: a.cdt_residual,
         ..Default::default()
     };
     eprintln!(

@@ -155,6 +155,13 @@ pub struct EvalConfig {
     pub budget: FeatureBudget,
     /// Draw the progress bar (hidden anyway when stderr is not a terminal).
     pub progress: bool,
+    /// Only the split's frames of these sequences (empty: all). With the train split and a run's
+    /// `validation_sequences`, the frames its validation scored: choose on them, not on the test split.
+    pub sequences: Vec<String>,
+    /// Also score each checkpoint with the CDT residual correction
+    /// (`structmdc_raster::correct_by_vertex_residual` over the frame's CDT mesh of `budget` and
+    /// `mesh`), a row of its own after the plain model rows. Not in the paper.
+    pub cdt_residual: bool,
 }
 
 impl Default for EvalConfig {
@@ -178,6 +185,8 @@ impl Default for EvalConfig {
             crop_margin: 0,
             budget: FeatureBudget::paper(),
             progress: true,
+            sequences: Vec::new(),
+            cdt_residual: false,
         }
     }
 }
@@ -201,6 +210,11 @@ impl EvalConfig {
         }
         if self.threads == Some(0) {
             return Err(EvalError::Config("threads must be at least 1".into()));
+        }
+        if self.cdt_residual && self.crop_margin > 0 {
+            // The network predicts only the centre: the vertices in the margin have no prediction
+            // to correct.
+            return Err(EvalError::Config("the CDT residual correction needs crop margin 0".into()));
         }
         Ok(())
     }

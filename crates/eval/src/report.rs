@@ -45,6 +45,10 @@ pub enum MethodKind {
         step: Option<u64>,
         /// The sketch settings its input was computed with.
         fill_mode: FillMode,
+        /// Its prediction corrected by the residual at the CDT's vertices
+        /// ([`crate::EvalConfig::cdt_residual`]).
+        #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+        cdt_residual: bool,
     },
     /// Mesh depth alone, no network.
     Classical { scaffold: Scaffold, fill_mode: FillMode, coverage: Coverage },

@@ -12,7 +12,7 @@ use structmdc_infer::{centre_ground_truth, InputSpec};
 use structmdc_mesh::{build_mesh, build_point_delaunay, Mesh, MeshConfig};
 use structmdc_metrics::{aggregate, evaluate_image, evaluate_split, ImageMetrics, MetricsAccumulator, MetricsConfig, RegionSplit};
 use structmdc_models::{device_name, load_checkpoint, parse_device, weights_path};
-use structmdc_raster::{fill_nearest, rasterize, FillMode};
+use structmdc_raster::{correct_by_vertex_residual, fill_nearest, rasterize, FillMode};
 use structmdc_train::data::{load_val_frame, PreparedData};
 use structmdc_train::{latest_checkpoint, validation_subset};
 use tch::Device;
@@ -113,8 +113,14 @@ fn score(pred: &[f32], gt: &DepthMap, mask: Option<&[bool]>, m: &MetricsConfig, 
 /// evaluation's budget, mesh settings and fill mode (the classical CDT rows' covered pixels), so
 /// every row of a frame is split by the same pixels whatever sketch its input was made with.
 pub fn hull_of(ff: &FrameFeatures, cfg: &EvalConfig) -> Result<Mask> {
+    Ok(rasterize(&eval_mesh(ff, cfg)?, ff.width, ff.height, cfg.fill_mode).mask)
+}
+
+/// The CDT mesh of a frame's features under the evaluation's budget and mesh settings (the
+/// classical CDT rows', the hull's, the residual correction's).
+fn eval_mesh(ff: &FrameFeatures, cfg: &EvalConfig) -> Result<Mesh> {
     let ff = structmdc_features::apply_budget(ff, &cfg.budget, true);
-    Ok(rasterize(&build_mesh(&ff, &cfg.mesh)?, ff.width, ff.height, cfg.fill_mode).mask)
+    Ok(build_mesh(&ff, &cfg.mesh)?)
 }
 
 /// A frame's result: `pred` scored on `mask` (all pixels if `None`), and split by `hull`; no
@@ -238,7 +244,8 @@ fn classical_rows(
     Ok(rows)
 }
 
-/// Runs one checkpoint over the frames; keeps the predictions of `keep` frames.
+/// Runs one checkpoint over the frames; keeps the predictions of `keep` frames. With
+/// `cfg.cdt_residual`, also the row of its corrected predictions.
 #[allow(clippy::too_many_arguments)]
 fn model_row(
     data: &PreparedData,
@@ -250,7 +257,7 @@ fn model_row(
     keep: &[PreparedFrame],
     kept: &mut HashMap<PreparedFrame, Vec<(String, DepthMap)>>,
     bar: &ProgressBar,
-) -> Result<Row> {
+) -> Result<(Row, Option<Row>)> {
     let path = resolve_checkpoint(checkpoint, cfg.run_checkpoint)?;
     let (_vs, model_cfg, model) = load_checkpoint(&path, device).map_err(|e| EvalError::model(&path, e))?;
     // A training checkpoint records the sketch settings its inputs were made with.
@@ -263,8 +270,10 @@ fn model_row(
         spec.fill_mode = cfg.fill_mode;
     }
     let name = format!("{} [{}]", paper_name(variant), checkpoint_label(&path));
+    let corrected_name = format!("{} + CDT residual [{}]", paper_name(variant), checkpoint_label(&path));
     bar.set_message(name.clone());
     let mut per_frame = Vec::new();
+    let mut corrected_per_frame = Vec::new();
     let mut warmed = false;
     for f in frames {
         let mut v = load_val_frame(data, f, &spec)?;
@@ -278,15 +287,28 @@ fn model_row(
         let start = Instant::now();
         let pred = forward()?;
         let ms = start.elapsed().as_secs_f64() * 1e3;
-        let hull = hull_of(&read_features_json(f.path(&data.root, FileKind::Features))?, cfg)?;
+        let ff = read_features_json(f.path(&data.root, FileKind::Features))?;
+        let mesh = eval_mesh(&ff, cfg)?;
+        let hull = rasterize(&mesh, ff.width, ff.height, cfg.fill_mode).mask;
         let gp = f.path(&data.root, FileKind::GroundTruth);
         per_frame.push(frame_result(f, &pred, &v.ground_truth, None, &hull, m, &gp, ms)?);
+        let pred = DepthMap::from_vec(v.input.width, v.input.height, pred);
+        if cfg.cdt_residual {
+            let mut corrected = pred.clone();
+            correct_by_vertex_residual(&mut corrected, &mesh);
+            corrected_per_frame.push(frame_result(f, &corrected.data, &v.ground_truth, None, &hull, m, &gp, ms)?);
+            if keep.contains(f) {
+                kept.entry(f.clone()).or_default().push((corrected_name.clone(), corrected));
+            }
+        }
         if keep.contains(f) {
-            kept.entry(f.clone()).or_default().push((name.clone(), DepthMap::from_vec(v.input.width, v.input.height, pred)));
+            kept.entry(f.clone()).or_default().push((name.clone(), pred));
         }
         bar.inc(1);
     }
-    Ok(Row { name, kind: MethodKind::Model { variant, checkpoint: path, step, fill_mode: spec.fill_mode }, per_frame })
+    let kind = |cdt_residual| MethodKind::Model { variant, checkpoint: path.clone(), step, fill_mode: spec.fill_mode, cdt_residual };
+    let corrected = cfg.cdt_residual.then(|| Row { name: corrected_name, kind: kind(true), per_frame: corrected_per_frame });
+    Ok((Row { name, kind: kind(false), per_frame }, corrected))
 }
 
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
@@ -314,7 +336,13 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
         tch::set_num_threads(t as i32);
     }
     let data = PreparedData::open(&cfg.data)?;
-    let all = split_frames(&data, cfg.split);
+    let mut all = split_frames(&data, cfg.split);
+    if !cfg.sequences.is_empty() {
+        if let Some(s) = cfg.sequences.iter().find(|s| !all.iter().any(|f| &f.sequence == *s)) {
+            return Err(EvalError::data(&cfg.data, format!("the {} split has no frames of sequence {s:?}", cfg.split)));
+        }
+        all.retain(|f| cfg.sequences.contains(&f.sequence));
+    }
     let frames = validation_subset(&all, cfg.limit);
     if frames.is_empty() {
         return Err(EvalError::data(&cfg.data, format!("the {} split has no frames", cfg.split)));
@@ -328,8 +356,11 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
         ProgressStyle::with_template("{bar:30} {pos}/{len} frames {per_sec} eta {eta} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    // The corrected rows follow all plain model rows, so that model row i is checkpoint i.
+    let mut corrected_rows = Vec::new();
     for ckpt in &cfg.checkpoints {
-        let mut row = model_row(&data, &frames, ckpt, cfg, &metrics, device, &figure_refs, &mut kept, &bar)?;
+        let (mut row, corrected) = model_row(&data, &frames, ckpt, cfg, &metrics, device, &figure_refs, &mut kept, &bar)?;
+        corrected_rows.extend(corrected);
         // Two checkpoints with one label keep distinct names (and files).
         let base = row.name.clone();
         let mut n = 2;
@@ -343,6 +374,15 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
                     last.0 = row.name.clone();
                 }
             }
+        }
+        rows.push(row);
+    }
+    for mut row in corrected_rows {
+        let base = row.name.clone();
+        let mut n = 2;
+        while rows.iter().any(|r: &Row| r.name == row.name) {
+            row.name = format!("{base} #{n}");
+            n += 1;
         }
         rows.push(row);
     }

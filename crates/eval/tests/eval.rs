@@ -433,3 +433,34 @@ fn a_run_folder_is_scored_at_its_best_validation_step_when_asked() {
     std::fs::write(run.join("val_log.jsonl"), log).unwrap();
     assert_eq!(name(&best), "P+L+M [run_plm/step-200]");
 }
+
+#[test]
+fn the_cdt_residual_rows_follow_the_model_rows_and_correct_inside_the_hull_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = prepared(dir.path());
+    let (p, q) = (dir.path().join("a/model.safetensors"), dir.path().join("b/model.safetensors"));
+    tiny_checkpoint(&p, Variant::PLMR, 3);
+    tiny_checkpoint(&q, Variant::P, 4);
+    let cfg = EvalConfig { data: data.clone(), checkpoints: vec![p.clone(), q.clone()], cdt_residual: true, ..EvalConfig::default() };
+    let r = run_eval(&cfg).unwrap();
+    let corrected: Vec<bool> = r.methods.iter().map(|m| matches!(m.kind, MethodKind::Model { cdt_residual: true, .. })).collect();
+    assert_eq!(corrected[..4], [false, false, true, true], "{:?}", r.methods.iter().map(|m| &m.name).collect::<Vec<_>>());
+    for (plain, fixed) in [(&r.methods[0], &r.methods[2]), (&r.methods[1], &r.methods[3])] {
+        assert!(fixed.name.contains("+ CDT residual"), "{}", fixed.name);
+        // An untrained network is far off; at the features the depth is known, and in between the
+        // planes are nearly linear in the image: inside the hull the correction is far better.
+        let (pi, fi) = (plain.hull.inside.mean.unwrap().mae_mm, fixed.hull.inside.mean.unwrap().mae_mm);
+        assert!(fi < 0.2 * pi, "{}: in the hull {fi} against {pi} mm", fixed.name);
+        // Outside it nothing changes.
+        assert_eq!(fixed.hull.outside.mean, plain.hull.outside.mean, "{}", fixed.name);
+    }
+    // The correction needs the whole frame predicted.
+    let e = run_eval(&EvalConfig { crop_margin: 4, ..cfg.clone() }).unwrap_err().to_string();
+    assert!(e.contains("crop margin"), "{e}");
+
+    // --sequences: the split's frames of the named sequences; a sequence it lacks is an error.
+    let only = run_eval(&EvalConfig { data: data.clone(), sequences: vec!["s0".into()], ..EvalConfig::default() }).unwrap();
+    assert_eq!(only.frames, ["s0/000", "s0/001", "s0/002"]);
+    let e = run_eval(&EvalConfig { data, sequences: vec!["s9".into()], ..EvalConfig::default() }).unwrap_err().to_string();
+    assert!(e.contains("s9"), "{e}");
+}

@@ -28,6 +28,7 @@
 //! [`rasterize_by_locate`] is that naive method, kept as a documented reference and test oracle.
 
 mod bench_frame;
+mod correct;
 mod draw;
 mod error;
 mod fill;
@@ -36,6 +37,7 @@ mod sketch;
 mod sparse;
 
 pub use bench_frame::bench_frame;
+pub use correct::correct_by_vertex_residual;
 pub use draw::draw_preview;
 pub use error::RasterError;
 pub use fill::fill_nearest;
