@@ -110,6 +110,32 @@ pub struct ModelConfig {
     /// `import`). See [`IntrinsicsScaling`].
     #[serde(default)]
     pub intrinsics_scaling: IntrinsicsScaling,
+    /// What the decoder's output becomes: depth everywhere (the paper's head, the default) or,
+    /// inside the mesh, a correction of the mesh depth ([`OutputHead::MeshResidual`]; P+L+M and
+    /// P+L+M+R only). Left out of `config.json` when the default.
+    #[serde(default, skip_serializing_if = "OutputHead::is_paper")]
+    pub output_head: OutputHead,
+}
+
+/// The depth network's output head.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum OutputHead {
+    /// `d_min / (sigmoid(x) + d_min / d_max)` at every pixel (KBNet's and the paper's).
+    #[default]
+    Depth,
+    /// Where the input mesh depth `z_m` is positive, `z_m * 2^tanh(r)`, `r` from a second 3x3
+    /// output convolution that starts at zero (so an untrained network returns the mesh there, and
+    /// a trained one moves it by at most a factor of 2); elsewhere the paper's head. Why: at CPU
+    /// scale the networks lose to the mesh inside its hull and beat its nearest fill outside
+    /// (docs/results/ablation-synth-small.md). Not in the paper.
+    MeshResidual,
+}
+
+impl OutputHead {
+    pub fn is_paper(&self) -> bool {
+        *self == OutputHead::Depth
+    }
 }
 
 /// How the encoder scales K for the calibrated back-projection blocks at 1/4 and 1/8 resolution.
@@ -145,6 +171,7 @@ impl ModelConfig {
             d_max: 8.0,
             leaky_relu_slope: 0.2,
             intrinsics_scaling: IntrinsicsScaling::PerLevel,
+            output_head: OutputHead::Depth,
         }
     }
 
@@ -195,6 +222,9 @@ impl ModelConfig {
             if v.iter().any(|&c| c < 1) {
                 return bad(format!("{name} {v:?} must be positive"));
             }
+        }
+        if self.output_head == OutputHead::MeshResidual && !self.variant.uses_mesh_depth() {
+            return bad(format!("output head mesh-residual needs mesh depth (P+L+M or P+L+M+R), not {}", self.variant.name()));
         }
         if !(self.d_min > 0.0 && self.d_max > self.d_min && self.d_max.is_finite()) {
             return bad(format!("need 0 < d_min < d_max, got d_min {} d_max {}", self.d_min, self.d_max));

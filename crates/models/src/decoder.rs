@@ -2,7 +2,7 @@
 
 use tch::{nn, Tensor};
 
-use crate::config::ModelConfig;
+use crate::config::{ModelConfig, OutputHead};
 use crate::encoder::{encoder_channels, EncoderOutput, EncoderParts};
 use crate::layers::{hw, upsample_nearest, Activation, Conv, ForwardPath};
 
@@ -76,6 +76,8 @@ impl DecoderBlock {
 pub struct Decoder {
     blocks: Vec<DecoderBlock>,
     output: Conv,
+    /// The mesh-residual head's second output (`output_residual`), when the head has one.
+    residual: Option<Conv>,
 }
 
 impl Decoder {
@@ -99,7 +101,21 @@ impl Decoder {
             })
             .collect();
         let output = Conv::new(&(path / "output"), f[4], 1, 3, 1, Activation::Identity);
-        Decoder { blocks, output }
+        // Made after every random draw, and drawing none: the other weights are those of the
+        // paper's head at the same seed.
+        let residual = (cfg.output_head == OutputHead::MeshResidual)
+            .then(|| Conv::zeroed(&(path / "output_residual"), f[4], 1, 3, Activation::Identity));
+        Decoder { blocks, output, residual }
+    }
+
+    /// The output convolutions on the last block's features: the logits \[B,1,H,W\], or with a
+    /// mesh-residual head \[B,2,H,W\] (logits, residual).
+    fn outputs(&self, x: &Tensor, path: ForwardPath) -> Tensor {
+        let logits = self.output.forward_path(x, path);
+        match &self.residual {
+            None => logits,
+            Some(r) => Tensor::cat(&[logits, r.forward_path(x, path)], 1),
+        }
     }
 
     /// Per-block outputs from 1/16 to full resolution, then the logits \[B,1,H,W\] last.
@@ -112,7 +128,7 @@ impl Decoder {
             x = block.forward(&x, skip, size);
             outs.push(x.shallow_clone());
         }
-        outs.push(self.output.forward(&x));
+        outs.push(self.outputs(&x, ForwardPath::Reference));
         outs
     }
 
@@ -128,7 +144,7 @@ impl Decoder {
             };
             x = block.forward_fast(&x, &skip, size);
         }
-        self.output.forward_path(&x, ForwardPath::Fast)
+        self.outputs(&x, ForwardPath::Fast)
     }
 
     /// Logits \[B,1,H,W\] at full resolution (the reference path).
@@ -139,6 +155,6 @@ impl Decoder {
             let size = skip.map(crate::layers::hw).unwrap_or(full);
             x = block.forward(&x, skip, size);
         }
-        self.output.forward(&x)
+        self.outputs(&x, ForwardPath::Reference)
     }
 }

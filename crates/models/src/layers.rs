@@ -82,6 +82,12 @@ impl Conv {
         Conv { conv: nn::conv2d(path, c_in, c_out, k, cfg), act }
     }
 
+    /// Weights at `path/weight`, all zero: an output that starts at 0 and learns from there.
+    pub(crate) fn zeroed(path: &nn::Path, c_in: i64, c_out: i64, k: i64, act: Activation) -> Self {
+        let cfg = nn::ConvConfig { padding: k / 2, bias: false, ws_init: nn::Init::Const(0.0), ..Default::default() };
+        Conv { conv: nn::conv2d(path, c_in, c_out, k, cfg), act }
+    }
+
     /// The convolution without its activation (the pose net inserts batch norm in between).
     pub(crate) fn linear(&self, x: &Tensor) -> Tensor {
         let y = self.conv.forward(x);

@@ -32,7 +32,7 @@ pub use checkpoint::{
     compare_with_var_store, load_checkpoint, load_checkpoint_with_config, load_var_store_checked, read_checkpoint_config, save_checkpoint,
     save_var_store, weights_path, CheckpointFiles, CONFIG_FILE,
 };
-pub use config::{device_name, parse_device, IntrinsicsScaling, ModelConfig, PoseNetConfig, Variant};
+pub use config::{device_name, parse_device, IntrinsicsScaling, ModelConfig, OutputHead, PoseNetConfig, Variant};
 pub use decoder::{Decoder, DecoderBlock};
 pub use encoder::{
     camera_coordinates, downsampled, encoder_channels, pinhole_inverse, scale_intrinsics, BlockOutput, CalibratedBackprojection,

@@ -2,7 +2,7 @@
 
 use tch::{nn, Kind, Tensor};
 
-use crate::config::{ModelConfig, Variant};
+use crate::config::{ModelConfig, OutputHead, Variant};
 use crate::decoder::Decoder;
 use crate::encoder::{EncoderOutput, KbnetEncoder};
 use crate::error::ModelError;
@@ -214,9 +214,22 @@ impl DepthCompletionModel {
                 self.decoder.decode_parts_fast(&enc, full).contiguous()
             }
         };
-        let out = self.depth_from_logits(&logits);
+        let out = self.head(&logits, depth);
         stage_done(2);
         out
+    }
+
+    /// The output head ([`OutputHead`]) on the decoder's output; `depth` is the forward's input
+    /// depth (the mesh depth, for the mesh-residual head).
+    pub fn head(&self, outputs: &Tensor, depth: &Tensor) -> Tensor {
+        match self.cfg.output_head {
+            OutputHead::Depth => self.depth_from_logits(outputs),
+            OutputHead::MeshResidual => {
+                let network = self.depth_from_logits(&outputs.narrow(1, 0, 1));
+                let factor = (outputs.narrow(1, 1, 1).tanh() * std::f64::consts::LN_2).exp();
+                (depth * factor).where_self(&depth.gt(0.0), &network)
+            }
+        }
     }
 
     /// `forward` after checking shapes, kinds and devices.
