@@ -33,6 +33,25 @@ struct Run {
     label: String,
     variant: String,
     supervised: bool,
+    /// Fields of the training configuration's `model` this run sets (an `extra_runs` entry's
+    /// `model`: e.g. another output head); `None` for the paper's rows.
+    model: Option<Value>,
+}
+
+impl Run {
+    /// The run's folder name under `runs/seed-N/`.
+    fn folder(&self) -> String {
+        match (self.supervised, &self.model) {
+            (true, _) => format!("{}-supervised", slug(&self.variant)),
+            (false, Some(_)) => slug(&self.label),
+            (false, None) => slug(&self.variant),
+        }
+    }
+}
+
+/// A row label for the CDT residual correction of run `label`'s predictions (eval `--cdt-residual`).
+fn corrected_label(label: &str) -> String {
+    format!("{label} + CDT residual correction")
 }
 
 fn field<'a>(v: &'a Value, path: &str, key: &str) -> Result<&'a Value> {
@@ -98,6 +117,23 @@ pub fn run(a: AblationArgs) -> Result<()> {
         .map(|v| v.as_str().map(String::from).context("variants: names such as \"P+L\""))
         .collect::<Result<_>>()?;
     let supervised_bound = cfg.get("supervised_bound").and_then(Value::as_bool).unwrap_or(false);
+    // Runs beside the paper's rows: `{"label": ..., "variant": ..., "model": {fields}}`, trained
+    // unsupervised like them.
+    let extra_runs: Vec<Run> = match cfg.get("extra_runs") {
+        None => Vec::new(),
+        Some(v) => v
+            .as_array()
+            .context("extra_runs: a list")?
+            .iter()
+            .map(|r| {
+                let text =
+                    |k: &str| r.get(k).and_then(Value::as_str).map(String::from).with_context(|| format!("extra_runs: each needs \"{k}\""));
+                Ok(Run { label: text("label")?, variant: text("variant")?, supervised: false, model: r.get("model").cloned() })
+            })
+            .collect::<Result<_>>()?,
+    };
+    // Also score each run with the CDT residual correction (eval --cdt-residual).
+    let cdt_residual = cfg.get("eval").and_then(|e| e.get("cdt_residual")).and_then(Value::as_bool).unwrap_or(false);
     let crop_margin = as_arg(cfg.get("eval").and_then(|e| e.get("crop_margin")).unwrap_or(&json!(0)));
     // Which checkpoint of each run is scored (structmdc eval --run-checkpoint).
     let run_checkpoint = as_arg(cfg.get("eval").and_then(|e| e.get("run_checkpoint")).unwrap_or(&json!("latest")));
@@ -114,6 +150,10 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let mut synth_args = vec!["synth-void".to_string(), "--out".into(), void.display().to_string()];
     for key in ["sequences", "frames", "size", "seed", "density", "noise"] {
         synth_args.extend([format!("--{key}"), as_arg(field(synth, &p, key)?)]);
+    }
+    // Optional: the test rooms named (`"51-63"`), when the benchmark has grown past them.
+    if let Some(test) = synth.get("test_sequences") {
+        synth_args.extend(["--test-sequences".to_string(), as_arg(test)]);
     }
     let wanted = serde_json::to_string(&synth_args)?;
     std::fs::create_dir_all(&void)?;
@@ -132,17 +172,18 @@ pub fn run(a: AblationArgs) -> Result<()> {
     train["data"] = json!(prepared);
     let train_cfg = out.join("train_config.json");
     write_atomic(&train_cfg, &(serde_json::to_string_pretty(&train)? + "\n"))?;
-    let mut runs: Vec<Run> = variants.iter().map(|v| Run { label: v.clone(), variant: v.clone(), supervised: false }).collect();
+    let mut runs: Vec<Run> =
+        variants.iter().map(|v| Run { label: v.clone(), variant: v.clone(), supervised: false, model: None }).collect();
+    runs.extend(extra_runs);
     if supervised_bound {
-        runs.push(Run { label: "P+L+M+R, supervised by ground truth (upper bound)".into(), variant: "P+L+M+R".into(), supervised: true });
+        runs.push(Run {
+            label: "P+L+M+R, supervised by ground truth (upper bound)".into(),
+            variant: "P+L+M+R".into(),
+            supervised: true,
+            model: None,
+        });
     }
-    let run_dir = |seed: u64, r: &Run| {
-        out.join("runs").join(format!("seed-{seed}")).join(if r.supervised {
-            format!("{}-supervised", slug(&r.variant))
-        } else {
-            slug(&r.variant)
-        })
-    };
+    let run_dir = |seed: u64, r: &Run| out.join("runs").join(format!("seed-{seed}")).join(r.folder());
 
     let t = stage(3, &format!("training {} model(s) x {seeds} seed(s) with one budget (structmdc train)", runs.len()));
     let train_arg = train_cfg.display().to_string();
@@ -180,7 +221,21 @@ pub fn run(a: AblationArgs) -> Result<()> {
         for r in &runs {
             let dir = run_dir(seed, r);
             eprintln!("    seed {seed}: {} -> {}", r.label, dir.display());
-            let config = if r.supervised { &train_arg } else { &unsupervised_cfg };
+            let mut config = if r.supervised { train_arg.clone() } else { unsupervised_cfg.clone() };
+            if let Some(fields) = &r.model {
+                // The seed's configuration with this run's model fields, written beside it.
+                let mut c: Value = serde_json::from_str(&std::fs::read_to_string(&config).with_context(|| format!("reading {config}"))?)?;
+                let model =
+                    c.get_mut("model").and_then(Value::as_object_mut).context("train.model: an object (extra_runs set its fields)")?;
+                for (k, v) in fields.as_object().context("extra_runs: model must be an object")? {
+                    model.insert(k.clone(), v.clone());
+                }
+                std::fs::create_dir_all(&seed_dir)?;
+                let path = seed_dir.join(format!("{}.json", r.folder()));
+                write_atomic(&path, &(serde_json::to_string_pretty(&c)? + "\n"))?;
+                config = path.display().to_string();
+            }
+            let config = &config;
             let supervision = if r.supervised { "ground-truth" } else { "unsupervised" };
             train_one(&dir, config, &r.variant, seed, supervision)?;
         }
@@ -221,6 +276,10 @@ pub fn run(a: AblationArgs) -> Result<()> {
             ["eval", "--data", &prepared_arg, "--table", "--crop-margin", &crop_margin, "--run-checkpoint", &run_checkpoint]
                 .map(String::from)
                 .to_vec();
+        if cdt_residual {
+            args.push("--cdt-residual".into());
+            latest.push("cdt residual".into());
+        }
         args.extend(["--out".into(), eval_dir.display().to_string(), "--checkpoints".into()]);
         args.extend(dirs.iter().map(|d| d.display().to_string()));
         stamped(&eval_dir.join(".ablation-stamp"), &latest.join("\n"), &format!("evaluation of seed {seed}"), || torch::structmdc(&args))?;
@@ -312,15 +371,24 @@ struct Row {
 }
 
 /// Rows by method over the seeds' summaries: the models by the runs' order (their names in each
-/// summary carry the seed's run folder), the classical rows by name.
+/// summary carry the seed's run folder), then their CDT-residual rows in the same order when eval
+/// scored them, the classical rows by name.
 fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
     let mut rows: Vec<Row> = Vec::new();
     for s in summaries {
         let methods = s["methods"].as_array().context("summary.json: no methods")?;
         for (i, m) in methods.iter().enumerate() {
-            let name = if i < runs.len() { runs[i].label.clone() } else { m["name"].as_str().unwrap_or("?").to_string() };
+            let corrected = m["cdt_residual"].as_bool().unwrap_or(false);
+            let run = if i < runs.len() {
+                Some(runs[i].label.clone())
+            } else if corrected && i < 2 * runs.len() {
+                Some(corrected_label(&runs[i - runs.len()].label))
+            } else {
+                None
+            };
+            let name = run.clone().unwrap_or_else(|| m["name"].as_str().unwrap_or("?").to_string());
             // The training step of the checkpoint a model row scored (summary.json's `step`).
-            let scored = (i < runs.len()).then(|| m["step"].as_u64().map(|s| format!("step-{s}"))).flatten();
+            let scored = run.is_some().then(|| m["step"].as_u64().map(|s| format!("step-{s}"))).flatten();
             let e = &m["metrics"]["mean"];
             let get = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
             // Absent (no pixel of a frame there, or a summary from before the split): NaN, "n/a".
@@ -393,13 +461,24 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_chec
         s += &format!("Checkpoints scored ({run_checkpoint}, per seed): {}.\n", scored.join("; "));
     }
     let mae = |name: &str| rows.iter().find(|r| r.name == name).map(|r| mean_sd(&r.mae).0);
-    let dense = mae("CDT, plane + nearest fill [all pixels]");
+    // The best classical dense row: a CDT sketch with the nearest fill outside its hull.
+    let dense = rows
+        .iter()
+        .filter(|r| r.name.starts_with("CDT") && r.name.contains("+ nearest fill") && !missing(&r.mae))
+        .map(|r| (r.name.as_str(), mean_sd(&r.mae).0))
+        .min_by(|a, b| a.1.total_cmp(&b.1));
     if let (Some(smdc), Some(kbnet)) = (mae("P+L+M+R"), mae("P")) {
         s += &format!("\nStruct-MDC / KBNet MAE: {:.3} (target <= 0.80; the paper 0.774).\n", smdc / kbnet);
-        if let Some(d) = dense {
+    }
+    if let Some((dense_name, d)) = dense {
+        // Every trained row (the paper's Struct-MDC first) against it.
+        for r in rows.iter().filter(|r| !r.scored.is_empty() && !missing(&r.mae)) {
+            let m = mean_sd(&r.mae).0;
+            let name = if r.name == "P+L+M+R" { "Struct-MDC (P+L+M+R)" } else { r.name.as_str() };
             s += &format!(
-                "Struct-MDC {} the classical dense row (CDT, plane + nearest fill): {smdc:.1} vs {d:.1} mm.\n",
-                if smdc < d { "beats" } else { "does not beat" }
+                "{name} {} the best classical dense row ({dense_name}, {d:.1} mm): {m:.1} mm ({:+.1}).\n",
+                if m < d { "beats" } else { "does not beat" },
+                m - d
             );
         }
     }
@@ -434,7 +513,7 @@ mod tests {
     fn rows_follow_the_runs_then_the_classical_names_and_targets_are_judged() {
         let runs: Vec<Run> = ["P", "P+L", "P+L+M", "P+L+M+R"]
             .iter()
-            .map(|v| Run { label: v.to_string(), variant: v.to_string(), supervised: false })
+            .map(|v| Run { label: v.to_string(), variant: v.to_string(), supervised: false, model: None })
             .collect();
         let summary = |maes: [f64; 5]| {
             let names = [
@@ -462,11 +541,56 @@ mod tests {
         assert!(md.contains("| P | 410.0 ± 14.1 | 820.0 ± 28.3 | 1.0 ± 0.0 | 1.0 ± 0.0 | 205.0 ± 7.1 | 820.0 ± 28.3 | 80.0 |\n"), "{md}");
         assert!(md.starts_with("| Method | MAE [mm] | RMSE [mm] | iMAE [1/km] | iRMSE [1/km] | MAE in hull [mm] | MAE outside hull [mm] | in hull [%] |\n|:---|---:|---:|---:|---:|---:|---:|---:|\n"), "{md}");
         assert!(md.contains("Struct-MDC / KBNet MAE: 0.744"), "{md}");
-        assert!(md.contains("beats the classical dense row"), "{md}");
+        assert!(
+            md.contains("Struct-MDC (P+L+M+R) beats the best classical dense row (CDT, plane + nearest fill [all pixels], 325.0 mm): 305.0 mm (-20.0).\n"),
+            "{md}"
+        );
+        assert!(
+            md.contains(
+                "P does not beat the best classical dense row (CDT, plane + nearest fill [all pixels], 325.0 mm): 410.0 mm (+85.0).\n"
+            ),
+            "{md}"
+        );
         assert!(md.contains("Ordering P > P+L > P+L+M > P+L+M+R in MAE: holds"), "{md}");
         let rows = aggregate(&runs, &[summary([400.0, 420.0, 350.0, 330.0, 320.0])]).unwrap();
         let md = render(&rows, 1, 1.0, &[], "latest");
         assert!(md.contains("does not beat") && md.contains("does not hold"), "{md}");
+    }
+
+    #[test]
+    fn corrected_rows_follow_their_runs_and_the_best_dense_row_is_the_lowest() {
+        let runs = [
+            Run { label: "P+L+M+R".into(), variant: "P+L+M+R".into(), supervised: false, model: None },
+            Run {
+                label: "P+L+M+R, head".into(),
+                variant: "P+L+M+R".into(),
+                supervised: false,
+                model: Some(json!({"output_head": "mesh-residual"})),
+            },
+        ];
+        assert_eq!(runs[1].folder(), "p-l-m-r--head");
+        let metrics = |m: f64| json!({"mean": {"mae_mm": m, "rmse_mm": m, "imae_per_km": 1.0, "irmse_per_km": 1.0}});
+        let row = |name: &str, m: f64, corrected: bool, step: Value| json!({"name": name, "step": step, "cdt_residual": corrected, "metrics": metrics(m)});
+        let summary = json!({"methods": [
+            row("P+L+M+R (Struct-MDC) [seed-0/p-l-m-r/step-10]", 300.0, false, json!(10)),
+            row("P+L+M+R (Struct-MDC) [seed-0/p-l-m-r--head/step-20]", 250.0, false, json!(20)),
+            row("P+L+M+R (Struct-MDC) + CDT residual [seed-0/p-l-m-r/step-10]", 280.0, true, json!(10)),
+            row("P+L+M+R (Struct-MDC) + CDT residual [seed-0/p-l-m-r--head/step-20]", 245.0, true, json!(20)),
+            row("CDT, plane + nearest fill [all pixels]", 270.0, false, Value::Null),
+            row("CDT, image-linear + nearest fill [all pixels]", 260.0, false, Value::Null),
+            row("CDT, image-linear [covered pixels]", 200.0, false, Value::Null),
+        ]});
+        let rows = aggregate(&runs, &[summary]).unwrap();
+        let names: Vec<&str> = rows.iter().map(|r| r.name.as_str()).collect();
+        assert_eq!(
+            names[..4],
+            ["P+L+M+R", "P+L+M+R, head", "P+L+M+R + CDT residual correction", "P+L+M+R, head + CDT residual correction"]
+        );
+        assert_eq!(rows[3].scored, ["step-20"]);
+        let md = render(&rows, 1, 1.0, &[], "best-validation");
+        let best = "the best classical dense row (CDT, image-linear + nearest fill [all pixels], 260.0 mm)";
+        assert!(md.contains(&format!("Struct-MDC (P+L+M+R) does not beat {best}: 300.0 mm (+40.0).\n")), "{md}");
+        assert!(md.contains(&format!("P+L+M+R, head + CDT residual correction beats {best}: 245.0 mm (-15.0).\n")), "{md}");
     }
 
     #[test]
