@@ -36,15 +36,18 @@ struct Run {
     /// Fields of the training configuration's `model` this run sets (an `extra_runs` entry's
     /// `model`: e.g. another output head); `None` for the paper's rows.
     model: Option<Value>,
+    /// Top-level fields of the training configuration it sets (an `extra_runs` entry's `train`:
+    /// e.g. `pose_source`, `fill_mode`).
+    train: Option<Value>,
 }
 
 impl Run {
     /// The run's folder name under `runs/seed-N/`.
     fn folder(&self) -> String {
-        match (self.supervised, &self.model) {
+        match (self.supervised, self.model.is_some() || self.train.is_some()) {
             (true, _) => format!("{}-supervised", slug(&self.variant)),
-            (false, Some(_)) => slug(&self.label),
-            (false, None) => slug(&self.variant),
+            (false, true) => slug(&self.label),
+            (false, false) => slug(&self.variant),
         }
     }
 }
@@ -117,8 +120,8 @@ pub fn run(a: AblationArgs) -> Result<()> {
         .map(|v| v.as_str().map(String::from).context("variants: names such as \"P+L\""))
         .collect::<Result<_>>()?;
     let supervised_bound = cfg.get("supervised_bound").and_then(Value::as_bool).unwrap_or(false);
-    // Runs beside the paper's rows: `{"label": ..., "variant": ..., "model": {fields}}`, trained
-    // unsupervised like them.
+    // Runs beside the paper's rows: `{"label": ..., "variant": ..., "model": {fields}, "train":
+    // {fields}}`, trained unsupervised like them.
     let extra_runs: Vec<Run> = match cfg.get("extra_runs") {
         None => Vec::new(),
         Some(v) => v
@@ -128,7 +131,13 @@ pub fn run(a: AblationArgs) -> Result<()> {
             .map(|r| {
                 let text =
                     |k: &str| r.get(k).and_then(Value::as_str).map(String::from).with_context(|| format!("extra_runs: each needs \"{k}\""));
-                Ok(Run { label: text("label")?, variant: text("variant")?, supervised: false, model: r.get("model").cloned() })
+                Ok(Run {
+                    label: text("label")?,
+                    variant: text("variant")?,
+                    supervised: false,
+                    model: r.get("model").cloned(),
+                    train: r.get("train").cloned(),
+                })
             })
             .collect::<Result<_>>()?,
     };
@@ -173,7 +182,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let train_cfg = out.join("train_config.json");
     write_atomic(&train_cfg, &(serde_json::to_string_pretty(&train)? + "\n"))?;
     let mut runs: Vec<Run> =
-        variants.iter().map(|v| Run { label: v.clone(), variant: v.clone(), supervised: false, model: None }).collect();
+        variants.iter().map(|v| Run { label: v.clone(), variant: v.clone(), supervised: false, model: None, train: None }).collect();
     runs.extend(extra_runs);
     if supervised_bound {
         runs.push(Run {
@@ -181,6 +190,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
             variant: "P+L+M+R".into(),
             supervised: true,
             model: None,
+            train: None,
         });
     }
     let run_dir = |seed: u64, r: &Run| out.join("runs").join(format!("seed-{seed}")).join(r.folder());
@@ -222,13 +232,21 @@ pub fn run(a: AblationArgs) -> Result<()> {
             let dir = run_dir(seed, r);
             eprintln!("    seed {seed}: {} -> {}", r.label, dir.display());
             let mut config = if r.supervised { train_arg.clone() } else { unsupervised_cfg.clone() };
-            if let Some(fields) = &r.model {
-                // The seed's configuration with this run's model fields, written beside it.
+            if r.model.is_some() || r.train.is_some() {
+                // The seed's configuration with this run's fields, written beside it.
                 let mut c: Value = serde_json::from_str(&std::fs::read_to_string(&config).with_context(|| format!("reading {config}"))?)?;
-                let model =
-                    c.get_mut("model").and_then(Value::as_object_mut).context("train.model: an object (extra_runs set its fields)")?;
-                for (k, v) in fields.as_object().context("extra_runs: model must be an object")? {
-                    model.insert(k.clone(), v.clone());
+                if let Some(fields) = &r.model {
+                    let model =
+                        c.get_mut("model").and_then(Value::as_object_mut).context("train.model: an object (extra_runs set its fields)")?;
+                    for (k, v) in fields.as_object().context("extra_runs: model must be an object")? {
+                        model.insert(k.clone(), v.clone());
+                    }
+                }
+                if let Some(fields) = &r.train {
+                    let top = c.as_object_mut().context("train: an object")?;
+                    for (k, v) in fields.as_object().context("extra_runs: train must be an object")? {
+                        top.insert(k.clone(), v.clone());
+                    }
                 }
                 std::fs::create_dir_all(&seed_dir)?;
                 let path = seed_dir.join(format!("{}.json", r.folder()));
@@ -388,7 +406,9 @@ fn aggregate(runs: &[Run], summaries: &[Value]) -> Result<Vec<Row>> {
             };
             let name = run.clone().unwrap_or_else(|| m["name"].as_str().unwrap_or("?").to_string());
             // The training step of the checkpoint a model row scored (summary.json's `step`).
-            let scored = run.is_some().then(|| m["step"].as_u64().map(|s| format!("step-{s}"))).flatten();
+            // "raw": the run's raw weights beside their average won on validation.
+            let raw = if m["checkpoint"].as_str().is_some_and(|c| c.ends_with("model_raw.safetensors")) { " raw" } else { "" };
+            let scored = run.is_some().then(|| m["step"].as_u64().map(|s| format!("step-{s}{raw}"))).flatten();
             let e = &m["metrics"]["mean"];
             let get = |k: &str| e[k].as_f64().unwrap_or(f64::NAN);
             // Absent (no pixel of a frame there, or a summary from before the split): NaN, "n/a".
@@ -513,7 +533,7 @@ mod tests {
     fn rows_follow_the_runs_then_the_classical_names_and_targets_are_judged() {
         let runs: Vec<Run> = ["P", "P+L", "P+L+M", "P+L+M+R"]
             .iter()
-            .map(|v| Run { label: v.to_string(), variant: v.to_string(), supervised: false, model: None })
+            .map(|v| Run { label: v.to_string(), variant: v.to_string(), supervised: false, model: None, train: None })
             .collect();
         let summary = |maes: [f64; 5]| {
             let names = [
@@ -566,14 +586,18 @@ mod tests {
                 variant: "P+L+M+R".into(),
                 supervised: false,
                 model: Some(json!({"output_head": "mesh-residual"})),
+                train: None,
             },
         ];
         assert_eq!(runs[1].folder(), "p-l-m-r--head");
         let metrics = |m: f64| json!({"mean": {"mae_mm": m, "rmse_mm": m, "imae_per_km": 1.0, "irmse_per_km": 1.0}});
-        let row = |name: &str, m: f64, corrected: bool, step: Value| json!({"name": name, "step": step, "cdt_residual": corrected, "metrics": metrics(m)});
+        let row = |name: &str, m: f64, corrected: bool, step: Value| {
+            let checkpoint = if name.ends_with(" raw]") { "runs/seed-0/x/checkpoints/step-20/model_raw.safetensors" } else { "runs/x" };
+            json!({"name": name, "step": step, "checkpoint": checkpoint, "cdt_residual": corrected, "metrics": metrics(m)})
+        };
         let summary = json!({"methods": [
             row("P+L+M+R (Struct-MDC) [seed-0/p-l-m-r/step-10]", 300.0, false, json!(10)),
-            row("P+L+M+R (Struct-MDC) [seed-0/p-l-m-r--head/step-20]", 250.0, false, json!(20)),
+            row("P+L+M+R (Struct-MDC) [seed-0/p-l-m-r--head/step-20 raw]", 250.0, false, json!(20)),
             row("P+L+M+R (Struct-MDC) + CDT residual [seed-0/p-l-m-r/step-10]", 280.0, true, json!(10)),
             row("P+L+M+R (Struct-MDC) + CDT residual [seed-0/p-l-m-r--head/step-20]", 245.0, true, json!(20)),
             row("CDT, plane + nearest fill [all pixels]", 270.0, false, Value::Null),
@@ -586,7 +610,10 @@ mod tests {
             names[..4],
             ["P+L+M+R", "P+L+M+R, head", "P+L+M+R + CDT residual correction", "P+L+M+R, head + CDT residual correction"]
         );
-        assert_eq!(rows[3].scored, ["step-20"]);
+        assert_eq!(
+            (rows[1].scored.as_slice(), rows[3].scored.as_slice()),
+            (["step-20 raw".to_string()].as_slice(), ["step-20".to_string()].as_slice())
+        );
         let md = render(&rows, 1, 1.0, &[], "best-validation");
         let best = "the best classical dense row (CDT, image-linear + nearest fill [all pixels], 260.0 mm)";
         assert!(md.contains(&format!("Struct-MDC (P+L+M+R) does not beat {best}: 300.0 mm (+40.0).\n")), "{md}");

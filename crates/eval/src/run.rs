@@ -82,12 +82,14 @@ pub fn checkpoint_label(path: &Path) -> String {
     let dir = if path.extension().is_some_and(|e| e == "safetensors") { path.parent().unwrap_or(path) } else { path };
     let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
     let parent = dir.parent();
+    // A training checkpoint's raw weights beside their average.
+    let raw = if path.file_name().is_some_and(|f| f == structmdc_train::checkpoint::RAW_MODEL_FILE) { " raw" } else { "" };
     if parent.and_then(|p| p.file_name()).is_some_and(|n| n == "checkpoints") {
         if let Some(run) = parent.and_then(|p| p.parent()).and_then(|r| r.file_name()) {
-            return format!("{}/{name}", run.to_string_lossy());
+            return format!("{}/{name}{raw}", run.to_string_lossy());
         }
     }
-    name
+    format!("{name}{raw}")
 }
 
 /// A frame's features and ground truth, checked against each other's size.

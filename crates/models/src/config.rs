@@ -124,10 +124,12 @@ pub enum OutputHead {
     /// `d_min / (sigmoid(x) + d_min / d_max)` at every pixel (KBNet's and the paper's).
     #[default]
     Depth,
-    /// Where the input mesh depth `z_m` is positive, `z_m * 2^tanh(r)`, `r` from a second 3x3
-    /// output convolution that starts at zero (so an untrained network returns the mesh there, and
-    /// a trained one moves it by at most a factor of 2); elsewhere the paper's head. Why: at CPU
-    /// scale the networks lose to the mesh inside its hull and beat its nearest fill outside
+    /// `b * 2^tanh(r)`, `b` the input mesh depth filled outward beyond its hull
+    /// ([`crate::fill_outward`]: about the nearest mesh depth, as the classical dense row) and `r`
+    /// from a second 3x3 output convolution that starts at zero: an untrained network returns that
+    /// dense mesh, a trained one moves it by at most a factor of 2. The paper's head only where no
+    /// mesh depth reaches (a frame without mesh). Why: at CPU scale the networks lose to the mesh
+    /// and its nearest fill both inside the hull and, most, outside it
     /// (docs/results/ablation-synth-small.md). Not in the paper.
     MeshResidual,
 }

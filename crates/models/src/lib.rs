@@ -47,8 +47,8 @@ pub use import::{
 };
 pub use mdr::MeshDepthRefinement;
 pub use model::{
-    check_inputs, check_inputs_of_kind, DepthCompletionModel, FrontEnd, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX, MIN_INPUT_SIZE,
-    POOL_PREFIX,
+    check_inputs, check_inputs_of_kind, fill_outward, DepthCompletionModel, FrontEnd, DECODER_PREFIX, ENCODER_PREFIX, MDR_PREFIX,
+    MIN_INPUT_SIZE, POOL_PREFIX,
 };
 pub use pose::{pose_from_params, rotation_from_axis_angle, PoseNet};
 pub use report::{

@@ -225,9 +225,11 @@ impl DepthCompletionModel {
         match self.cfg.output_head {
             OutputHead::Depth => self.depth_from_logits(outputs),
             OutputHead::MeshResidual => {
+                // The paper's head where nothing reaches: a frame without mesh.
                 let network = self.depth_from_logits(&outputs.narrow(1, 0, 1));
+                let base = fill_outward(depth);
                 let factor = (outputs.narrow(1, 1, 1).tanh() * std::f64::consts::LN_2).exp();
-                (depth * factor).where_self(&depth.gt(0.0), &network)
+                (&base * factor).where_self(&base.gt(0.0), &network)
             }
         }
     }
@@ -237,6 +239,31 @@ impl DepthCompletionModel {
         check_inputs_of_kind(image, depth, validity, k, self.kind())?;
         Ok(self.forward(image, depth, validity, k))
     }
+}
+
+/// `depth` \[B,1,H,W\] (0: none) with its empty pixels filled outward from the others, ring by
+/// ring: each pass gives every empty pixel next to filled ones the mean of its filled 3x3
+/// neighbours, until none is left (an image without depth stays 0). The dense base of the
+/// mesh-residual head: the mesh inside its hull, about its nearest depth outside. No gradient
+/// (the input depth has none).
+pub fn fill_outward(depth: &Tensor) -> Tensor {
+    tch::no_grad(|| {
+        let mut d = depth.detach();
+        let ones = Tensor::ones([1, 1, 3, 3], (d.kind(), d.device()));
+        let (h, w) = (d.size()[2], d.size()[3]);
+        // Each pass reaches one ring further; an image is filled after at most max(H, W) passes.
+        for pass in 0..h.max(w) {
+            let filled = d.gt(0.0).to_kind(d.kind());
+            if pass % 8 == 0 && filled.min().double_value(&[]) > 0.0 {
+                break;
+            }
+            let sum = d.conv2d(&ones, None::<Tensor>, [1, 1], [1, 1], [1, 1], 1);
+            let count = filled.conv2d(&ones, None::<Tensor>, [1, 1], [1, 1], [1, 1], 1);
+            let mean = &sum / count.clamp_min(1.0);
+            d = d.where_self(&filled.gt(0.0), &mean);
+        }
+        d
+    })
 }
 
 /// Checks the forward inputs: float32 on one device, \[B,3,H,W\], \[B,1,H,W\] twice, \[B,3,3\], H and W at

@@ -30,13 +30,13 @@ impl WeightAverage {
     }
 
     /// The weight of the old average in the update after optimiser step `step` (1 for the
-    /// first): `1 - (1 - d) / (1 - d^step)`, the bias-corrected exponential average. After `t`
-    /// steps the average is then `sum_s d^(t-s) w_s / sum_s d^(t-s)` over the weights after steps
-    /// `1..=t`: the starting weights never enter it (the first update replaces them), and early on
-    /// it is nearly the plain mean of the steps so far.
+    /// first): the configured decay `d`, capped early on by `step / (9 + step)` (TensorFlow's
+    /// `num_updates` rule), so the average remembers about the last ninth of the steps so far
+    /// until `d` takes over (at step 1790 for 0.995). Why not the bias-corrected average: with a
+    /// long memory it keeps the first, far-off weights in for hundreds of steps (the supervised
+    /// bound's average scored 1499 mm at step 200 against its raw weights' 584).
     pub fn decay_at(&self, step: u64) -> f64 {
-        let d = self.decay;
-        1.0 - (1.0 - d) / (1.0 - d.powf(step.max(1) as f64))
+        self.decay.min(step as f64 / (9 + step) as f64)
     }
 
     /// Folds the store's weights after optimiser step `step` (1 for the first) into the average:
@@ -107,16 +107,17 @@ mod tests {
     }
 
     #[test]
-    fn the_average_is_the_normalised_exponentially_weighted_mean_of_the_steps() {
+    fn the_average_follows_the_recurrence_with_the_early_cap() {
         let vs = store(100.0);
         let mut avg = WeightAverage::new(&vs, 0.5);
-        // Weights 4, 8, 2 after steps 1, 2, 3; weights 1/4, 1/2, 1 normalised by 7/4; the
-        // starting 100 never counts.
+        // Steps 1, 2, 3 with weights 4, 8, 2: decays 1/10, 2/11 and 3/12 (the cap, below 0.5).
         for (step, w) in [(1, 4.0), (2, 8.0), (3, 2.0)] {
             set(&vs, w);
             avg.update(&vs, step);
         }
-        let expected = (0.25 * 4.0 + 0.5 * 8.0 + 2.0) / 1.75;
+        let a1 = 0.1 * 100.0 + 0.9 * 4.0;
+        let a2 = 2.0 / 11.0 * a1 + 9.0 / 11.0 * 8.0;
+        let expected = 0.25 * a2 + 0.75 * 2.0;
         avg.with_average_in(&vs, || {
             for v in value(&vs) {
                 assert!((v - expected).abs() < 1e-5, "{v} against {expected}");
@@ -124,9 +125,8 @@ mod tests {
         });
         // The raw weights are back.
         assert_eq!(value(&vs), vec![2.0; 3]);
-        // The first update replaces the start; long runs tend to the configured decay.
-        assert_eq!(avg.decay_at(1), 0.0);
-        assert!((WeightAverage::new(&vs, 0.998).decay_at(100_000) - 0.998).abs() < 1e-12);
+        // From step 9 (9 / 18) on the configured 0.5.
+        assert_eq!((avg.decay_at(8), avg.decay_at(9), avg.decay_at(100)), (8.0 / 17.0, 0.5, 0.5));
     }
 
     #[test]

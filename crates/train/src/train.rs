@@ -205,15 +205,27 @@ fn validated_checkpoints(out: &Path) -> Result<Vec<(PathBuf, ValRecord)>> {
 /// (`validated_checkpoints`). `None` when no validated step has a checkpoint. Choosing the
 /// checkpoint on held-out validation sequences (`validation_sequences`) keeps the test split out
 /// of the choice.
+///
+/// A run that averages its weights ([`TrainConfig::weight_average_decay`]) offers two candidates a
+/// step: the average (the folder) and, when its validation scored them, the raw weights (the
+/// folder's [`crate::checkpoint::RAW_MODEL_FILE`], returned with a record whose `metrics` are
+/// theirs); at one MAE the average wins. Why both: the average smooths the swings of a run at its
+/// plateau but lags behind one still improving.
 pub fn best_validation_checkpoint(out: &Path) -> Result<Option<(PathBuf, ValRecord)>> {
     let mut best: Option<(PathBuf, ValRecord, f64)> = None;
     for (dir, r) in validated_checkpoints(out)? {
-        let Some(mae) = r.mae_mm() else { continue };
-        if mae.is_finite() && best.as_ref().is_none_or(|b| mae < b.2) {
-            best = Some((dir, r, mae));
+        let raw = r.raw_metrics.as_ref().map(|m| {
+            let record = ValRecord { metrics: Some(*m), raw_metrics: None, ..r.clone() };
+            (dir.join(crate::checkpoint::RAW_MODEL_FILE), record)
+        });
+        for (path, r) in std::iter::once((dir.clone(), r.clone())).chain(raw) {
+            let Some(mae) = r.mae_mm() else { continue };
+            if mae.is_finite() && best.as_ref().is_none_or(|b| mae < b.2) {
+                best = Some((path, r, mae));
+            }
         }
     }
-    Ok(best.map(|(dir, r, _)| (dir, r)))
+    Ok(best.map(|(path, r, _)| (path, r)))
 }
 
 /// The authors' rule for keeping a checkpoint (`src/structMDC.py`, `validate`), over validations

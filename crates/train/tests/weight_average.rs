@@ -48,6 +48,14 @@ fn the_average_is_validated_and_saved_the_raw_weights_train_on_and_a_resume_aver
         assert_eq!(a.raw_metrics, p.metrics, "step {}", a.step);
         assert!(p.raw_metrics.is_none());
     }
+    // best-validation chooses among both kinds of weights of the saved steps.
+    let (path, record) = structmdc_train::best_validation_checkpoint(&averaged.out).unwrap().expect("a best checkpoint");
+    let lowest =
+        va.iter().filter(|r| r.step > 0).flat_map(|r| [r.metrics, r.raw_metrics]).flatten().map(|m| m.mae_mm).fold(f64::INFINITY, f64::min);
+    assert_eq!(record.mae_mm(), Some(lowest));
+    let is_raw = path.file_name().is_some_and(|f| f == "model_raw.safetensors");
+    let scored = va.iter().find(|r| r.step == record.step).unwrap();
+    assert_eq!(if is_raw { scored.raw_metrics } else { scored.metrics }.map(|m| m.mae_mm), Some(lowest), "{path:?}");
     // At step 0 nothing has been averaged yet.
     assert_eq!(va[0].metrics, va[0].raw_metrics);
     assert_ne!(va.last().unwrap().metrics, va.last().unwrap().raw_metrics);
