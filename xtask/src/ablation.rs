@@ -580,7 +580,7 @@ mod tests {
     #[test]
     fn corrected_rows_follow_their_runs_and_the_best_dense_row_is_the_lowest() {
         let runs = [
-            Run { label: "P+L+M+R".into(), variant: "P+L+M+R".into(), supervised: false, model: None },
+            Run { label: "P+L+M+R".into(), variant: "P+L+M+R".into(), supervised: false, model: None, train: None },
             Run {
                 label: "P+L+M+R, head".into(),
                 variant: "P+L+M+R".into(),

@@ -198,6 +198,7 @@ fn small(out: &Path) -> SynthConfig {
         density: 40,
         noise: 0.01,
         distortion: None,
+        test_sequences: None,
     }
 }
 
