@@ -52,6 +52,12 @@ impl Run {
     }
 }
 
+/// Whether an eval row is a classical dense row: a CDT sketch with the nearest fill outside its
+/// hull (the rows the networks are judged against).
+pub(crate) fn is_classical_dense_row(name: &str) -> bool {
+    name.starts_with("CDT") && name.contains("+ nearest fill")
+}
+
 /// A row label for the CDT residual correction of run `label`'s predictions (eval `--cdt-residual`).
 fn corrected_label(label: &str) -> String {
     format!("{label} + CDT residual correction")
@@ -484,7 +490,7 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_chec
     // The best classical dense row: a CDT sketch with the nearest fill outside its hull.
     let dense = rows
         .iter()
-        .filter(|r| r.name.starts_with("CDT") && r.name.contains("+ nearest fill") && !missing(&r.mae))
+        .filter(|r| is_classical_dense_row(&r.name) && !missing(&r.mae))
         .map(|r| (r.name.as_str(), mean_sd(&r.mae).0))
         .min_by(|a, b| a.1.total_cmp(&b.1));
     if let (Some(smdc), Some(kbnet)) = (mae("P+L+M+R"), mae("P")) {

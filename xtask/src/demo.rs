@@ -163,7 +163,7 @@ fn what_the_table_shows(summary: &Value) -> Result<String> {
         .iter()
         .filter_map(|m| {
             let name = m["name"].as_str()?;
-            (name.starts_with("CDT") && name.contains("+ nearest fill")).then(|| (name, mae(m)))
+            crate::ablation::is_classical_dense_row(name).then(|| (name, mae(m)))
         })
         .filter_map(|(n, m)| m.map(|m| (n, m)))
         .min_by(|a, b| a.1.total_cmp(&b.1))

@@ -313,6 +313,17 @@ fn model_row(
     Ok((Row { name, kind: kind(false), per_frame }, corrected))
 }
 
+/// `base`, or `base #2`, `base #3`, ... when a row of `rows` has that name already.
+fn unique_name(rows: &[Row], base: &str) -> String {
+    let mut name = base.to_string();
+    let mut n = 2;
+    while rows.iter().any(|r| r.name == name) {
+        name = format!("{base} #{n}");
+        n += 1;
+    }
+    name
+}
+
 fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value).map_err(|source| EvalError::Json { path: path.to_path_buf(), source })?;
     Ok(atomic_write_bytes(path, (text + "\n").as_bytes())?)
@@ -365,11 +376,7 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
         corrected_rows.extend(corrected);
         // Two checkpoints with one label keep distinct names (and files).
         let base = row.name.clone();
-        let mut n = 2;
-        while rows.iter().any(|r: &Row| r.name == row.name) {
-            row.name = format!("{base} #{n}");
-            n += 1;
-        }
+        row.name = unique_name(&rows, &base);
         if row.name != base {
             for preds in kept.values_mut() {
                 if let Some(last) = preds.last_mut().filter(|p| p.0 == base) {
@@ -380,12 +387,7 @@ pub fn run_eval(cfg: &EvalConfig) -> Result<EvalReport> {
         rows.push(row);
     }
     for mut row in corrected_rows {
-        let base = row.name.clone();
-        let mut n = 2;
-        while rows.iter().any(|r: &Row| r.name == row.name) {
-            row.name = format!("{base} #{n}");
-            n += 1;
-        }
+        row.name = unique_name(&rows, &row.name);
         rows.push(row);
     }
     if cfg.classical {
