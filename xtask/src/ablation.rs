@@ -25,6 +25,19 @@ pub struct AblationArgs {
     /// Where everything goes.
     #[arg(long, default_value = "data/ablation")]
     pub out: PathBuf,
+    /// Seeds trained at once, sharing the configuration's training threads (`train.threads /
+    /// jobs` each, at least 1; progress bars off). On two cores two 1-thread trainings make 1.3x
+    /// the steps of one 2-thread training: small tensors keep the second thread half idle. The
+    /// rounding differs with the thread count, so a seed's numbers depend on it (a resume may
+    /// change it).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: u64,
+}
+
+/// The training threads of each of `jobs` trainings run at once: the configuration's `threads`
+/// shared among them, at least one each.
+fn threads_per_job(threads: u64, jobs: u64) -> u64 {
+    (threads / jobs.max(1)).max(1)
 }
 
 /// One trained model of the table.
@@ -185,6 +198,14 @@ pub fn run(a: AblationArgs) -> Result<()> {
 
     // The training configuration every run shares, written once beside the runs.
     train["data"] = json!(prepared);
+    let jobs = a.jobs.clamp(1, seeds);
+    if jobs > 1 {
+        let threads = train.get("threads").and_then(Value::as_u64).unwrap_or(1);
+        train["threads"] = json!(threads_per_job(threads, jobs));
+        // Interleaved progress bars are unreadable; the logs and curves are written as always.
+        train["progress"] = json!(false);
+        eprintln!("    {jobs} seeds at once, {} training thread(s) each", threads_per_job(threads, jobs));
+    }
     let train_cfg = out.join("train_config.json");
     write_atomic(&train_cfg, &(serde_json::to_string_pretty(&train)? + "\n"))?;
     let mut runs: Vec<Run> =
@@ -204,7 +225,8 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let t = stage(3, &format!("training {} model(s) x {seeds} seed(s) with one budget (structmdc train)", runs.len()));
     let train_arg = train_cfg.display().to_string();
     let warmup = cfg.get("pose_warmup");
-    for seed in 0..seeds {
+    // One seed's warm-up and runs, in order (a seed's runs need its warm-up).
+    let train_seed = |seed: u64| -> Result<()> {
         let seed_dir = out.join("runs").join(format!("seed-{seed}"));
         // The pose network's warm-up, shared by this seed's unsupervised runs (see PoseOnMesh).
         let unsupervised_cfg = match warmup {
@@ -263,7 +285,23 @@ pub fn run(a: AblationArgs) -> Result<()> {
             let supervision = if r.supervised { "ground-truth" } else { "unsupervised" };
             train_one(&dir, config, &r.variant, seed, supervision)?;
         }
-    }
+        Ok(())
+    };
+    // `jobs` workers take the next seed until none is left.
+    let next_seed = std::sync::atomic::AtomicU64::new(0);
+    let worker = || -> Result<()> {
+        loop {
+            let seed = next_seed.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            if seed >= seeds {
+                return Ok(());
+            }
+            train_seed(seed).with_context(|| format!("training seed {seed}"))?;
+        }
+    };
+    std::thread::scope(|s| {
+        let workers: Vec<_> = (0..jobs).map(|_| s.spawn(worker)).collect();
+        workers.into_iter().try_for_each(|w| w.join().unwrap_or_else(|_| bail!("a training worker panicked")))
+    })?;
     times.push(("train".into(), t.elapsed().as_secs_f64()));
 
     let t = stage(4, "diagnostics of every unsupervised run: pose error, photometric floor (structmdc diagnose)");
@@ -526,6 +564,15 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_chec
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn jobs_share_the_training_threads() {
+        assert_eq!(threads_per_job(2, 1), 2);
+        assert_eq!(threads_per_job(2, 2), 1);
+        assert_eq!(threads_per_job(2, 3), 1);
+        assert_eq!(threads_per_job(8, 3), 2);
+        assert_eq!(threads_per_job(4, 0), 4);
+    }
 
     #[test]
     fn spread_is_the_sample_standard_deviation() {
