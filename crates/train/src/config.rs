@@ -142,9 +142,10 @@ pub enum PoseSource {
     /// The pose network, trained with the depth network (the paper).
     #[default]
     Network,
-    /// A diagnostic: the true relative poses of the prepared layout's `absolute_pose/` (synthetic
-    /// data has them); the pose network is not run. Tells whether the depth network learns from the
-    /// photometric loss when the poses are right.
+    /// The data set's own relative poses, from the prepared layout's `absolute_pose/` (VOID ships
+    /// its VIO poses, synthetic data its true ones); the pose network is not run. Not the paper's: a
+    /// row of its own in `configs/synth-small.json`'s ablation, and a diagnostic of whether the depth
+    /// network learns from the photometric loss when the poses are right.
     GroundTruth,
 }
 
