@@ -26,8 +26,9 @@ pub struct AblationArgs {
     #[arg(long, default_value = "data/ablation")]
     pub out: PathBuf,
     /// Seeds trained at once, sharing the configuration's training threads (`train.threads /
-    /// jobs` each, at least 1; progress bars off). On two cores two 1-thread trainings make 1.3x
-    /// the steps of one 2-thread training: small tensors keep the second thread half idle. The
+    /// jobs` each, at least 1; progress bars off). The ablation's small tensors keep a second
+    /// thread half idle (a step: 0.305 s on one thread, 0.211 s on two), so on two cores two
+    /// 1-thread trainings should make about 1.2-1.3x the steps of one 2-thread training. The
     /// rounding differs with the thread count, so a seed's numbers depend on it (a resume may
     /// change it).
     #[arg(long, default_value_t = 1)]
