@@ -27,10 +27,10 @@ pub struct AblationArgs {
     pub out: PathBuf,
     /// Seeds trained at once, sharing the configuration's training threads (`train.threads /
     /// jobs` each, at least 1; progress bars off). The ablation's small tensors keep a second
-    /// thread half idle (a step: 0.305 s on one thread, 0.211 s on two), so on two cores two
-    /// 1-thread trainings should make about 1.2-1.3x the steps of one 2-thread training. The
-    /// rounding differs with the thread count, so a seed's numbers depend on it (a resume may
-    /// change it).
+    /// thread half idle: on two cores two 1-thread trainings made 1.34x the steps of one 2-thread
+    /// training. It pays for a number of seeds that `jobs` divides: a seed left alone still
+    /// trains on its share of the threads. The rounding differs with the thread count, so a
+    /// seed's numbers depend on it (a resume may change it).
     #[arg(long, default_value_t = 1)]
     pub jobs: u64,
 }
