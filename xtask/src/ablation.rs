@@ -201,11 +201,11 @@ pub fn run(a: AblationArgs) -> Result<()> {
     train["data"] = json!(prepared);
     let jobs = a.jobs.clamp(1, seeds);
     if jobs > 1 {
-        let threads = train.get("threads").and_then(Value::as_u64).unwrap_or(1);
-        train["threads"] = json!(threads_per_job(threads, jobs));
+        let threads = threads_per_job(train.get("threads").and_then(Value::as_u64).unwrap_or(1), jobs);
+        train["threads"] = json!(threads);
         // Interleaved progress bars are unreadable; the logs and curves are written as always.
         train["progress"] = json!(false);
-        eprintln!("    {jobs} seeds at once, {} training thread(s) each", threads_per_job(threads, jobs));
+        eprintln!("    {jobs} seeds at once, {threads} training thread(s) each");
     }
     let train_cfg = out.join("train_config.json");
     write_atomic(&train_cfg, &(serde_json::to_string_pretty(&train)? + "\n"))?;
