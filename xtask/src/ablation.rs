@@ -168,7 +168,13 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let run_checkpoint = as_arg(cfg.get("eval").and_then(|e| e.get("run_checkpoint")).unwrap_or(&json!("latest")));
     let mut train = field(&cfg, &p, "train")?.clone();
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-    let mut times: Vec<(String, f64)> = Vec::new();
+    // The release binary: 1.15-1.24x as many training steps an hour as the dev profile here (its data loader is
+    // optimised too), built once, so editing the tree mid-ablation changes no stage's binary.
+    eprintln!("\n==> ablation: building the release structmdc it runs (cargo xtask build)");
+    let t_build = Instant::now();
+    let bin = torch::release_copy()?;
+    let build_s = t_build.elapsed().as_secs_f64();
+    let mut times: Vec<(String, f64)> = vec![("build".into(), build_s)];
     let stage = |n: usize, what: &str| {
         eprintln!("\n==> ablation [{n}/5] {what}");
         Instant::now()
@@ -187,14 +193,14 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let wanted = serde_json::to_string(&synth_args)?;
     std::fs::create_dir_all(&void)?;
     stamped(&void.join(".ablation-synth.json"), &wanted, "the benchmark is rendered", || {
-        torch::structmdc(synth_args.iter().map(String::as_str).chain(["--force"]))
+        bin.run(synth_args.iter().map(String::as_str).chain(["--force"]))
     })?;
     times.push(("synth-void".into(), t.elapsed().as_secs_f64()));
 
     let t = stage(2, "preparing it: features, structural sketches, triplets (structmdc prepare-void)");
     let prepared = out.join("prepared");
     let (void_arg, prepared_arg) = (void.display().to_string(), prepared.display().to_string());
-    torch::structmdc(["prepare-void", "--root", &void_arg, "--density", "150", "--out", &prepared_arg, "--offset", &offset])?;
+    bin.run(["prepare-void", "--root", &void_arg, "--density", "150", "--out", &prepared_arg, "--offset", &offset])?;
     times.push(("prepare-void".into(), t.elapsed().as_secs_f64()));
 
     // The training configuration every run shares, written once beside the runs.
@@ -247,7 +253,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
                 write_atomic(&warm_cfg, &(serde_json::to_string_pretty(&warm)? + "\n"))?;
                 eprintln!("    seed {seed}: pose network warm-up on the mesh depth, {steps} steps -> {}", dir.display());
                 let warm_arg = warm_cfg.display().to_string();
-                train_one(&dir, &warm_arg, variant, seed, "pose-on-mesh")?;
+                train_one(&bin, &dir, &warm_arg, variant, seed, "pose-on-mesh")?;
                 let latest =
                     std::fs::read_to_string(dir.join("checkpoints").join("latest")).context("the warm-up left no checkpoints/latest")?;
                 let mut with_pose = train.clone();
@@ -284,7 +290,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
             }
             let config = &config;
             let supervision = if r.supervised { "ground-truth" } else { "unsupervised" };
-            train_one(&dir, config, &r.variant, seed, supervision)?;
+            train_one(&bin, &dir, config, &r.variant, seed, supervision)?;
         }
         Ok(())
     };
@@ -315,7 +321,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
             std::fs::create_dir_all(&ddir)?;
             let (d, r_arg) = (prepared_arg.clone(), dir.display().to_string());
             stamped(&ddir.join(".ablation-stamp"), latest.trim(), &format!("diagnostics of {}", dir.display()), || {
-                torch::structmdc(["diagnose", "--data", &d, "--run", &r_arg])
+                bin.run(["diagnose", "--data", &d, "--run", &r_arg])
             })?;
             diagnostics.push(ddir.join("diagnostics.png"));
         }
@@ -345,7 +351,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
         }
         args.extend(["--out".into(), eval_dir.display().to_string(), "--checkpoints".into()]);
         args.extend(dirs.iter().map(|d| d.display().to_string()));
-        stamped(&eval_dir.join(".ablation-stamp"), &latest.join("\n"), &format!("evaluation of seed {seed}"), || torch::structmdc(&args))?;
+        stamped(&eval_dir.join(".ablation-stamp"), &latest.join("\n"), &format!("evaluation of seed {seed}"), || bin.run(&args))?;
         let path = eval_dir.join("summary.json");
         let summary: Value = serde_json::from_str(&std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?)
             .with_context(|| format!("{}: not JSON", path.display()))?;
@@ -377,12 +383,12 @@ pub fn run(a: AblationArgs) -> Result<()> {
 
 /// `structmdc train --config CONFIG --variant V --seed S --supervision SUP --out DIR`, kept up to
 /// date by [`train_resuming`].
-fn train_one(dir: &Path, config: &str, variant: &str, seed: u64, supervision: &str) -> Result<()> {
+fn train_one(bin: &torch::Structmdc, dir: &Path, config: &str, variant: &str, seed: u64, supervision: &str) -> Result<()> {
     let seed = seed.to_string();
     let mut all: Vec<String> =
         ["train", "--config", config, "--variant", variant, "--seed", &seed, "--supervision", supervision].map(String::from).to_vec();
     all.extend(["--out".into(), dir.display().to_string()]);
-    train_resuming(dir, &all)
+    train_resuming(bin, dir, &all)
 }
 
 /// `structmdc train`'s exit status for a resume refused because the configuration changed
@@ -395,11 +401,11 @@ const EXIT_RESUME_REFUSED: i32 = 3;
 /// nothing) the run is trained afresh (`--force`), said on stderr; a folder stopped before its
 /// first checkpoint starts again. What may change on a resume is decided by train alone
 /// (`structmdc_train::resume`), never copied here.
-pub(crate) fn train_resuming(dir: &Path, args: &[String]) -> Result<()> {
+pub(crate) fn train_resuming(bin: &torch::Structmdc, dir: &Path, args: &[String]) -> Result<()> {
     let with = |flag: &str| args.iter().cloned().chain([flag.to_string()]).collect::<Vec<_>>();
     if dir.join("checkpoints").join("latest").exists() {
         eprintln!("    resuming the run in {}", dir.display());
-        let status = torch::structmdc_status(with("--resume"))?;
+        let status = bin.status(with("--resume"))?;
         if status.success() {
             return Ok(());
         }
@@ -407,14 +413,14 @@ pub(crate) fn train_resuming(dir: &Path, args: &[String]) -> Result<()> {
             bail!("structmdc exited with {status}");
         }
         eprintln!("    the run in {} was trained with another configuration (above): training it afresh (--force)", dir.display());
-        return torch::structmdc(with("--force"));
+        return bin.run(with("--force"));
     }
     if dir.exists() {
         // A run interrupted before its first checkpoint: nothing to resume, start it again.
         eprintln!("    restarting the unfinished run in {}", dir.display());
-        return torch::structmdc(with("--force"));
+        return bin.run(with("--force"));
     }
-    torch::structmdc(args)
+    bin.run(args)
 }
 
 /// A row of the ablation table: per-seed values of each metric.

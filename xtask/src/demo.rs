@@ -117,7 +117,7 @@ pub fn run(a: DemoArgs) -> Result<()> {
         }
         // A run of an earlier synth-tiny.json (another mdr_lr_scale, say) is trained afresh, said
         // on stderr: train refuses to resume it, its weights are not this configuration's.
-        crate::ablation::train_resuming(&run_dir, &args)?;
+        crate::ablation::train_resuming(&torch::Structmdc::CargoRun, &run_dir, &args)?;
         crate::ablation::write_atomic(&data_stamp, &wanted)?;
         runs.push(run_dir);
         done(t, &mut times, &format!("train {variant}"));

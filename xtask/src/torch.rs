@@ -51,6 +51,60 @@ where
     cmd.status().context("running cargo")
 }
 
+/// How xtask runs the `structmdc` binary: `cargo run` of the dev profile (the forwarded commands,
+/// the demo: built by `cargo xtask test` already), or a binary built once (the ablation's release
+/// copy, [`release_copy`]).
+#[derive(Clone, Debug)]
+pub enum Structmdc {
+    CargoRun,
+    Binary(PathBuf),
+}
+
+impl Structmdc {
+    /// `structmdc <args>`; an error if it fails.
+    pub fn run<I, S>(&self, args: I) -> Result<()>
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<OsStr>,
+    {
+        let status = self.status(args)?;
+        if !status.success() {
+            bail!("structmdc exited with {status}");
+        }
+        Ok(())
+    }
+
+    /// `structmdc <args>`, returning how the process ended (the binary has printed its own error).
+    pub fn status<I, S>(&self, args: I) -> Result<ExitStatus>
+    where
+        I: IntoIterator<Item = S>,
+        S: AsRef<OsStr>,
+    {
+        match self {
+            Structmdc::CargoRun => structmdc_status(args),
+            Structmdc::Binary(bin) => Command::new(bin)
+                .args(args)
+                .current_dir(setup::project_root())
+                .status()
+                .with_context(|| format!("running {}", bin.display())),
+        }
+    }
+}
+
+/// The release `structmdc` ([`build`]), copied to `ablation-bin/` of its target folder (through a
+/// temporary file): a long job runs this copy, so a rebuild while it runs (a test, a benchmark)
+/// never gives its later stages another binary. Its `$ORIGIN` rpath still finds `target/libtorch`.
+pub fn release_copy() -> Result<Structmdc> {
+    let built = build(false)?;
+    let target = built.parent().and_then(Path::parent).context("the release binary has no target folder")?;
+    let dir = target.join("ablation-bin");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let (tmp, bin) = (dir.join("structmdc.partial"), dir.join("structmdc"));
+    std::fs::copy(&built, &tmp).with_context(|| format!("copying {} to {}", built.display(), tmp.display()))?;
+    std::fs::rename(&tmp, &bin).with_context(|| format!("writing {}", bin.display()))?;
+    Ok(Structmdc::Binary(bin))
+}
+
 /// Where `build --cuda` builds: its own target folder, so the CPU build in `target/` is never
 /// invalidated (torch-sys reruns its C++ build whenever `LIBTORCH` changes).
 pub fn cuda_target_dir() -> PathBuf {
