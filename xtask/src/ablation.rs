@@ -26,13 +26,14 @@ pub struct AblationArgs {
     #[arg(long, default_value = "data/ablation")]
     pub out: PathBuf,
     /// Seeds trained at once, sharing the configuration's training threads (`train.threads /
-    /// jobs` each, at least 1; progress bars off). The ablation's small tensors keep a second
-    /// thread half idle: on two cores two 1-thread trainings made 1.34x the steps of one 2-thread
-    /// training. It pays for a number of seeds that `jobs` divides: a seed left alone still
-    /// trains on its share of the threads. The rounding differs with the thread count, so a
-    /// seed's numbers depend on it (a resume may change it).
-    #[arg(long, default_value_t = 1)]
-    pub jobs: u64,
+    /// jobs` each, at least 1; progress bars off); default: the configuration's `jobs`, else 1.
+    /// The ablation's small tensors keep a second thread half idle: on two cores the 3 seeds of
+    /// configs/synth-small.json as 3 one-thread jobs trained in 88 minutes, where one 2-thread
+    /// training after another took about 48 minutes a seed (2.5 hours for three, dev build). The
+    /// rounding differs with the thread count, so a seed's numbers depend on it (a resume may
+    /// change it).
+    #[arg(long)]
+    pub jobs: Option<u64>,
 }
 
 /// The training threads of each of `jobs` trainings run at once: the configuration's `threads`
@@ -205,7 +206,11 @@ pub fn run(a: AblationArgs) -> Result<()> {
 
     // The training configuration every run shares, written once beside the runs.
     train["data"] = json!(prepared);
-    let jobs = a.jobs.clamp(1, seeds);
+    let jobs = match a.jobs {
+        Some(j) => j,
+        None => cfg.get("jobs").map(|j| j.as_u64().with_context(|| format!("{p}: jobs: a whole number"))).transpose()?.unwrap_or(1),
+    }
+    .clamp(1, seeds);
     if jobs > 1 {
         let threads = threads_per_job(train.get("threads").and_then(Value::as_u64).unwrap_or(1), jobs);
         train["threads"] = json!(threads);
