@@ -26,7 +26,8 @@ pub struct AblationArgs {
     #[arg(long, default_value = "data/ablation")]
     pub out: PathBuf,
     /// Seeds trained at once, sharing the configuration's training threads (`train.threads /
-    /// jobs` each, at least 1; progress bars off); default: the configuration's `jobs`, else 1.
+    /// jobs` each, at least 1; a line a checkpoint instead of progress bars); default: the
+    /// configuration's `jobs`, else 1.
     /// The ablation's small tensors keep a second thread half idle: on two cores the 3 seeds of
     /// configs/synth-small.json as 3 one-thread jobs trained in 88 minutes, where one 2-thread
     /// training after another took about 48 minutes a seed (2.5 hours for three, dev build). The
@@ -214,7 +215,8 @@ pub fn run(a: AblationArgs) -> Result<()> {
     if jobs > 1 {
         let threads = threads_per_job(train.get("threads").and_then(Value::as_u64).unwrap_or(1), jobs);
         train["threads"] = json!(threads);
-        // Interleaved progress bars are unreadable; the logs and curves are written as always.
+        // Interleaved progress bars are unreadable: train prints a line a checkpoint instead; the
+        // logs and curves are written as always.
         train["progress"] = json!(false);
         eprintln!("    {jobs} seeds at once, {threads} training thread(s) each");
     }

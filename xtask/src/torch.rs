@@ -23,11 +23,7 @@ where
     I: IntoIterator<Item = S>,
     S: AsRef<OsStr>,
 {
-    let status = structmdc_status(args)?;
-    if !status.success() {
-        bail!("structmdc exited with {status}");
-    }
-    Ok(())
+    Structmdc::CargoRun.run(args)
 }
 
 /// [`structmdc`], returning how the process ended (the binary has printed its own error).
@@ -52,8 +48,7 @@ where
 }
 
 /// How xtask runs the `structmdc` binary: `cargo run` of the dev profile (the forwarded commands,
-/// the demo: built by `cargo xtask test` already), or a binary built once (the ablation's release
-/// copy, [`release_copy`]).
+/// the demo), or a binary built once (the ablation's release copy, [`release_copy`]).
 #[derive(Clone, Debug)]
 pub enum Structmdc {
     CargoRun,

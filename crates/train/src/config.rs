@@ -288,7 +288,8 @@ pub struct TrainConfig {
     /// effect on the CPU, which is bit-reproducible at a thread count anyway. Default false.
     #[serde(default)]
     pub deterministic: bool,
-    /// Draw the indicatif progress bar (hidden anyway when stderr is not a terminal).
+    /// Draw the indicatif progress bar (hidden anyway when stderr is not a terminal); off, a line on
+    /// stderr at each checkpoint instead (the ablation's seeds trained at once share one terminal).
     #[serde(default = "yes")]
     pub progress: bool,
     /// Start from the weights of this checkpoint folder (`structmdc import`'s output or a training

@@ -868,6 +868,10 @@ pub fn run_training(cfg: &TrainConfig, overrides: &TrainOverrides) -> Result<Tra
             let state = tr.state();
             final_checkpoint = Some(save_training_checkpoint(&out, &state, &tr.model_vs, &tr.pose_vs, &tr.adam, tr.average.as_mut())?);
             redraw_loss_curve(&out)?;
+            if !cfg.progress {
+                // No bar (several trainings share the terminal): one line a checkpoint instead.
+                eprintln!("train: {} step {}/{total_steps}, checkpoint saved", out.display(), tr.step);
+            }
         }
     }
     drop(loader);
