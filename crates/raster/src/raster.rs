@@ -175,27 +175,26 @@ fn run_value<const PLANE: bool>(qa: f64, ga: f64, k: f64, zmin: f32, zmax: f32) 
     }
 }
 
-/// Writes one run of a row (depth by [`run_value`], mask `true`), the reference kernel: one pixel
-/// at a time. Used where no vector kernel exists and as the tests' oracle for the others.
+/// Writes one run of a row (depth by [`run_value`]), the reference kernel: one pixel at a time.
+/// Used where no vector kernel exists and as the tests' oracle for the others.
 #[inline(always)]
-fn fill_run_scalar<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
+fn fill_run_scalar<const PLANE: bool>(out: &mut [f32], qa: f64, ga: f64, zmin: f32, zmax: f32) {
     for (k, d) in out.iter_mut().enumerate() {
         *d = run_value::<PLANE>(qa, ga, k as f64, zmin, zmax);
     }
-    mask.fill(true);
 }
 
 /// The vector kernels (x86-64): SSE2, which every x86-64 has, in blocks of 4 pixels, and AVX, when
-/// the CPU has it (detected once per call of [`rasterize_with`]), in blocks of 8. A run is covered
-/// by whole blocks, the last one overlapping the one before (same pixels, same values) instead of
-/// a scalar tail; a run shorter than a block is computed as one block and its first pixels kept.
+/// the CPU has it (detected once per call of [`rasterize_with`]), in blocks of 8. Under SSE2 a run
+/// is covered by whole blocks, the last one overlapping the one before (same pixels, same values)
+/// instead of a scalar tail; a run shorter than a block is one block stored in parts. (Masked
+/// stores, `vmaskmovps`, were tried for the tails: slower on AMD Zen 3.) With AVX the run ends of
+/// a triangle's rows are computed four rows at a time too ([`row_bounds_avx`]).
 #[cfg(target_arch = "x86_64")]
 mod kernels {
     use std::arch::x86_64::*;
 
-    /// Mask bytes of 8 and 4 `true`s.
-    const TRUE8: u64 = 0x0101_0101_0101_0101;
-    const TRUE4: u32 = 0x0101_0101;
+    use super::{Edge, Side};
 
     /// Depth of pixels `k0 .. k0 + 4` (see `run_value`).
     #[inline(always)]
@@ -209,36 +208,32 @@ mod kernels {
         _mm_min_ps(_mm_max_ps(z, zmin), zmax)
     }
 
-    /// Runs of at most 7 pixels, and the whole run without AVX.
+    /// SSE2 kernel, and the AVX kernel's runs of at most 7 pixels.
     #[inline(always)]
-    unsafe fn fill4<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
+    pub(super) unsafe fn fill_sse2<const PLANE: bool>(out: &mut [f32], qa: f64, ga: f64, zmin: f32, zmax: f32) {
         let n = out.len();
-        let (o, m) = (out.as_mut_ptr(), mask.as_mut_ptr() as *mut u8);
+        let o = out.as_mut_ptr();
         let (qa, ga, zmin, zmax) = (_mm_set1_pd(qa), _mm_set1_pd(ga), _mm_set1_ps(zmin), _mm_set1_ps(zmax));
         if n < 4 {
-            let mut z = [0f32; 4];
-            _mm_storeu_ps(z.as_mut_ptr(), block4::<PLANE>(qa, ga, 0.0, zmin, zmax));
-            for (k, &zk) in z.iter().enumerate().take(n) {
-                *o.add(k) = zk;
-                *m.add(k) = 1;
+            // One, two or three pixels: a 4-byte and/or an 8-byte store of the block's first lanes.
+            let z = block4::<PLANE>(qa, ga, 0.0, zmin, zmax);
+            if n >= 2 {
+                _mm_storel_pd(o as *mut f64, _mm_castps_pd(z));
+                if n == 3 {
+                    _mm_store_ss(o.add(2), _mm_movehl_ps(z, z));
+                }
+            } else if n == 1 {
+                _mm_store_ss(o, z);
             }
             return;
         }
         let mut k0 = 0;
         while k0 + 4 < n {
             _mm_storeu_ps(o.add(k0), block4::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
-            (m.add(k0) as *mut u32).write_unaligned(TRUE4);
             k0 += 4;
         }
         let k0 = n - 4;
         _mm_storeu_ps(o.add(k0), block4::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
-        (m.add(k0) as *mut u32).write_unaligned(TRUE4);
-    }
-
-    /// SSE2 kernel. Safety: `mask.len() >= out.len()`.
-    #[inline(always)]
-    pub(super) unsafe fn fill_sse2<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
-        fill4::<PLANE>(out, mask, qa, ga, zmin, zmax)
     }
 
     /// Depth of pixels `k0 .. k0 + 8` (see `run_value`).
@@ -253,25 +248,76 @@ mod kernels {
         _mm256_min_ps(_mm256_max_ps(z, zmin), zmax)
     }
 
-    /// AVX kernel. Safety: the CPU has AVX, `mask.len() >= out.len()`.
+    /// AVX kernel. Safety: the CPU has AVX.
     #[inline]
     #[target_feature(enable = "avx")]
-    pub(super) unsafe fn fill_avx<const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
+    pub(super) unsafe fn fill_avx<const PLANE: bool>(out: &mut [f32], qa: f64, ga: f64, zmin: f32, zmax: f32) {
         let n = out.len();
+        let o = out.as_mut_ptr();
         if n < 8 {
-            return fill4::<PLANE>(out, mask, qa, ga, zmin, zmax);
+            return fill_sse2::<PLANE>(out, qa, ga, zmin, zmax);
         }
-        let (o, m) = (out.as_mut_ptr(), mask.as_mut_ptr() as *mut u8);
         let (qa, ga, zmin, zmax) = (_mm256_set1_pd(qa), _mm256_set1_pd(ga), _mm256_set1_ps(zmin), _mm256_set1_ps(zmax));
         let mut k0 = 0;
         while k0 + 8 < n {
             _mm256_storeu_ps(o.add(k0), block8::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
-            (m.add(k0) as *mut u64).write_unaligned(TRUE8);
             k0 += 8;
         }
         let k0 = n - 8;
         _mm256_storeu_ps(o.add(k0), block8::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
-        (m.add(k0) as *mut u64).write_unaligned(TRUE8);
+    }
+
+    /// [`Edge::row_bound`] for rows `y_first + i`, `i < bounds.len()` (a multiple of 4), four
+    /// rows at a time, folded into `bounds` (`max` for a bound from the left, `min` from the
+    /// right). The same operations in f64 lane by lane (`floor(c + 0.5)` is `round_small`'s value
+    /// on the clamped range, `maxpd` maps a NaN crossing to `lo - 1` as `f64::max` does), so the
+    /// same integers. Safety: the CPU has AVX.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn row_bounds_avx(e: &Edge, y_first: f64, lo: i32, hi: i32, bounds: &mut [i32]) {
+        debug_assert!(bounds.len() % 4 == 0);
+        let (ox, oy, dx, dy, sign, inv_dy) = (
+            _mm256_set1_pd(e.ox),
+            _mm256_set1_pd(e.oy),
+            _mm256_set1_pd(e.dx),
+            _mm256_set1_pd(e.dy),
+            _mm256_set1_pd(e.sign),
+            _mm256_set1_pd(e.inv_dy),
+        );
+        let owned = _mm256_castsi256_pd(_mm256_set1_epi64x(-(e.owned as i64)));
+        let (lo_f, hi_f) = (_mm256_set1_pd(f64::from(lo - 1)), _mm256_set1_pd(f64::from(hi + 1)));
+        let (zero, half, one) = (_mm256_setzero_pd(), _mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
+        let inside =
+            |ev: __m256d| _mm256_or_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(ev, zero), _mm256_and_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(ev, zero), owned));
+        let p = bounds.as_mut_ptr();
+        for c in 0..bounds.len() / 4 {
+            let py = _mm256_add_pd(
+                _mm256_set1_pd(y_first),
+                _mm256_set_pd((4 * c + 3) as f64, (4 * c + 2) as f64, (4 * c + 1) as f64, (4 * c) as f64),
+            );
+            let row = _mm256_mul_pd(dx, _mm256_sub_pd(py, oy));
+            let b = match e.side {
+                Side::Row => {
+                    let inn = inside(_mm256_mul_pd(sign, _mm256_sub_pd(row, _mm256_mul_pd(dy, _mm256_sub_pd(ox, ox)))));
+                    _mm256_blendv_pd(_mm256_set1_pd(f64::from(hi + 1)), _mm256_set1_pd(f64::from(lo)), inn)
+                }
+                Side::Left | Side::Right => {
+                    let cr = _mm256_min_pd(_mm256_max_pd(_mm256_add_pd(ox, _mm256_mul_pd(row, inv_dy)), lo_f), hi_f);
+                    let r = _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(_mm256_add_pd(cr, half));
+                    let inn = inside(_mm256_mul_pd(sign, _mm256_sub_pd(row, _mm256_mul_pd(dy, _mm256_sub_pd(r, ox)))));
+                    let out = _mm256_andnot_pd(inn, one);
+                    if e.side == Side::Left {
+                        _mm256_add_pd(r, out)
+                    } else {
+                        _mm256_sub_pd(r, out)
+                    }
+                }
+            };
+            let b = _mm256_cvttpd_epi32(b);
+            let cur = _mm_loadu_si128(p.add(4 * c) as *const __m128i);
+            let new = if e.side == Side::Right { _mm_min_epi32(cur, b) } else { _mm_max_epi32(cur, b) };
+            _mm_storeu_si128(p.add(4 * c) as *mut __m128i, new);
+        }
     }
 }
 
@@ -305,20 +351,19 @@ impl Kernel {
 }
 
 /// Writes one run of a row with kernel `K` (a [`Kernel`] as `u8`); every kernel writes the bits
-/// of [`fill_run_scalar`]. Safety: `K` is a kernel this CPU runs; `mask.len() == out.len()`.
+/// of [`fill_run_scalar`]. Safety: `K` is a kernel this CPU runs.
 #[inline(always)]
-unsafe fn fill_run<const K: u8, const PLANE: bool>(out: &mut [f32], mask: &mut [bool], qa: f64, ga: f64, zmin: f32, zmax: f32) {
-    debug_assert_eq!(out.len(), mask.len());
+unsafe fn fill_run<const K: u8, const PLANE: bool>(out: &mut [f32], qa: f64, ga: f64, zmin: f32, zmax: f32) {
     #[cfg(target_arch = "x86_64")]
     {
         if K == Kernel::Avx as u8 {
-            return kernels::fill_avx::<PLANE>(out, mask, qa, ga, zmin, zmax);
+            return kernels::fill_avx::<PLANE>(out, qa, ga, zmin, zmax);
         }
         if K == Kernel::Sse2 as u8 {
-            return kernels::fill_sse2::<PLANE>(out, mask, qa, ga, zmin, zmax);
+            return kernels::fill_sse2::<PLANE>(out, qa, ga, zmin, zmax);
         }
     }
-    fill_run_scalar::<PLANE>(out, mask, qa, ga, zmin, zmax)
+    fill_run_scalar::<PLANE>(out, qa, ga, zmin, zmax)
 }
 
 /// For each triangle edge slot `3 t + k` (edge `k` is opposite vertex `k`), whether no other
@@ -379,7 +424,7 @@ fn hull_edge_slots(triangles: &[[u32; 3]], nv: usize) -> Vec<bool> {
 ///
 /// Per row of a triangle, the run of covered pixels is found from the three edges' crossings
 /// (one exact edge test per edge at the run's end) and filled with the depth attribute stepped along the row
-/// (affine in `x`), writing depth and mask in the same pass.
+/// (affine in `x`); the mask is read off the finished depth map at the end.
 pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions) -> MeshDepth {
     rasterize_kernel(mesh, width, height, opts, Kernel::detect())
 }
@@ -387,24 +432,25 @@ pub fn rasterize_with(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions
 /// [`rasterize_with`] with a given run kernel (the tests compare them).
 fn rasterize_kernel(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, kernel: Kernel) -> MeshDepth {
     let mut depth = DepthMap::zeros(width, height);
-    let mut mask = Mask::empty(width, height);
-    if width == 0 || height == 0 {
-        return MeshDepth { depth, mask };
+    if width > 0 && height > 0 {
+        let d = &mut depth.data[..];
+        match kernel {
+            // SAFETY: `Kernel::detect` (or a test on this CPU) chose the kernel; the map is
+            // `width * height`.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx => unsafe { fill_triangles_avx(mesh, width, height, opts, d) },
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Sse2 => unsafe { fill_triangles::<{ Kernel::Sse2 as u8 }>(mesh, width, height, opts, d) },
+            _ => unsafe { fill_triangles::<{ Kernel::Scalar as u8 }>(mesh, width, height, opts, d) },
+        }
+        if opts.overlay_features {
+            overlay_features(mesh, &mut depth);
+        }
     }
-    let (d, m) = (&mut depth.data[..], &mut mask.data[..]);
-    match kernel {
-        // SAFETY: `Kernel::detect` (or a test on this CPU) chose the kernel; the maps are
-        // `width * height`.
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Avx => unsafe { fill_triangles_avx(mesh, width, height, opts, d, m) },
-        #[cfg(target_arch = "x86_64")]
-        Kernel::Sse2 => unsafe { fill_triangles::<{ Kernel::Sse2 as u8 }>(mesh, width, height, opts, d, m) },
-        _ => unsafe { fill_triangles::<{ Kernel::Scalar as u8 }>(mesh, width, height, opts, d, m) },
-    }
-    if opts.overlay_features {
-        overlay_features(mesh, &mut depth, &mut mask);
-    }
-    MeshDepth { depth, mask }
+    // Everything written is > 0 (fill clamped to a positive vertex range, feature depths
+    // checked), so the mask is exactly `depth > 0`: one pass at the end instead of a mask
+    // store beside every depth store.
+    MeshDepth::from_depth(depth)
 }
 
 /// [`fill_triangles`] compiled for AVX (the whole triangle loop, so the row bounds use it too;
@@ -412,15 +458,15 @@ fn rasterize_kernel(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, 
 /// Safety: the CPU has AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn fill_triangles_avx(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, depth: &mut [f32], mask: &mut [bool]) {
-    fill_triangles::<{ Kernel::Avx as u8 }>(mesh, width, height, opts, depth, mask)
+unsafe fn fill_triangles_avx(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, depth: &mut [f32]) {
+    fill_triangles::<{ Kernel::Avx as u8 }>(mesh, width, height, opts, depth)
 }
 
-/// The scan conversion of [`rasterize_with`] into `depth` and `mask` (`width * height`, zeroed),
-/// runs written by kernel `K`. Safety: `K` is a kernel this CPU runs.
+/// The scan conversion of [`rasterize_with`] into `depth` (`width * height`, zeroed), runs
+/// written by kernel `K`. Safety: `K` is a kernel this CPU runs.
 #[inline(always)]
-unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, depth: &mut [f32], mask: &mut [bool]) {
-    assert!(depth.len() == width as usize * height as usize && mask.len() == depth.len());
+unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts: &RasterOptions, depth: &mut [f32]) {
+    assert!(depth.len() == width as usize * height as usize);
     let w = width as usize;
     let nv = mesh.vertices.len();
     let hull = if opts.inclusive_hull { hull_edge_slots(&mesh.triangles, nv) } else { Vec::new() };
@@ -500,6 +546,11 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
         }
         for e in &edges {
             let runs = if e.side == Side::Right { &mut *run_hi } else { &mut *run_lo };
+            #[cfg(target_arch = "x86_64")]
+            if K == Kernel::Avx as u8 {
+                kernels::row_bounds_avx(e, f64::from(y_first), bx_lo, bx_hi, runs);
+                continue;
+            }
             for (c, chunk) in runs.chunks_exact_mut(ROWS).enumerate() {
                 for (j, r) in chunk.iter_mut().enumerate() {
                     let x = e.row_bound(f64::from(y_first) + (c * ROWS + j) as f64, bx_lo, bx_hi);
@@ -513,13 +564,12 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
                 continue;
             }
             let yi = y_first + i as u32;
-            let span = yi as usize * w + a as usize..=yi as usize * w + b as usize;
+            let out = &mut depth[yi as usize * w + a as usize..=yi as usize * w + b as usize];
             // q at the run's first pixel, then one step of `ga` per pixel.
             let qa = q0 + gb * (f64::from(yi) - y0) + ga * (f64::from(a) - x0);
-            let (out, m) = (&mut depth[span.clone()], &mut mask[span]);
             match opts.mode {
-                FillMode::Plane => fill_run::<K, true>(out, m, qa, ga, zmin, zmax),
-                FillMode::ImageLinear => fill_run::<K, false>(out, m, qa, ga, zmin, zmax),
+                FillMode::Plane => fill_run::<K, true>(out, qa, ga, zmin, zmax),
+                FillMode::ImageLinear => fill_run::<K, false>(out, qa, ga, zmin, zmax),
             }
         }
     }
@@ -528,7 +578,7 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
 /// Writes mesh vertices and constraint edges (8-connected, depth along the edge) over the fill;
 /// nearest wins where feature pixels overlap. Two passes over the feature pixels (mark, then
 /// keep the minimum) instead of sorting them.
-fn overlay_features(mesh: &Mesh, depth: &mut DepthMap, mask: &mut Mask) {
+fn overlay_features(mesh: &Mesh, depth: &mut DepthMap) {
     let (width, height) = (depth.width, depth.height);
     let mut px: Vec<(usize, f32)> = Vec::with_capacity(mesh.vertices.len() + 16 * mesh.constraint_edges.len());
     let ok = |z: f64| z.is_finite() && z > 0.0 && z as f32 > 0.0 && (z as f32).is_finite();
@@ -554,7 +604,6 @@ fn overlay_features(mesh: &Mesh, depth: &mut DepthMap, mask: &mut Mask) {
     px.retain(|&(_, z)| z > 0.0 && z.is_finite());
     for &(i, _) in &px {
         depth.data[i] = f32::INFINITY;
-        mask.data[i] = true;
     }
     for &(i, z) in &px {
         depth.data[i] = depth.data[i].min(z);
@@ -652,28 +701,28 @@ mod kernel_tests {
     }
 
     fn run(kernel: Kernel, plane: bool, n: usize, qa: f64, ga: f64, zmin: f32, zmax: f32) -> Vec<u32> {
-        let (mut out, mut mask) = (vec![-7.0f32; n], vec![false; n]);
+        let mut out = vec![-7.0f32; n];
         // SAFETY: `kernels()` lists only kernels this CPU runs.
         unsafe {
             match (kernel, plane) {
-                (Kernel::Scalar, true) => fill_run::<{ Kernel::Scalar as u8 }, true>(&mut out, &mut mask, qa, ga, zmin, zmax),
-                (Kernel::Scalar, false) => fill_run::<{ Kernel::Scalar as u8 }, false>(&mut out, &mut mask, qa, ga, zmin, zmax),
-                (Kernel::Sse2, true) => fill_run::<{ Kernel::Sse2 as u8 }, true>(&mut out, &mut mask, qa, ga, zmin, zmax),
-                (Kernel::Sse2, false) => fill_run::<{ Kernel::Sse2 as u8 }, false>(&mut out, &mut mask, qa, ga, zmin, zmax),
-                (Kernel::Avx, true) => fill_avx_test::<true>(&mut out, &mut mask, qa, ga, zmin, zmax),
-                (Kernel::Avx, false) => fill_avx_test::<false>(&mut out, &mut mask, qa, ga, zmin, zmax),
+                (Kernel::Scalar, true) => fill_run::<{ Kernel::Scalar as u8 }, true>(&mut out, qa, ga, zmin, zmax),
+                (Kernel::Scalar, false) => fill_run::<{ Kernel::Scalar as u8 }, false>(&mut out, qa, ga, zmin, zmax),
+                (Kernel::Sse2, true) => fill_run::<{ Kernel::Sse2 as u8 }, true>(&mut out, qa, ga, zmin, zmax),
+                (Kernel::Sse2, false) => fill_run::<{ Kernel::Sse2 as u8 }, false>(&mut out, qa, ga, zmin, zmax),
+                (Kernel::Avx, true) => fill_avx_test::<true>(&mut out, qa, ga, zmin, zmax),
+                (Kernel::Avx, false) => fill_avx_test::<false>(&mut out, qa, ga, zmin, zmax),
             }
         }
-        assert!(mask.iter().all(|&m| m), "every pixel of the run is masked");
+        assert!(out.iter().all(|&z| z != -7.0), "every pixel of the run is written");
         out.iter().map(|z| z.to_bits()).collect()
     }
 
     #[cfg(target_arch = "x86_64")]
-    unsafe fn fill_avx_test<const PLANE: bool>(o: &mut [f32], m: &mut [bool], qa: f64, ga: f64, lo: f32, hi: f32) {
-        fill_run::<{ Kernel::Avx as u8 }, PLANE>(o, m, qa, ga, lo, hi)
+    unsafe fn fill_avx_test<const PLANE: bool>(o: &mut [f32], qa: f64, ga: f64, lo: f32, hi: f32) {
+        fill_run::<{ Kernel::Avx as u8 }, PLANE>(o, qa, ga, lo, hi)
     }
     #[cfg(not(target_arch = "x86_64"))]
-    unsafe fn fill_avx_test<const PLANE: bool>(_: &mut [f32], _: &mut [bool], _: f64, _: f64, _: f32, _: f32) {
+    unsafe fn fill_avx_test<const PLANE: bool>(_: &mut [f32], _: f64, _: f64, _: f32, _: f32) {
         unreachable!()
     }
 
@@ -704,6 +753,57 @@ mod kernel_tests {
                     assert_eq!(run(k, plane, n, qa, ga, zmin, zmax), want, "{k:?} plane={plane} n={n} qa={qa} ga={ga}");
                 }
             }
+        }
+    }
+
+    /// The AVX row bounds are the scalar `Edge::row_bound`'s integers, for random edges and
+    /// awkward ones (horizontal, nearly horizontal, vertical, huge, tiny, crossings at half
+    /// pixels), both sides, owned or not.
+    #[test]
+    fn avx_row_bounds_are_the_scalar_bounds() {
+        if !kernels().contains(&Kernel::Avx) {
+            return;
+        }
+        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let odd = [0.0, -0.0, 1e-300, 1e-12, 0.5, -0.5, 1e12, 3.0, -3.0];
+        for case in 0..20_000 {
+            let pick = |r: f64, v: f64| if r < 0.15 { odd[(r * 1000.0) as usize % odd.len()] } else { v };
+            let (ox, oy) = ((rnd() * 80.0).round() / 2.0 - 5.0, (rnd() * 80.0).round() / 2.0 - 5.0);
+            let (r1, r2) = (rnd(), rnd());
+            let dx = pick(r1, (rnd() - 0.5) * 60.0);
+            let dy = pick(r2, (rnd() - 0.5) * 60.0);
+            let sign = if rnd() < 0.5 { 1.0 } else { -1.0 };
+            let side = if dy == 0.0 {
+                Side::Row
+            } else if sign * dy > 0.0 {
+                Side::Right
+            } else {
+                Side::Left
+            };
+            let e = Edge { ox, oy, dx, dy, sign, owned: rnd() < 0.5, side, inv_dy: 1.0 / dy };
+            let (lo, hi) = ((rnd() * 30.0) as i32, 0);
+            let hi = hi.max(lo + (rnd() * 30.0) as i32);
+            let y_first = (rnd() * 40.0).floor();
+            let n = 4 * (1 + case % 6);
+            let start: Vec<i32> = (0..n).map(|_| lo - 2 + (rnd() * (hi - lo + 4) as f64) as i32).collect();
+            let mut want = start.clone();
+            for (j, r) in want.iter_mut().enumerate() {
+                let x = e.row_bound(y_first + j as f64, lo, hi);
+                *r = if side == Side::Right { (*r).min(x) } else { (*r).max(x) };
+            }
+            let mut got = start;
+            // SAFETY: the CPU has AVX (checked above); `got.len()` is a multiple of 4.
+            #[cfg(target_arch = "x86_64")]
+            unsafe {
+                kernels::row_bounds_avx(&e, y_first, lo, hi, &mut got)
+            };
+            assert_eq!(got, want, "ox={ox} oy={oy} dx={dx} dy={dy} sign={sign} owned={} lo={lo} hi={hi} y={y_first}", e.owned);
         }
     }
 
