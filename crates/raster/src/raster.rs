@@ -275,7 +275,7 @@ mod kernels {
     #[inline]
     #[target_feature(enable = "avx")]
     pub(super) unsafe fn row_bounds_avx(e: &Edge, y_first: f64, lo: i32, hi: i32, bounds: &mut [i32]) {
-        debug_assert!(bounds.len() % 4 == 0);
+        debug_assert!(bounds.len().is_multiple_of(4));
         let (ox, oy, dx, dy, sign, inv_dy) = (
             _mm256_set1_pd(e.ox),
             _mm256_set1_pd(e.oy),
