@@ -267,56 +267,86 @@ mod kernels {
         _mm256_storeu_ps(o.add(k0), block8::<PLANE>(qa, ga, k0 as f64, zmin, zmax));
     }
 
-    /// [`Edge::row_bound`] for rows `y_first + i`, `i < bounds.len()` (a multiple of 4), four
-    /// rows at a time, folded into `bounds` (`max` for a bound from the left, `min` from the
-    /// right). The same operations in f64 lane by lane (`floor(c + 0.5)` is `round_small`'s value
-    /// on the clamped range, `maxpd` maps a NaN crossing to `lo - 1` as `f64::max` does), so the
-    /// same integers. Safety: the CPU has AVX.
+    /// One edge's constants for [`row_runs_avx`]: the bound of every side in one formula,
+    /// `r + step * !inside(r)` with `r = floor(clamp(c, lo_c, hi_c) + 0.5)`. A [`Side::Row`]
+    /// edge (`dy == 0`) gets the clamp `[lo, lo]`, so `r = lo` whatever its crossing, the test
+    /// at `r` is `sign * row` as at any pixel, and `step = hi + 1 - lo` gives `lo` or `hi + 1`.
+    struct EdgeLanes {
+        ox: __m256d,
+        oy: __m256d,
+        dx: __m256d,
+        dy: __m256d,
+        sign: __m256d,
+        inv_dy: __m256d,
+        owned: __m256d,
+        lo_c: __m256d,
+        hi_c: __m256d,
+        step: __m256d,
+        // All ones where the edge bounds the run from the right (folded into `hi` by `min`).
+        right: __m256d,
+    }
+
     #[inline]
     #[target_feature(enable = "avx")]
-    pub(super) unsafe fn row_bounds_avx(e: &Edge, y_first: f64, lo: i32, hi: i32, bounds: &mut [i32]) {
-        debug_assert!(bounds.len().is_multiple_of(4));
-        let (ox, oy, dx, dy, sign, inv_dy) = (
-            _mm256_set1_pd(e.ox),
-            _mm256_set1_pd(e.oy),
-            _mm256_set1_pd(e.dx),
-            _mm256_set1_pd(e.dy),
-            _mm256_set1_pd(e.sign),
-            _mm256_set1_pd(e.inv_dy),
-        );
-        let owned = _mm256_castsi256_pd(_mm256_set1_epi64x(-(e.owned as i64)));
-        let (lo_f, hi_f) = (_mm256_set1_pd(f64::from(lo - 1)), _mm256_set1_pd(f64::from(hi + 1)));
-        let (zero, half, one) = (_mm256_setzero_pd(), _mm256_set1_pd(0.5), _mm256_set1_pd(1.0));
-        let inside =
-            |ev: __m256d| _mm256_or_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(ev, zero), _mm256_and_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(ev, zero), owned));
-        let p = bounds.as_mut_ptr();
-        for c in 0..bounds.len() / 4 {
-            let py = _mm256_add_pd(
-                _mm256_set1_pd(y_first),
-                _mm256_set_pd((4 * c + 3) as f64, (4 * c + 2) as f64, (4 * c + 1) as f64, (4 * c) as f64),
-            );
-            let row = _mm256_mul_pd(dx, _mm256_sub_pd(py, oy));
-            let b = match e.side {
-                Side::Row => {
-                    let inn = inside(_mm256_mul_pd(sign, _mm256_sub_pd(row, _mm256_mul_pd(dy, _mm256_sub_pd(ox, ox)))));
-                    _mm256_blendv_pd(_mm256_set1_pd(f64::from(hi + 1)), _mm256_set1_pd(f64::from(lo)), inn)
-                }
-                Side::Left | Side::Right => {
-                    let cr = _mm256_min_pd(_mm256_max_pd(_mm256_add_pd(ox, _mm256_mul_pd(row, inv_dy)), lo_f), hi_f);
-                    let r = _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(_mm256_add_pd(cr, half));
-                    let inn = inside(_mm256_mul_pd(sign, _mm256_sub_pd(row, _mm256_mul_pd(dy, _mm256_sub_pd(r, ox)))));
-                    let out = _mm256_andnot_pd(inn, one);
-                    if e.side == Side::Left {
-                        _mm256_add_pd(r, out)
-                    } else {
-                        _mm256_sub_pd(r, out)
-                    }
-                }
-            };
-            let b = _mm256_cvttpd_epi32(b);
-            let cur = _mm_loadu_si128(p.add(4 * c) as *const __m128i);
-            let new = if e.side == Side::Right { _mm_min_epi32(cur, b) } else { _mm_max_epi32(cur, b) };
-            _mm_storeu_si128(p.add(4 * c) as *mut __m128i, new);
+    unsafe fn edge_lanes(e: &Edge, lo: i32, hi: i32) -> EdgeLanes {
+        let (lo_c, hi_c, step) = match e.side {
+            Side::Row => (f64::from(lo), f64::from(lo), f64::from(hi + 1 - lo)),
+            Side::Left => (f64::from(lo - 1), f64::from(hi + 1), 1.0),
+            Side::Right => (f64::from(lo - 1), f64::from(hi + 1), -1.0),
+        };
+        EdgeLanes {
+            ox: _mm256_set1_pd(e.ox),
+            oy: _mm256_set1_pd(e.oy),
+            dx: _mm256_set1_pd(e.dx),
+            dy: _mm256_set1_pd(e.dy),
+            sign: _mm256_set1_pd(e.sign),
+            inv_dy: _mm256_set1_pd(e.inv_dy),
+            owned: _mm256_castsi256_pd(_mm256_set1_epi64x(-(e.owned as i64))),
+            lo_c: _mm256_set1_pd(lo_c),
+            hi_c: _mm256_set1_pd(hi_c),
+            step: _mm256_set1_pd(step),
+            right: _mm256_castsi256_pd(_mm256_set1_epi64x(-((e.side == Side::Right) as i64))),
+        }
+    }
+
+    /// [`Edge::row_bound`] of four rows `py`: the same operations in f64 lane by lane
+    /// (`floor(c + 0.5)` is `round_small`'s value on the clamped range; `maxpd` maps a NaN
+    /// crossing to the clamp's low end as `f64::max` does), so the same integers, as f64.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    unsafe fn bound4(e: &EdgeLanes, py: __m256d) -> __m256d {
+        let zero = _mm256_setzero_pd();
+        let row = _mm256_mul_pd(e.dx, _mm256_sub_pd(py, e.oy));
+        let c = _mm256_min_pd(_mm256_max_pd(_mm256_add_pd(e.ox, _mm256_mul_pd(row, e.inv_dy)), e.lo_c), e.hi_c);
+        let r = _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(_mm256_add_pd(c, _mm256_set1_pd(0.5)));
+        let ev = _mm256_mul_pd(e.sign, _mm256_sub_pd(row, _mm256_mul_pd(e.dy, _mm256_sub_pd(r, e.ox))));
+        let inside = _mm256_or_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(ev, zero), _mm256_and_pd(_mm256_cmp_pd::<_CMP_EQ_OQ>(ev, zero), e.owned));
+        _mm256_add_pd(r, _mm256_andnot_pd(inside, e.step))
+    }
+
+    /// The runs of rows `y_first + i`, `i < run_lo.len()` (a multiple of 4, `run_hi` as long):
+    /// `run_lo = max(lo, bounds from the left)`, `run_hi = min(hi, bounds from the right)`, the
+    /// three edges together four rows at a time (three independent chains, one store).
+    /// Safety: the CPU has AVX.
+    #[inline]
+    #[target_feature(enable = "avx")]
+    pub(super) unsafe fn row_runs_avx(edges: &[Edge; 3], y_first: f64, lo: i32, hi: i32, run_lo: &mut [i32], run_hi: &mut [i32]) {
+        debug_assert!(run_lo.len().is_multiple_of(4) && run_hi.len() == run_lo.len());
+        let l = [edge_lanes(&edges[0], lo, hi), edge_lanes(&edges[1], lo, hi), edge_lanes(&edges[2], lo, hi)];
+        let (lo_f, hi_f) = (_mm256_set1_pd(f64::from(lo)), _mm256_set1_pd(f64::from(hi)));
+        let (pl, ph) = (run_lo.as_mut_ptr(), run_hi.as_mut_ptr());
+        for c in 0..run_lo.len() / 4 {
+            let k = (4 * c) as f64;
+            let py = _mm256_add_pd(_mm256_set1_pd(y_first), _mm256_set_pd(k + 3.0, k + 2.0, k + 1.0, k));
+            let (mut a, mut b) = (lo_f, hi_f);
+            for e in &l {
+                let x = bound4(e, py);
+                // A left bound is folded into `a` (`b` keeps its value), a right one into `b`.
+                a = _mm256_max_pd(a, _mm256_blendv_pd(x, lo_f, e.right));
+                b = _mm256_min_pd(b, _mm256_blendv_pd(hi_f, x, e.right));
+            }
+            _mm_storeu_si128(pl.add(4 * c) as *mut __m128i, _mm256_cvttpd_epi32(a));
+            _mm_storeu_si128(ph.add(4 * c) as *mut __m128i, _mm256_cvttpd_epi32(b));
         }
     }
 }
@@ -540,21 +570,23 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
         // them pipelines (no chain through the three edges, no per-row branching on the side).
         let whole = rows.div_ceil(ROWS) * ROWS;
         let (run_lo, run_hi) = (&mut run_lo[..whole], &mut run_hi[..whole]);
-        for (lo, hi) in run_lo.chunks_exact_mut(ROWS).zip(run_hi.chunks_exact_mut(ROWS)) {
-            lo.copy_from_slice(&[bx_lo; ROWS]);
-            hi.copy_from_slice(&[bx_hi; ROWS]);
-        }
-        for e in &edges {
-            let runs = if e.side == Side::Right { &mut *run_hi } else { &mut *run_lo };
+        #[cfg(target_arch = "x86_64")]
+        let vector = K == Kernel::Avx as u8;
+        #[cfg(not(target_arch = "x86_64"))]
+        let vector = false;
+        if vector {
             #[cfg(target_arch = "x86_64")]
-            if K == Kernel::Avx as u8 {
-                kernels::row_bounds_avx(e, f64::from(y_first), bx_lo, bx_hi, runs);
-                continue;
-            }
-            for (c, chunk) in runs.chunks_exact_mut(ROWS).enumerate() {
-                for (j, r) in chunk.iter_mut().enumerate() {
-                    let x = e.row_bound(f64::from(y_first) + (c * ROWS + j) as f64, bx_lo, bx_hi);
-                    *r = if e.side == Side::Right { (*r).min(x) } else { (*r).max(x) };
+            kernels::row_runs_avx(&edges, f64::from(y_first), bx_lo, bx_hi, run_lo, run_hi);
+        } else {
+            run_lo.fill(bx_lo);
+            run_hi.fill(bx_hi);
+            for e in &edges {
+                let runs = if e.side == Side::Right { &mut *run_hi } else { &mut *run_lo };
+                for (c, chunk) in runs.chunks_exact_mut(ROWS).enumerate() {
+                    for (j, r) in chunk.iter_mut().enumerate() {
+                        let x = e.row_bound(f64::from(y_first) + (c * ROWS + j) as f64, bx_lo, bx_hi);
+                        *r = if e.side == Side::Right { (*r).min(x) } else { (*r).max(x) };
+                    }
                 }
             }
         }
@@ -756,11 +788,11 @@ mod kernel_tests {
         }
     }
 
-    /// The AVX row bounds are the scalar `Edge::row_bound`'s integers, for random edges and
+    /// The AVX runs are the scalar `Edge::row_bound`s folded edge by edge, for random edges and
     /// awkward ones (horizontal, nearly horizontal, vertical, huge, tiny, crossings at half
-    /// pixels), both sides, owned or not.
+    /// pixels), any mix of sides, owned or not.
     #[test]
-    fn avx_row_bounds_are_the_scalar_bounds() {
+    fn avx_row_runs_are_the_scalar_bounds() {
         if !kernels().contains(&Kernel::Avx) {
             return;
         }
@@ -773,37 +805,46 @@ mod kernel_tests {
         };
         let odd = [0.0, -0.0, 1e-300, 1e-12, 0.5, -0.5, 1e12, 3.0, -3.0];
         for case in 0..20_000 {
-            let pick = |r: f64, v: f64| if r < 0.15 { odd[(r * 1000.0) as usize % odd.len()] } else { v };
-            let (ox, oy) = ((rnd() * 80.0).round() / 2.0 - 5.0, (rnd() * 80.0).round() / 2.0 - 5.0);
-            let (r1, r2) = (rnd(), rnd());
-            let dx = pick(r1, (rnd() - 0.5) * 60.0);
-            let dy = pick(r2, (rnd() - 0.5) * 60.0);
-            let sign = if rnd() < 0.5 { 1.0 } else { -1.0 };
-            let side = if dy == 0.0 {
-                Side::Row
-            } else if sign * dy > 0.0 {
-                Side::Right
-            } else {
-                Side::Left
+            let mut edge = || {
+                let pick = |r: f64, v: f64| if r < 0.15 { odd[(r * 1000.0) as usize % odd.len()] } else { v };
+                let (ox, oy) = ((rnd() * 80.0).round() / 2.0 - 5.0, (rnd() * 80.0).round() / 2.0 - 5.0);
+                let (r1, r2) = (rnd(), rnd());
+                let dx = pick(r1, (rnd() - 0.5) * 60.0);
+                let dy = pick(r2, (rnd() - 0.5) * 60.0);
+                let sign = if rnd() < 0.5 { 1.0 } else { -1.0 };
+                let side = if dy == 0.0 {
+                    Side::Row
+                } else if sign * dy > 0.0 {
+                    Side::Right
+                } else {
+                    Side::Left
+                };
+                Edge { ox, oy, dx, dy, sign, owned: rnd() < 0.5, side, inv_dy: 1.0 / dy }
             };
-            let e = Edge { ox, oy, dx, dy, sign, owned: rnd() < 0.5, side, inv_dy: 1.0 / dy };
-            let (lo, hi) = ((rnd() * 30.0) as i32, 0);
-            let hi = hi.max(lo + (rnd() * 30.0) as i32);
+            let edges = [edge(), edge(), edge()];
+            let lo = (rnd() * 30.0) as i32;
+            let hi = lo + (rnd() * 30.0) as i32;
             let y_first = (rnd() * 40.0).floor();
             let n = 4 * (1 + case % 6);
-            let start: Vec<i32> = (0..n).map(|_| lo - 2 + (rnd() * (hi - lo + 4) as f64) as i32).collect();
-            let mut want = start.clone();
-            for (j, r) in want.iter_mut().enumerate() {
-                let x = e.row_bound(y_first + j as f64, lo, hi);
-                *r = if side == Side::Right { (*r).min(x) } else { (*r).max(x) };
+            let (mut want_lo, mut want_hi) = (vec![lo; n], vec![hi; n]);
+            for e in &edges {
+                for j in 0..n {
+                    let x = e.row_bound(y_first + j as f64, lo, hi);
+                    if e.side == Side::Right {
+                        want_hi[j] = want_hi[j].min(x);
+                    } else {
+                        want_lo[j] = want_lo[j].max(x);
+                    }
+                }
             }
-            let mut got = start;
-            // SAFETY: the CPU has AVX (checked above); `got.len()` is a multiple of 4.
+            let (mut got_lo, mut got_hi) = (vec![-99; n], vec![-99; n]);
+            // SAFETY: the CPU has AVX (checked above); the lengths are a multiple of 4.
             #[cfg(target_arch = "x86_64")]
             unsafe {
-                kernels::row_bounds_avx(&e, y_first, lo, hi, &mut got)
+                kernels::row_runs_avx(&edges, y_first, lo, hi, &mut got_lo, &mut got_hi)
             };
-            assert_eq!(got, want, "ox={ox} oy={oy} dx={dx} dy={dy} sign={sign} owned={} lo={lo} hi={hi} y={y_first}", e.owned);
+            let show: Vec<_> = edges.iter().map(|e| (e.ox, e.oy, e.dx, e.dy, e.sign, e.owned)).collect();
+            assert_eq!((got_lo, got_hi), (want_lo, want_hi), "edges {show:?} lo={lo} hi={hi} y={y_first}");
         }
     }
 
