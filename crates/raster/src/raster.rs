@@ -432,6 +432,14 @@ fn hull_edge_slots(triangles: &[[u32; 3]], nv: usize) -> Vec<bool> {
     let mut hull = vec![false; 3 * triangles.len()];
     for v in 0..nv {
         let b = &mut bucket[start[v] as usize..start[v + 1] as usize];
+        if b.len() <= 16 {
+            // A vertex's few edges (six on average): comparing all pairs beats sorting them.
+            // (A count, not `any`: no branch per pair to mispredict.)
+            for &(hi, slot) in b.iter() {
+                hull[slot as usize] = b.iter().map(|&(h, _)| (h == hi) as u32).sum::<u32>() == 1;
+            }
+            continue;
+        }
         b.sort_unstable();
         // Runs of one `hi` are the edge's uses.
         for run in b.chunk_by(|x, y| x.0 == y.0) {
