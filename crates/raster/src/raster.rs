@@ -576,12 +576,13 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
         let (y_first, rows) = (ylo as u32, (yhi - ylo) as usize + 1);
         // The run of each row, edge by edge: the rows are independent, so one edge's loop over
         // them pipelines (no chain through the three edges, no per-row branching on the side).
-        let whole = rows.div_ceil(ROWS) * ROWS;
-        let (run_lo, run_hi) = (&mut run_lo[..whole], &mut run_hi[..whole]);
         #[cfg(target_arch = "x86_64")]
         let vector = K == Kernel::Avx as u8;
         #[cfg(not(target_arch = "x86_64"))]
         let vector = false;
+        // The vector runs go four rows at a time, the scalar loop in chunks of `ROWS`.
+        let whole = if vector { rows.div_ceil(4) * 4 } else { rows.div_ceil(ROWS) * ROWS };
+        let (run_lo, run_hi) = (&mut run_lo[..whole], &mut run_hi[..whole]);
         if vector {
             #[cfg(target_arch = "x86_64")]
             kernels::row_runs_avx(&edges, f64::from(y_first), bx_lo, bx_hi, run_lo, run_hi);
