@@ -208,25 +208,42 @@ pub(crate) fn max_pool_separable(x: &Tensor, k: i64) -> Tensor {
     x.max_pool2d([1, k], [1, 1], [0, p], [1, 1], false).max_pool2d([k, 1], [1, 1], [p, 0], [1, 1], false)
 }
 
-/// [`min_pool_ignoring_zeros`]`(x, 2, 2, 0)` (2x2, stride 2, floor mode), exactly, without the flag
-/// value's full-size masked fills (the slowest part of the reference, and ones that lose the
-/// channels-last layout).
+/// [`min_pool_ignoring_zeros`]`(x, 2, 2, 0)` (2x2, stride 2, floor mode), exactly, without the
+/// reference's full-size masked fills (its slowest part, and ones that lose the channels-last layout).
 ///
-/// Without autograd (`x` does not require grad): zeros become NaN through `x * (x / x)` (x / x is
-/// exactly 1 for finite non-zero x, NaN for ±0), the four pixels of each window are combined with
-/// `fmin`, which returns the other operand where one is NaN, and windows of zeros only (NaN) become 0.
-/// With autograd that form would send NaN gradients to the zeros, so zeros are flagged with `where`
-/// (layout-preserving) and the negation max-pooled, as the reference does.
+/// Zeros are flagged with `where` (layout-preserving). Without autograd (`x` does not require grad)
+/// the four pixels of each window are then combined with `minimum` on strided views, element-wise
+/// and vectorised in any layout (a 2x2 pool of the negation is as fast only where `x` is
+/// channels-last; `fmin` after turning zeros into NaN, tried before, calls libm per element), and
+/// flagged minima become 0; NaN propagates as in the pool. With autograd the negation is max-pooled,
+/// as the reference does, so each window's gradient goes to one pixel as there.
 pub(crate) fn min_pool2_ignoring_zeros_fast(x: &Tensor) -> Tensor {
+    let flagged = x.where_scalarother(&x.ne(0.0), NO_VALUE);
     if x.requires_grad() {
-        let flagged = x.where_scalarother(&x.ne(0.0), NO_VALUE);
         return unflag_min(&(-flagged).max_pool2d([2, 2], [2, 2], [0, 0], [1, 1], false));
     }
-    #[allow(clippy::eq_op)] // x / x is the point: 1, or NaN at zeros
-    let g = x * (x / x);
     let (h, w) = hw(x);
-    let v = |a: i64, b: i64| g.slice(2, a, 2 * (h / 2), 2).slice(3, b, 2 * (w / 2), 2);
-    v(0, 0).fmin(&v(0, 1)).fmin(&v(1, 0).fmin(&v(1, 1))).nan_to_num(0.0, f64::INFINITY, f64::NEG_INFINITY)
+    let v = |a: i64, b: i64| flagged.slice(2, a, 2 * (h / 2), 2).slice(3, b, 2 * (w / 2), 2);
+    let m = v(0, 0).minimum(&v(0, 1)).minimum(&v(1, 0).minimum(&v(1, 1)));
+    // `not >=` rather than `<`, so a NaN window stays NaN, as `unflag_min` leaves it.
+    m.where_scalarother(&m.ge(NO_VALUE * 0.5).logical_not(), 0.0)
+}
+
+/// `parts` [B, c_i, H, W] concatenated along the channels into one channels-last tensor: each part
+/// copied once into its channels of an NHWC buffer, so the concatenation is also the layout change
+/// (a convolution of a 1-channel input gives NCHW, and the pools after MDR's first layers are
+/// several times faster channels-last).
+pub(crate) fn cat_channels_last(parts: &[&Tensor]) -> Tensor {
+    let s = parts[0].size();
+    let c: i64 = parts.iter().map(|p| p.size()[1]).sum();
+    let out = Tensor::empty([s[0], s[2], s[3], c], (parts[0].kind(), parts[0].device())).permute([0, 3, 1, 2]);
+    let mut from = 0;
+    for p in parts {
+        let n = p.size()[1];
+        out.narrow(1, from, n).copy_(p);
+        from += n;
+    }
+    out
 }
 
 /// Max-pooling with the same arguments (padding pads with -inf, so it never wins).
@@ -336,6 +353,38 @@ mod tests {
         (&got * &w).sum(Kind::Float).backward();
         (min_pool_ignoring_zeros(&xr, 2, 2, 0) * &w).sum(Kind::Float).backward();
         assert!(xs.grad().equal(&xr.grad()), "gradients");
+
+        // Awkward values, each alone in a window and beside ordinary ones: -0, NaN, +-inf and
+        // values at and past the flag's threshold; NaN windows must stay NaN where the reference's do.
+        let odd = [-0.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 5e29, 2e30, -3.0];
+        let x = Tensor::randn([1, 2, 6, 2 * odd.len() as i64], opts);
+        for (i, &v) in odd.iter().enumerate() {
+            let c = 2 * i as i64;
+            let _ = x.narrow(2, 0, 2).narrow(3, c, 2).fill_(0.0);
+            let _ = x.narrow(2, 0, 1).narrow(3, c, 1).fill_(v);
+            let _ = x.narrow(2, 2, 1).narrow(3, c, 1).fill_(v);
+        }
+        let want = min_pool_ignoring_zeros(&x, 2, 2, 0);
+        for (name, input) in [("nchw", x.shallow_clone()), ("channels-last", channels_last(&x))] {
+            let got = tch::no_grad(|| min_pool2_ignoring_zeros_fast(&input));
+            assert!(got.isnan().equal(&want.isnan()), "{name}: NaN where the reference has NaN");
+            let finite = |t: &Tensor| t.nan_to_num(-7.0, None, None);
+            assert!(finite(&got).equal(&finite(&want)), "{name}: {got:?} against {want:?}");
+        }
+    }
+
+    #[test]
+    fn cat_channels_last_is_cat_in_channels_last_memory_with_gradients() {
+        let _seeded = crate::seed_generator(6);
+        let opts = (Kind::Float, Device::Cpu);
+        let a = Tensor::randn([2, 1, 5, 7], opts).set_requires_grad(true);
+        let b = channels_last(&Tensor::randn([2, 3, 5, 7], opts)).set_requires_grad(true);
+        let got = cat_channels_last(&[&a, &b]);
+        assert!(got.equal(&Tensor::cat(&[&a, &b], 1)), "values");
+        assert!(is_channels_last(&got), "layout {:?}", got.stride());
+        let w = Tensor::randn([2, 4, 5, 7], opts);
+        (&got * &w).sum(Kind::Float).backward();
+        assert!(a.grad().equal(&w.narrow(1, 0, 1)) && b.grad().equal(&w.narrow(1, 1, 3)), "gradients");
     }
 
     #[test]

@@ -5,7 +5,8 @@ use tch::{nn, Tensor};
 
 use crate::config::ModelConfig;
 use crate::layers::{
-    channels_last, hw, max_pool, min_pool2_ignoring_zeros_fast, min_pool_ignoring_zeros, upsample_bilinear, Activation, Conv, ForwardPath,
+    cat_channels_last, channels_last, hw, max_pool, min_pool2_ignoring_zeros_fast, min_pool_ignoring_zeros, upsample_bilinear, Activation,
+    Conv, ForwardPath,
 };
 
 /// MDR with n = `front_end_channels` (8); all 3x3 convolutions unless noted, LeakyReLU 0.2, tanh on
@@ -100,10 +101,12 @@ impl MeshDepthRefinement {
         let md = channels_last(mesh_depth);
         let mesh_depth = &md;
         let mask = mesh_depth / (mesh_depth + 1e-6);
-        let a = Tensor::cat(
-            &[self.conv_depth1.forward_path(mesh_depth, p), self.conv_image.forward_path(&Tensor::cat(&[image, &mask], 1), p)],
-            1,
-        );
+        // `a` channels-last whatever its parts' layouts (the 1-channel depth's convolution gives
+        // NCHW), so every layer after it runs channels-last: its pools are several times faster so.
+        let a = cat_channels_last(&[
+            &self.conv_depth1.forward_path(mesh_depth, p),
+            &self.conv_image.forward_path(&Tensor::cat(&[image, &mask], 1), p),
+        ]);
         let b = self.conv_depth2.forward_path(&a, p);
 
         let c3 = self.conv_pool1.forward_path(&Self::parallel_pool_parts(&[&a, &b]), p);
