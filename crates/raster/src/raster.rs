@@ -189,7 +189,7 @@ fn fill_run_scalar<const PLANE: bool>(out: &mut [f32], qa: f64, ga: f64, zmin: f
 /// is covered by whole blocks, the last one overlapping the one before (same pixels, same values)
 /// instead of a scalar tail; a run shorter than a block is one block stored in parts. (Masked
 /// stores, `vmaskmovps`, were tried for the tails: slower on AMD Zen 3.) With AVX the run ends of
-/// a triangle's rows are computed four rows at a time too ([`row_bounds_avx`]).
+/// a triangle's rows are computed four rows at a time too ([`row_runs_avx`]).
 #[cfg(target_arch = "x86_64")]
 mod kernels {
     use std::arch::x86_64::*;
@@ -574,8 +574,9 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
         }
         let (bx_lo, bx_hi) = (bx_lo as i32, bx_hi as i32);
         let (y_first, rows) = (ylo as u32, (yhi - ylo) as usize + 1);
-        // The run of each row, edge by edge: the rows are independent, so one edge's loop over
-        // them pipelines (no chain through the three edges, no per-row branching on the side).
+        // The run of each row: with AVX the three edges together, four rows at a time; else edge
+        // by edge, so one edge's loop over the independent rows pipelines (no chain through the
+        // three edges, no per-row branching on the side).
         #[cfg(target_arch = "x86_64")]
         let vector = K == Kernel::Avx as u8;
         #[cfg(not(target_arch = "x86_64"))]
