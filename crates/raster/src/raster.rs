@@ -189,7 +189,7 @@ fn fill_run_scalar<const PLANE: bool>(out: &mut [f32], qa: f64, ga: f64, zmin: f
 /// is covered by whole blocks, the last one overlapping the one before (same pixels, same values)
 /// instead of a scalar tail; a run shorter than a block is one block stored in parts. (Masked
 /// stores, `vmaskmovps`, were tried for the tails: slower on AMD Zen 3.) With AVX the run ends of
-/// a triangle's rows are computed four rows at a time too ([`row_runs_avx`]).
+/// a triangle's rows are computed four rows at a time too ([`kernels::row_runs_avx`]).
 #[cfg(target_arch = "x86_64")]
 mod kernels {
     use std::arch::x86_64::*;
