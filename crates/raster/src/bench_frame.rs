@@ -10,14 +10,7 @@ use structmdc_features::{FrameFeatures, Intrinsics, LineFeature, PointFeature};
 pub fn bench_frame(points: usize, lines: usize, width: u32, height: u32) -> FrameFeatures {
     let (w, h) = ((width - 1) as f64, (height - 1) as f64);
     let (cu, cv) = (width as f64 / 2.0, height as f64 / 2.0);
-    let mut s: u64 = 0x2545F4914F6CDD1D;
-    let mut rnd = move || {
-        // xorshift64: cheap, deterministic, no dependency.
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rnd = uniform(0x2545F4914F6CDD1D);
     let z = |u: f64, v: f64| 1.0 / (0.4 + 0.0004 * (u - cu) + 0.0002 * (v - cv));
     let k = Intrinsics::VOID.scaled(width as f64 / 640.0, height as f64 / 480.0);
     let mut ff = FrameFeatures::new(width, height, k);
@@ -32,6 +25,18 @@ pub fn bench_frame(points: usize, lines: usize, width: u32, height: u32) -> Fram
         ff.lines.push(LineFeature::new(PointFeature::new(u, v, z(u, v)), PointFeature::new(u2, v2, z(u2, v2))));
     }
     ff
+}
+
+/// Uniform samples in [0, 1) from xorshift64 seeded with `seed` (non-zero): cheap, deterministic, no
+/// dependency; the bench frames' generator and the kernel tests'.
+pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut s = seed;
+    move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    }
 }
 
 #[cfg(test)]

@@ -78,6 +78,20 @@ enum Side {
     Row,
 }
 
+impl Side {
+    /// The side of a canonical edge `(dx, dy)` whose inside test is `sign (row - dy (px - ox)) > 0`:
+    /// that test falls with `px` where `sign * dy > 0`.
+    fn of(dy: f64, sign: f64) -> Self {
+        if dy == 0.0 {
+            Side::Row
+        } else if sign * dy > 0.0 {
+            Side::Right
+        } else {
+            Side::Left
+        }
+    }
+}
+
 /// One triangle edge in canonical form: origin at its lower-index vertex, so the two triangles
 /// sharing it compute the same numbers bit for bit and only `sign` and `owned` differ
 /// (complementary). That makes coverage watertight: every pixel centre on a shared edge goes to
@@ -539,14 +553,7 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
             let (dx, dy) = (v[hi].x - v[lo].x, v[hi].y - v[lo].y);
             let sign = s * orient;
             let on_hull = opts.inclusive_hull && hull[3 * ti + k];
-            // The test `sign (row - dy (px - ox)) > 0` falls with px where sign * dy > 0.
-            let side = if dy == 0.0 {
-                Side::Row
-            } else if sign * dy > 0.0 {
-                Side::Right
-            } else {
-                Side::Left
-            };
+            let side = Side::of(dy, sign);
             Edge { ox: v[lo].x, oy: v[lo].y, dx, dy, sign, owned: on_hull || owned(sign * dx, sign * dy), side, inv_dy: 1.0 / dy }
         };
         // Written out, not `array::from_fn`: this runs once per triangle.
@@ -728,6 +735,7 @@ pub fn rasterize_by_locate(cdt: &Cdt, width: u32, height: u32, mode: FillMode) -
 #[cfg(test)]
 mod kernel_tests {
     use super::*;
+    use crate::bench_frame::uniform;
 
     /// The kernels this CPU runs.
     fn kernels() -> Vec<Kernel> {
@@ -773,13 +781,7 @@ mod kernel_tests {
     /// (NaN, infinities, zero, negative, huge, tiny), in both modes.
     #[test]
     fn every_kernel_writes_the_bits_of_the_scalar_definition() {
-        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(0x9E37_79B9_7F4A_7C15);
         let odd = [0.0, -0.0, 1e-300, -1e-300, 1e300, f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 1e-45, 3.4e38];
         for case in 0..4000 {
             let n = if case < 100 { case % 40 } else { (rnd() * 70.0) as usize };
@@ -806,13 +808,7 @@ mod kernel_tests {
         if !kernels().contains(&Kernel::Avx) {
             return;
         }
-        let mut s: u64 = 0x2545_F491_4F6C_DD1D;
-        let mut rnd = move || {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = uniform(0x2545_F491_4F6C_DD1D);
         let odd = [0.0, -0.0, 1e-300, 1e-12, 0.5, -0.5, 1e12, 3.0, -3.0];
         for case in 0..20_000 {
             let mut edge = || {
@@ -822,14 +818,7 @@ mod kernel_tests {
                 let dx = pick(r1, (rnd() - 0.5) * 60.0);
                 let dy = pick(r2, (rnd() - 0.5) * 60.0);
                 let sign = if rnd() < 0.5 { 1.0 } else { -1.0 };
-                let side = if dy == 0.0 {
-                    Side::Row
-                } else if sign * dy > 0.0 {
-                    Side::Right
-                } else {
-                    Side::Left
-                };
-                Edge { ox, oy, dx, dy, sign, owned: rnd() < 0.5, side, inv_dy: 1.0 / dy }
+                Edge { ox, oy, dx, dy, sign, owned: rnd() < 0.5, side: Side::of(dy, sign), inv_dy: 1.0 / dy }
             };
             let edges = [edge(), edge(), edge()];
             let lo = (rnd() * 30.0) as i32;
@@ -862,12 +851,9 @@ mod kernel_tests {
     fn floor_is_f64_floor() {
         let mut vals = vec![0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1e-300, -1e-300, 4.0e15, -4.0e15, 3.9e15 + 0.5, 1e300, -1e300];
         vals.extend([f64::INFINITY, f64::NEG_INFINITY, 2f64.powi(52) - 0.5, -(2f64.powi(52) - 0.5)]);
-        let mut s: u64 = 12345;
+        let mut rnd = uniform(12345);
         for i in 0..100_000 {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            let u = (s >> 11) as f64 / (1u64 << 53) as f64;
+            let u = rnd();
             vals.push((u - 0.5) * 10f64.powi(i % 18));
             vals.push((u * 2000.0).round() / 4.0 - 250.0);
         }
