@@ -41,7 +41,8 @@ pub fn draw_line_pixels(x0: f64, y0: f64, z0: f64, x1: f64, y1: f64, z1: f64, wi
     if !steps.is_finite() {
         return;
     }
-    let n = steps.max(1.0) as u64;
+    // i64, not u64: a signed integer converts to f64 in one instruction (same values below 2^53).
+    let n = steps.max(1.0) as i64;
     let mut last: Option<(u32, u32)> = None;
     for i in 0..=n {
         let t = t0 + (t1 - t0) * (i as f64 / n as f64);
