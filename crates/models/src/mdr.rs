@@ -102,12 +102,13 @@ impl MeshDepthRefinement {
         let mesh_depth = &md;
         let mask = mesh_depth / (mesh_depth + 1e-6);
         let parts = [self.conv_depth1.forward_path(mesh_depth, p), self.conv_image.forward_path(&Tensor::cat(&[image, &mask], 1), p)];
-        // Inference: `a` channels-last whatever its parts' layouts (the 1-channel depth's
-        // convolution gives NCHW), so every layer after it runs channels-last, where its pools are
-        // several times faster (a paper-size forward 0.77 of the time). Training keeps NCHW: there
-        // the backward of the same layers channels-last is slower than the forward gains (a
-        // paper-size step 1.2-1.4 times the time).
-        let a = if parts[0].requires_grad() { Tensor::cat(&parts, 1) } else { cat_channels_last(&[&parts[0], &parts[1]]) };
+        // Inference on the CPU: `a` channels-last whatever its parts' layouts (the 1-channel
+        // depth's convolution gives NCHW), so every layer after it runs channels-last, where its
+        // pools are several times faster (a paper-size forward 0.77 of the time). Training keeps
+        // NCHW: there the backward of the same layers channels-last is slower than the forward
+        // gains (a paper-size step 1.2-1.4 times the time). A GPU keeps NCHW too: not measured there.
+        let channels_last_here = !parts[0].requires_grad() && parts[0].device() == tch::Device::Cpu;
+        let a = if channels_last_here { cat_channels_last(&[&parts[0], &parts[1]]) } else { Tensor::cat(&parts, 1) };
         let b = self.conv_depth2.forward_path(&a, p);
 
         let c3 = self.conv_pool1.forward_path(&Self::parallel_pool_parts(&[&a, &b]), p);
