@@ -528,6 +528,11 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
     const ROWS: usize = 8;
     let padded = (height as usize).div_ceil(ROWS) * ROWS;
     let (mut run_lo, mut run_hi) = (vec![0i32; padded], vec![0i32; padded]);
+    // Whether the row runs are computed with AVX ([`kernels::row_runs_avx`]).
+    #[cfg(target_arch = "x86_64")]
+    let vector = K == Kernel::Avx as u8;
+    #[cfg(not(target_arch = "x86_64"))]
+    let vector = false;
     let valid_z = |z: f64| z.is_finite() && z > 0.0 && (z as f32).is_finite() && z as f32 > 0.0;
     for (ti, tri) in mesh.triangles.iter().enumerate() {
         let (Some(&v0), Some(&v1), Some(&v2)) =
@@ -583,12 +588,8 @@ unsafe fn fill_triangles<const K: u8>(mesh: &Mesh, width: u32, height: u32, opts
         let (y_first, rows) = (ylo as u32, (yhi - ylo) as usize + 1);
         // The run of each row: with AVX the three edges together, four rows at a time; else edge
         // by edge, so one edge's loop over the independent rows pipelines (no chain through the
-        // three edges, no per-row branching on the side).
-        #[cfg(target_arch = "x86_64")]
-        let vector = K == Kernel::Avx as u8;
-        #[cfg(not(target_arch = "x86_64"))]
-        let vector = false;
-        // The vector runs go four rows at a time, the scalar loop in chunks of `ROWS`.
+        // three edges, no per-row branching on the side). The vector runs go four rows at a time,
+        // the scalar loop in chunks of `ROWS`.
         let whole = if vector { rows.div_ceil(4) * 4 } else { rows.div_ceil(ROWS) * ROWS };
         let (run_lo, run_hi) = (&mut run_lo[..whole], &mut run_hi[..whole]);
         if vector {
