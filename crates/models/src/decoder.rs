@@ -4,7 +4,7 @@ use tch::{nn, Tensor};
 
 use crate::config::{ModelConfig, OutputHead};
 use crate::encoder::{encoder_channels, EncoderOutput, EncoderParts};
-use crate::layers::{hw, upsample_nearest, Activation, Conv, ForwardPath};
+use crate::layers::{copy_into_channels, empty_maps, hw, is_channels_last, upsample_nearest, Activation, Conv, ForwardPath};
 
 /// One block: nearest upsample to the target size, 3x3 conv (`up_conv`), concatenate the skip (if
 /// any), 3x3 conv (`conv`). Both convolutions LeakyReLU (KBNet's `UpConv2d` + `Conv2d`).
@@ -39,21 +39,11 @@ impl DecoderBlock {
         let p = ForwardPath::Fast;
         let (h, w) = hw(x);
         let input = if size == (2 * h, 2 * w) {
-            let s = x.size();
             let c_up = self.up_conv.weight().size()[0];
             let c_skip: i64 = skip.iter().map(|t| t.size()[1]).sum();
-            let buf = if crate::layers::is_channels_last(x) {
-                Tensor::empty([s[0], size.0, size.1, c_up + c_skip], (x.kind(), x.device())).permute([0, 3, 1, 2])
-            } else {
-                Tensor::empty([s[0], c_up + c_skip, size.0, size.1], (x.kind(), x.device()))
-            };
+            let buf = empty_maps(x, c_up + c_skip, size, is_channels_last(x));
             self.up_conv.upsample2_conv_into(x, &buf);
-            let mut c = c_up;
-            for t in skip {
-                let n = t.size()[1];
-                buf.narrow(1, c, n).copy_(t);
-                c += n;
-            }
+            copy_into_channels(&buf, c_up, skip);
             buf
         } else {
             let up = self.up_conv.forward_path(&upsample_nearest(x, size), p);

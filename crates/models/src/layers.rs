@@ -229,21 +229,36 @@ pub(crate) fn min_pool2_ignoring_zeros_fast(x: &Tensor) -> Tensor {
     m.where_scalarother(&m.ge(NO_VALUE * 0.5).logical_not(), 0.0)
 }
 
+/// An uninitialised [B, `c`, h, w] buffer of `x`'s batch, kind and device, stored channels-last
+/// (NHWC) when `channels_last`: what a concatenation is written into part by part.
+pub(crate) fn empty_maps(x: &Tensor, c: i64, (h, w): (i64, i64), channels_last: bool) -> Tensor {
+    let (b, opts) = (x.size()[0], (x.kind(), x.device()));
+    if channels_last {
+        Tensor::empty([b, h, w, c], opts).permute([0, 3, 1, 2])
+    } else {
+        Tensor::empty([b, c, h, w], opts)
+    }
+}
+
+/// Copies `parts` into consecutive channels of `buf`, from channel `from` on.
+pub(crate) fn copy_into_channels(buf: &Tensor, from: i64, parts: &[&Tensor]) {
+    let mut c = from;
+    for p in parts {
+        let n = p.size()[1];
+        buf.narrow(1, c, n).copy_(p);
+        c += n;
+    }
+}
+
 /// `parts` [B, c_i, H, W] concatenated along the channels into one channels-last tensor: each part
 /// copied once into its channels of an NHWC buffer, so the concatenation is also the layout change
 /// (a convolution of a 1-channel input gives NCHW, and the pools after MDR's first layers are
 /// several times faster channels-last).
 pub(crate) fn cat_channels_last(parts: &[&Tensor]) -> Tensor {
-    let s = parts[0].size();
     let c: i64 = parts.iter().map(|p| p.size()[1]).sum();
-    let out = Tensor::empty([s[0], s[2], s[3], c], (parts[0].kind(), parts[0].device())).permute([0, 3, 1, 2]);
-    let mut from = 0;
-    for p in parts {
-        let n = p.size()[1];
-        out.narrow(1, from, n).copy_(p);
-        from += n;
-    }
-    out
+    let buf = empty_maps(parts[0], c, hw(parts[0]), true);
+    copy_into_channels(&buf, 0, parts);
+    buf
 }
 
 /// Max-pooling with the same arguments (padding pads with -inf, so it never wins).
