@@ -395,7 +395,8 @@ pub fn run(a: AblationArgs) -> Result<()> {
     let md = format!(
         "## The benchmark's signal\n\nFrom the benchmark's ground truth (synth-void --pair-offset {offset}): \
          the median image motion of a training pair, the part no rotation reproduces, the warp's shift per metre of depth error, \
-         and the photometric loss at the true warp and its rise when that warp is moved by 1 px.\n\n{signal}\n## The ablation\n\n{}\n{}",
+         and the photometric loss at the true warp and its rise when that warp is moved by 1 px.\n\n{signal}\n## The ablation\n\n{}{}\n{}",
+        main_rows_poses(&train),
         render(&table, seeds, wall, &times, &run_checkpoint),
         render_poses(&pose_rows)
     );
@@ -573,6 +574,18 @@ fn pose_rows(runs: &[(String, PathBuf)]) -> Result<Vec<PoseRow>> {
     Ok(rows)
 }
 
+/// Which poses the paper's rows (P to P+L+M+R) trained with: a sentence for ablation.md.
+fn main_rows_poses(shared: &Value) -> String {
+    let main = Run { label: String::new(), variant: String::new(), supervised: false, model: None, train: None };
+    if main.uses_pose_network(shared) {
+        "The unsupervised rows P, P+L, P+L+M and P+L+M+R train with the pose network's poses.\n\n".into()
+    } else {
+        "The unsupervised rows P, P+L, P+L+M and P+L+M+R train with the data set's poses (`pose_source: ground-truth`); \
+         the rows that name the pose network train with its poses.\n\n"
+            .into()
+    }
+}
+
 /// The pose table (means over seeds): how far the pose network's poses are from the truth, and
 /// what the photometric loss makes of them with the true depth.
 fn render_poses(rows: &[PoseRow]) -> String {
@@ -673,6 +686,17 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_chec
             if holds { "holds" } else { "does not hold" },
             seq.join(", ")
         );
+        // The paper's ordering seed by seed (the rows' seeds are the summaries', in order).
+        let seeds_held = (0..seeds as usize)
+            .filter(|&i| {
+                let m: Option<Vec<f64>> = ["P", "P+L", "P+L+M", "P+L+M+R"]
+                    .iter()
+                    .map(|v| rows.iter().find(|r| r.name == *v).and_then(|r| r.mae.get(i).copied()))
+                    .collect();
+                m.is_some_and(|m| m.windows(2).all(|w| w[1] < w[0]))
+            })
+            .count();
+        s += &format!("The ordering holds in {seeds_held} of {seeds} seed(s).\n");
     }
     let stages: Vec<String> = times.iter().map(|(n, t)| format!("{n} {t:.0} s")).collect();
     s += &format!("Wall time {wall:.0} s ({}).\n", stages.join(", "));
@@ -743,6 +767,11 @@ mod tests {
             "{md}"
         );
         assert!(md.contains("Ordering P > P+L > P+L+M > P+L+M+R in MAE: holds"), "{md}");
+        assert!(md.contains("The ordering holds in 2 of 2 seed(s)."), "{md}");
+        // The mean's ordering holds, seed 1's does not (P+L+M below P+L+M+R there).
+        let rows = aggregate(&runs, &[summary([400.0, 380.0, 350.0, 300.0, 320.0]), summary([420.0, 390.0, 300.0, 310.0, 330.0])]).unwrap();
+        let md = render(&rows, 2, 1.0, &[], "best-validation");
+        assert!(md.contains("in MAE: holds") && md.contains("The ordering holds in 1 of 2 seed(s)."), "{md}");
         let rows = aggregate(&runs, &[summary([400.0, 420.0, 350.0, 330.0, 320.0])]).unwrap();
         let md = render(&rows, 1, 1.0, &[], "latest");
         assert!(md.contains("does not beat") && md.contains("does not hold"), "{md}");
@@ -848,5 +877,7 @@ mod tests {
         assert!(!run(Some(json!({"pose_source": "ground-truth"}))).uses_pose_network(&shared));
         assert!(!run(None).uses_pose_network(&json!({"pose_source": "ground-truth"})));
         assert!(run(Some(json!({"pose_source": "network"}))).uses_pose_network(&json!({"pose_source": "ground-truth"})));
+        assert!(main_rows_poses(&json!({"pose_source": "ground-truth"})).contains("the data set's poses"));
+        assert!(main_rows_poses(&json!({})).contains("the pose network's poses"));
     }
 }
