@@ -149,6 +149,8 @@ pub fn synthetic_batch(variant: Variant, batch_size: usize, height: u32, width: 
         k: k_one.iter().copied().cycle().take(9 * batch_size).collect(),
         ground_truth: Vec::new(),
         true_poses: Vec::new(),
+        pose_frames: Vec::new(),
+        pose_frame_size: [0, 0],
         features_kept: features,
         features_removed: 0,
         build_seconds: 0.0,

@@ -154,6 +154,20 @@ pub enum PoseSource {
     GroundTruth,
 }
 
+/// What the pose network sees of a training triplet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseInput {
+    /// The training crop, as the depth network and the loss see it (the authors').
+    #[default]
+    Crop,
+    /// The whole frames, while the depth network and the loss take the crop: a pose is the same
+    /// for any crop of a frame, and the whole frame shows more of the motion. Not the authors'. On
+    /// the VOID-like benchmark the pose network regressed onto the true poses learns them from
+    /// whole 160x120 frames and not from 96x128 crops (docs/results/benchmark-signal.md).
+    FullFrame,
+}
+
 /// How the pose network's batch norm sees the two pairs (I_t, I_{t-k}) and (I_t, I_{t+k}) of a
 /// training batch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -224,6 +238,9 @@ pub struct TrainConfig {
     /// One forward pass of the pose network for both neighbours (the default) or one per neighbour.
     #[serde(default)]
     pub pose_pairs: PosePairs,
+    /// The training crop (the default) or the whole frames into the pose network.
+    #[serde(default)]
+    pub pose_input: PoseInput,
     /// The pose network's learning rate relative to the depth network's (1: one rate for both, as
     /// the authors train).
     #[serde(default = "one")]

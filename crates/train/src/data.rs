@@ -354,6 +354,24 @@ pub fn load_sample(
     Ok(s)
 }
 
+/// The whole frames I_t, I_{t-k}, I_{t+k} of a triplet for the pose network: their `[height,
+/// width]` and `[3, 3, height, width]` values in [0, 1] (frame, channel, row, column).
+pub fn load_whole_frames(data: &PreparedData, t: &Triplet) -> Result<([u32; 2], Vec<f32>)> {
+    let target_path = t.target.path(&data.root, FileKind::Image);
+    let img = read_rgb(&target_path)?;
+    let (w, h) = img.dimensions();
+    let full = Crop::full(w, h);
+    let mut out = Vec::with_capacity(9 * w as usize * h as usize);
+    image_chw(&img, &full, &mut out);
+    for f in [&t.prev, &t.next] {
+        let path = f.path(&data.root, FileKind::Image);
+        let neighbour = read_rgb(&path)?;
+        check_size(&path, &neighbour, w, h)?;
+        image_chw(&neighbour, &full, &mut out);
+    }
+    Ok(([h, w], out))
+}
+
 /// The ground-truth depth of `frame` (`ground_truth/<ts>.png`, metres, 0 = none) inside `crop`,
 /// `[1, h, w]` row-major; the map must be `width x height` (the image's size).
 pub fn load_ground_truth_crop(data: &PreparedData, frame: &PreparedFrame, crop: &Crop, width: u32, height: u32) -> Result<Vec<f32>> {

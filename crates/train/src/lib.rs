@@ -53,7 +53,7 @@ mod train;
 pub use adam::Adam;
 pub use checkpoint::{latest_checkpoint, list_checkpoints, read_state, verify_checkpoint, TrainState};
 pub use config::{
-    AdamConfig, AugmentConfig, CropType, ModelSize, PosePairs, PoseSource, Precision, ScheduleUnit, Supervision, TrainConfig,
+    AdamConfig, AugmentConfig, CropType, ModelSize, PoseInput, PosePairs, PoseSource, Precision, ScheduleUnit, Supervision, TrainConfig,
     TrainOverrides,
 };
 pub use device::{is_auto, resolve_device_name, AutoDevice, AUTO_DEVICE};

@@ -21,7 +21,7 @@ use rand::seq::SliceRandom;
 use tch::{Device, Tensor};
 
 use crate::config::AugmentConfig;
-use crate::data::{load_ground_truth_crop, load_sample, PreparedData, Sample};
+use crate::data::{load_ground_truth_crop, load_sample, load_whole_frames, PreparedData, Sample};
 use crate::error::{Result, TrainError};
 use structmdc_features::layout::FileKind;
 use structmdc_infer::InputSpec;
@@ -51,6 +51,11 @@ pub struct Batch {
     /// `[B, 2, 4, 4]` true relative poses `T_{t-k <- t}`, `T_{t+k <- t}` (row-major); empty unless
     /// [`LoaderSpec::true_poses`].
     pub true_poses: Vec<f32>,
+    /// `[B, 3, 3, H, W]`: the whole frames I_t, I_{t-k}, I_{t+k} for the pose network, `H x W` =
+    /// `pose_frame_size`; empty unless [`LoaderSpec::pose_full_frames`].
+    pub pose_frames: Vec<f32>,
+    /// `[height, width]` of `pose_frames`.
+    pub pose_frame_size: [u32; 2],
     /// Features the network saw, summed over the batch, and those removed by augmentation.
     pub features_kept: usize,
     pub features_removed: usize,
@@ -73,6 +78,8 @@ pub struct BatchTensors {
     pub ground_truth: Option<Tensor>,
     /// `[B, 4, 4]` true relative poses to the previous and the next frame, when the batch carries them.
     pub true_poses: Option<(Tensor, Tensor)>,
+    /// `[B, 3, H, W]` each: the whole frames I_t, I_{t-k}, I_{t+k}, when the pose network takes them.
+    pub pose_frames: Option<[Tensor; 3]>,
 }
 
 impl Batch {
@@ -95,6 +102,11 @@ impl Batch {
             true_poses: (!self.true_poses.is_empty()).then(|| {
                 let all = host_to_device(Tensor::from_slice(&self.true_poses).view([b, 2, 4, 4]).to_kind(kind), device);
                 (all.select(1, 0), all.select(1, 1))
+            }),
+            pose_frames: (!self.pose_frames.is_empty()).then(|| {
+                let [fh, fw] = self.pose_frame_size.map(i64::from);
+                let all = host_to_device(Tensor::from_slice(&self.pose_frames).view([b, 3, 3, fh, fw]).to_kind(kind), device);
+                [0, 1, 2].map(|i| all.select(1, i))
             }),
         }
     }
@@ -131,6 +143,8 @@ pub struct LoaderSpec {
     pub ground_truth: bool,
     /// Also deliver each triplet's true relative poses (`absolute_pose/`; [`crate::config::PoseSource`]).
     pub true_poses: bool,
+    /// Also deliver the triplet's whole frames for the pose network ([`crate::config::PoseInput`]).
+    pub pose_full_frames: bool,
 }
 
 /// Triplet index of stream sample `j`, with a one-epoch permutation cache.
@@ -183,6 +197,8 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
         k: Vec::new(),
         ground_truth: Vec::new(),
         true_poses: Vec::new(),
+        pose_frames: Vec::new(),
+        pose_frame_size: [0, 0],
         features_kept: 0,
         features_removed: 0,
         build_seconds: 0.0,
@@ -216,6 +232,21 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
                 let m = crate::diagnostics::true_relative_pose(&target, &pose(source)?);
                 batch.true_poses.extend(m.iter().flatten().map(|&v| v as f32));
             }
+        }
+        if spec.pose_full_frames {
+            let (size, frames) = load_whole_frames(&spec.data, t)?;
+            if b > 0 && size != batch.pose_frame_size {
+                let path = t.target.path(&spec.data.root, FileKind::Image);
+                return Err(TrainError::data(
+                    &path,
+                    format!(
+                        "is {}x{}, the batch's other frames {}x{}: whole frames into the pose network need one size",
+                        size[1], size[0], batch.pose_frame_size[1], batch.pose_frame_size[0]
+                    ),
+                ));
+            }
+            batch.pose_frame_size = size;
+            batch.pose_frames.extend_from_slice(&frames);
         }
         batch.features_kept += s.features_kept;
         batch.features_removed += s.features_removed;
@@ -360,6 +391,8 @@ mod tests {
             k: vec![],
             ground_truth: vec![],
             true_poses: vec![],
+            pose_frames: vec![],
+            pose_frame_size: [0, 0],
             features_kept: 0,
             features_removed: 0,
             build_seconds: 0.0,

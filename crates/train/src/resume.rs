@@ -167,6 +167,7 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
         budget,
         pose_source,
         pose_pairs,
+        pose_input,
         pose_lr_scale,
         mdr_lr_scale,
         weight_average_decay,
@@ -235,6 +236,7 @@ pub fn check_resume(checkpoint: &TrainConfig, new: &TrainConfig, step: u64, trip
     c.shapes("supervision", &old.supervision, supervision);
     c.shapes("pose_source", &old.pose_source, pose_source);
     c.shapes("pose_pairs", &old.pose_pairs, pose_pairs);
+    c.shapes("pose_input", &old.pose_input, pose_input);
     c.shapes("adam", &old.adam, adam);
     c.shapes("precision", &old.precision, precision);
     c.shapes("pose_lr_scale", &old.pose_lr_scale, pose_lr_scale);

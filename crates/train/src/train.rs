@@ -20,7 +20,7 @@ use crate::checkpoint::{
     latest_checkpoint, list_checkpoints, load_training_checkpoint, read_state, recover_checkpoints, save_training_checkpoint, TrainState,
     CHECKPOINTS_DIR,
 };
-use crate::config::{PosePairs, PoseSource, Precision, Supervision, TrainConfig, TrainOverrides};
+use crate::config::{PoseInput, PosePairs, PoseSource, Precision, Supervision, TrainConfig, TrainOverrides};
 use crate::data::{load_val_frame, PreparedData};
 use crate::error::{Result, TrainError};
 use crate::loader::{Loader, LoaderSpec};
@@ -480,6 +480,7 @@ impl Trainer {
             seed: self.cfg.seed,
             ground_truth: self.cfg.supervision == Supervision::GroundTruth,
             true_poses: self.cfg.pose_source == PoseSource::GroundTruth || self.cfg.supervision == Supervision::PoseRegression,
+            pose_full_frames: self.cfg.pose_input == PoseInput::FullFrame && self.runs_pose_network(),
         }
     }
 
@@ -544,14 +545,29 @@ impl Trainer {
         })
     }
 
-    /// The pose network's `(T_{t-k <- t}, T_{t+k <- t})` for a batch, in training mode.
+    /// Whether a step runs the pose network (the poses of the photometric loss or of the pose-only
+    /// supervisions).
+    fn runs_pose_network(&self) -> bool {
+        match self.cfg.supervision {
+            Supervision::PoseOnMesh | Supervision::PoseRegression => true,
+            Supervision::GroundTruth => false,
+            Supervision::Unsupervised => self.cfg.pose_source == PoseSource::Network,
+        }
+    }
+
+    /// The pose network's `(T_{t-k <- t}, T_{t+k <- t})` for a batch, in training mode, from the
+    /// crops or the whole frames (`pose_input`).
     fn predicted_poses(&self, t: &crate::loader::BatchTensors) -> (tch::Tensor, tch::Tensor) {
+        let [image, prev, next] = match &t.pose_frames {
+            Some([image, prev, next]) => [image, prev, next],
+            None => [&t.image, &t.image_prev, &t.image_next],
+        };
         match self.cfg.pose_pairs {
-            PosePairs::Separate => (self.pose.forward_t(&t.image, &t.image_prev, true), self.pose.forward_t(&t.image, &t.image_next, true)),
+            PosePairs::Separate => (self.pose.forward_t(image, prev, true), self.pose.forward_t(image, next, true)),
             PosePairs::Joint => {
-                let b = t.image.size()[0];
-                let targets = tch::Tensor::cat(&[&t.image, &t.image], 0);
-                let sources = tch::Tensor::cat(&[&t.image_prev, &t.image_next], 0);
+                let b = image.size()[0];
+                let targets = tch::Tensor::cat(&[image, image], 0);
+                let sources = tch::Tensor::cat(&[prev, next], 0);
                 let both = self.pose.forward_t(&targets, &sources, true);
                 (both.narrow(0, 0, b), both.narrow(0, b, b))
             }
