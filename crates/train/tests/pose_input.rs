@@ -51,9 +51,18 @@ fn the_pose_network_takes_the_whole_frames_around_the_crops() {
         assert!(!frames.get(b).get(0).allclose(&frames.get(b).get(1), 0.0, 1e-6, false));
     }
 
+    // The whole frames, not the crops, reach the pose network: a twin trainer (same seed, same
+    // weights) given other whole frames and the same crops gets other poses, so another loss.
+    let mut other = batch.clone();
+    other.pose_frames.iter_mut().enumerate().for_each(|(i, v)| *v = if i % 3 == 0 { 1.0 - *v } else { *v });
+    let twin_loss = Trainer::new(&cfg).unwrap().train_step(&other, Instant::now()).unwrap().loss;
+
     let pose_before: Vec<Tensor> = trainer.pose_vs.trainable_variables().iter().map(|t| t.copy()).collect();
     let record = trainer.train_step(&batch, Instant::now()).unwrap();
     assert!(record.loss.is_finite() && record.photometric > 0.0, "{record:?}");
+    assert_ne!(record.loss, twin_loss, "the pose network did not see the whole frames");
+    let same_loss = Trainer::new(&cfg).unwrap().train_step(&batch, Instant::now()).unwrap().loss;
+    assert_eq!(record.loss, same_loss, "twin trainers differ on the same batch: the check above proves nothing");
     assert!(
         pose_before.iter().zip(trainer.pose_vs.trainable_variables()).any(|(a, b)| !a.equal(&b)),
         "the pose network did not learn from its whole frames"
