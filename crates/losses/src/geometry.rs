@@ -81,8 +81,13 @@ pub fn sample_bilinear(image: &Tensor, xy: &Tensor) -> Result<Tensor> {
     let gx = xy.select(1, 0) * (2.0 / (w - 1) as f64) - 1.0;
     let gy = xy.select(1, 1) * (2.0 / (h - 1) as f64) - 1.0;
     let grid = Tensor::stack(&[gx, gy], -1);
-    // interpolation 0 = bilinear, padding 1 = border.
-    Ok(image.grid_sampler(&grid, 0, 1, true))
+    // libtorch's border padding turns a NaN coordinate into an out-of-bounds read (a crash, not
+    // an error): sample there at the centre and give NaN, so a diverged pose reaches the loss as
+    // a non-finite value the trainer refuses.
+    let grid_nan = grid.isnan();
+    let nan = grid_nan.any_dim(-1, false).unsqueeze(1);
+    let sampled = image.grid_sampler(&grid.masked_fill(&grid_nan, 0.0), 0, 1, true);
+    Ok(sampled.masked_fill(&nan, f64::NAN))
 }
 
 /// Reconstructs the target frame from a source frame: `I_{t'->t}(x) = I_{t'}(pi(K, T p(x)))`

@@ -225,6 +225,26 @@ fn fractional_shift_matches_manual_bilinear_interpolation() {
 }
 
 #[test]
+fn a_nan_coordinate_samples_nan_and_the_others_are_unchanged() {
+    one_thread();
+    let (h, w) = (4, 5);
+    let image = Tensor::arange(3 * h * w, F).view([1, 3, h, w]);
+    // A 2x3 grid of pixel coordinates, x then y, one of them NaN; then a NaN pose's whole warp.
+    let xy = Tensor::from_slice(&[1.0f32, 2.0, f32::NAN, 0.0, 3.0, 4.0, 2.0, 1.0, 0.0, 3.0, 2.0, 0.0]).view([1, 2, 2, 3]);
+    let v = values(&sample_bilinear(&image, &xy).unwrap());
+    for c in 0..3 {
+        let plane = &v[(c * 6) as usize..(c * 6 + 6) as usize];
+        assert!(plane[2].is_nan(), "channel {c}: {plane:?}");
+        // (x, y) = (1, 2), (2, 1), (0, 3), (3, 2), (4, 0): the image's values there.
+        for (i, (x, y)) in [(0usize, (1, 2)), (1, (2, 1)), (3, (0, 3)), (4, (3, 2)), (5, (4, 0))] {
+            assert_eq!(plane[i], (c * h * w + y * w + x) as f32, "channel {c}, sample {i}");
+        }
+    }
+    let all_nan = Tensor::full([1, 2, h, w], f64::NAN, F);
+    assert!(values(&sample_bilinear(&image, &all_nan).unwrap()).iter().all(|x| x.is_nan()));
+}
+
+#[test]
 fn warped_values_stay_within_the_source_range_and_valid_is_binary() {
     one_thread();
     for seed in 0..4u64 {

@@ -57,6 +57,13 @@ fn the_pose_network_takes_the_whole_frames_around_the_crops() {
     other.pose_frames.iter_mut().enumerate().for_each(|(i, v)| *v = if i % 3 == 0 { 1.0 - *v } else { *v });
     let twin_loss = Trainer::new(&cfg).unwrap().train_step(&other, Instant::now()).unwrap().loss;
 
+    // A pose network that gives NaN (here from NaN frames) is a refused step, not a crash in the
+    // warp's sampling.
+    let mut poisoned = batch.clone();
+    poisoned.pose_frames.iter_mut().for_each(|v| *v = f32::NAN);
+    let refused = Trainer::new(&cfg).unwrap().train_step(&poisoned, Instant::now());
+    assert!(matches!(refused, Err(structmdc_train::TrainError::Diverged { .. })), "{refused:?}");
+
     let pose_before: Vec<Tensor> = trainer.pose_vs.trainable_variables().iter().map(|t| t.copy()).collect();
     let record = trainer.train_step(&batch, Instant::now()).unwrap();
     assert!(record.loss.is_finite() && record.photometric > 0.0, "{record:?}");
