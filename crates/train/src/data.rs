@@ -267,6 +267,9 @@ pub struct Sample {
     /// Row-major 3x3 K of the crop.
     pub k: [f32; 9],
     pub crop: Crop,
+    /// The whole frames I_t, I_{t-k}, I_{t+k} for the pose network, when asked for: their `[height,
+    /// width]` and `[3, 3, height, width]` values (frame, channel, row, column).
+    pub whole_frames: Option<([u32; 2], Vec<f32>)>,
     pub features_kept: usize,
     pub features_removed: usize,
 }
@@ -296,6 +299,7 @@ pub fn load_sample(
     crop_hw: [u32; 2],
     spec: &InputSpec,
     aug: &AugmentConfig,
+    whole_frames: bool,
     rng: &mut impl Rng,
 ) -> Result<Sample> {
     let root = &data.root;
@@ -341,35 +345,27 @@ pub fn load_sample(
         sparse_validity: Vec::new(),
         k: k_row_major(&training_k(&k, &crop, data.authors_training_k_offset)),
         crop,
+        whole_frames: None,
         features_kept,
         features_removed,
     };
     image_chw(&img, &crop, &mut s.image);
     image_chw(&prev, &crop, &mut s.image_prev);
     image_chw(&next, &crop, &mut s.image_next);
+    if whole_frames {
+        // The images already decoded, uncropped (a pose is the same for any crop of a frame).
+        let full = Crop::full(w, h);
+        let mut values = Vec::with_capacity(9 * w as usize * h as usize);
+        for frame in [&img, &prev, &next] {
+            image_chw(frame, &full, &mut values);
+        }
+        s.whole_frames = Some(([h, w], values));
+    }
     crop_map(&inputs.input_depth.data, w, &crop, |v| v, &mut s.input_depth);
     crop_map(&inputs.input_validity.data, w, &crop, |v| v as u8 as f32, &mut s.input_validity);
     crop_map(&inputs.sparse_depth.data, w, &crop, |v| v, &mut s.sparse_depth);
     crop_map(&inputs.sparse_validity.data, w, &crop, |v| v as u8 as f32, &mut s.sparse_validity);
     Ok(s)
-}
-
-/// The whole frames I_t, I_{t-k}, I_{t+k} of a triplet for the pose network: their `[height,
-/// width]` and `[3, 3, height, width]` values in [0, 1] (frame, channel, row, column).
-pub fn load_whole_frames(data: &PreparedData, t: &Triplet) -> Result<([u32; 2], Vec<f32>)> {
-    let target_path = t.target.path(&data.root, FileKind::Image);
-    let img = read_rgb(&target_path)?;
-    let (w, h) = img.dimensions();
-    let full = Crop::full(w, h);
-    let mut out = Vec::with_capacity(9 * w as usize * h as usize);
-    image_chw(&img, &full, &mut out);
-    for f in [&t.prev, &t.next] {
-        let path = f.path(&data.root, FileKind::Image);
-        let neighbour = read_rgb(&path)?;
-        check_size(&path, &neighbour, w, h)?;
-        image_chw(&neighbour, &full, &mut out);
-    }
-    Ok(([h, w], out))
 }
 
 /// The ground-truth depth of `frame` (`ground_truth/<ts>.png`, metres, 0 = none) inside `crop`,
@@ -479,7 +475,7 @@ mod tests {
         let spec = InputSpec::for_variant(Variant::P);
         let aug = AugmentConfig { random_crop: false, feature_removal_probability: 0.0, ..AugmentConfig::default() };
         let t = plain_data.triplets[0].clone();
-        let load = |d: &PreparedData| load_sample(d, &t, cfg.crop, &spec, &aug, &mut rng_for(&[3])).unwrap();
+        let load = |d: &PreparedData| load_sample(d, &t, cfg.crop, &spec, &aug, false, &mut rng_for(&[3])).unwrap();
         let (plain, theirs) = (load(&plain_data), load(&theirs_data));
         // The centre 48x32 of 64x48 starts at (8, 8): the crop's shift alone, then 32 px more.
         assert_eq!(plain.crop, Crop { left: 8, top: 8, width: 48, height: 32 });

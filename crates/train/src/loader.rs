@@ -21,7 +21,7 @@ use rand::seq::SliceRandom;
 use tch::{Device, Tensor};
 
 use crate::config::AugmentConfig;
-use crate::data::{load_ground_truth_crop, load_sample, load_whole_frames, PreparedData, Sample};
+use crate::data::{load_ground_truth_crop, load_sample, PreparedData, Sample};
 use crate::error::{Result, TrainError};
 use structmdc_features::layout::FileKind;
 use structmdc_infer::InputSpec;
@@ -207,7 +207,7 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
         let j = index * spec.batch_size as u64 + b;
         let t = &spec.data.triplets[sampler.triplet_of(j)];
         let mut rng = rng_for(&[spec.seed, SAMPLE_TAG, j]);
-        let s: Sample = load_sample(&spec.data, t, spec.crop, &spec.input, &spec.augment, &mut rng)?;
+        let s: Sample = load_sample(&spec.data, t, spec.crop, &spec.input, &spec.augment, spec.pose_full_frames, &mut rng)?;
         batch.image.extend_from_slice(&s.image);
         batch.image_prev.extend_from_slice(&s.image_prev);
         batch.image_next.extend_from_slice(&s.image_next);
@@ -233,8 +233,8 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
                 batch.true_poses.extend(m.iter().flatten().map(|&v| v as f32));
             }
         }
-        if spec.pose_full_frames {
-            let (size, frames) = load_whole_frames(&spec.data, t)?;
+        if let Some((size, frames)) = &s.whole_frames {
+            let size = *size;
             if b > 0 && size != batch.pose_frame_size {
                 let path = t.target.path(&spec.data.root, FileKind::Image);
                 return Err(TrainError::data(
@@ -246,7 +246,7 @@ fn build_batch_with(spec: &LoaderSpec, index: u64, sampler: &mut Sampler) -> Res
                 ));
             }
             batch.pose_frame_size = size;
-            batch.pose_frames.extend_from_slice(&frames);
+            batch.pose_frames.extend_from_slice(frames);
         }
         batch.features_kept += s.features_kept;
         batch.features_removed += s.features_removed;

@@ -39,11 +39,11 @@ fn plad_mesh_variants_read_the_release_mesh() {
     // Training: no removal -> the mesh itself (the full-frame crop); with removal -> a subset of its pixels.
     let t = &data.triplets[0];
     let keep = AugmentConfig { random_crop: false, feature_removal_probability: 0.0, ..AugmentConfig::default() };
-    let s = load_sample(&data, t, [48, 64], &spec, &keep, &mut structmdc_support::rng_for(&[1])).unwrap();
+    let s = load_sample(&data, t, [48, 64], &spec, &keep, false, &mut structmdc_support::rng_for(&[1])).unwrap();
     assert_eq!(s.input_depth, mesh.data);
     assert_eq!(s.features_removed, 0);
     let remove = AugmentConfig { feature_removal_probability: 1.0, feature_removal_fraction: [0.5, 0.5], ..keep };
-    let r = load_sample(&data, t, [48, 64], &spec, &remove, &mut structmdc_support::rng_for(&[1])).unwrap();
+    let r = load_sample(&data, t, [48, 64], &spec, &remove, false, &mut structmdc_support::rng_for(&[1])).unwrap();
     let n = |d: &[f32]| d.iter().filter(|&&z| z > 0.0).count();
     let (all, kept) = (n(&mesh.data), n(&r.input_depth));
     assert!(kept < all && kept > all / 3, "{kept} of {all} mesh pixels kept");
