@@ -62,8 +62,7 @@ impl Run {
     /// Whether its photometric loss takes the pose network's poses (not the data set's), given the
     /// training configuration all runs share.
     fn uses_pose_network(&self, shared: &Value) -> bool {
-        let own = self.train.as_ref().and_then(|t| t.get("pose_source"));
-        own.or(shared.get("pose_source")).and_then(Value::as_str) != Some("ground-truth")
+        takes_pose_network_poses(self.train.as_ref(), shared)
     }
 
     /// The run's folder name under `runs/seed-N/`.
@@ -334,7 +333,7 @@ pub fn run(a: AblationArgs) -> Result<()> {
 
     let t = stage(4, "diagnostics of every unsupervised run: pose error, photometric floor (structmdc diagnose)");
     let mut diagnostics = Vec::new();
-    // The runs whose poses come from the pose network, for the pose table: (label, seed, folder).
+    // The runs whose poses come from the pose network, for the pose table: (label, folder).
     let mut pose_runs: Vec<(String, PathBuf)> = Vec::new();
     for seed in 0..seeds {
         let warm = warmup.map(|_| out.join("runs").join(format!("seed-{seed}")).join("pose-warmup"));
@@ -574,10 +573,16 @@ fn pose_rows(runs: &[(String, PathBuf)]) -> Result<Vec<PoseRow>> {
     Ok(rows)
 }
 
+/// Whether a run whose own training fields are `own` (an `extra_runs` entry's `train`) takes the
+/// pose network's poses, given the training configuration all runs share.
+fn takes_pose_network_poses(own: Option<&Value>, shared: &Value) -> bool {
+    let source = own.and_then(|t| t.get("pose_source")).or(shared.get("pose_source"));
+    source.and_then(Value::as_str) != Some("ground-truth")
+}
+
 /// Which poses the paper's rows (P to P+L+M+R) trained with: a sentence for ablation.md.
 fn main_rows_poses(shared: &Value) -> String {
-    let main = Run { label: String::new(), variant: String::new(), supervised: false, model: None, train: None };
-    if main.uses_pose_network(shared) {
+    if takes_pose_network_poses(None, shared) {
         "The unsupervised rows P, P+L, P+L+M and P+L+M+R train with the pose network's poses.\n\n".into()
     } else {
         "The unsupervised rows P, P+L, P+L+M and P+L+M+R train with the data set's poses (`pose_source: ground-truth`); \
@@ -677,22 +682,21 @@ fn render(rows: &[Row], seeds: u64, wall: f64, times: &[(String, f64)], run_chec
             );
         }
     }
-    let order: Vec<(String, f64)> = ["P", "P+L", "P+L+M", "P+L+M+R"].iter().filter_map(|v| mae(v).map(|m| (v.to_string(), m))).collect();
-    if order.len() == 4 {
-        let holds = order.windows(2).all(|w| w[1].1 < w[0].1);
-        let seq: Vec<String> = order.iter().map(|(v, m)| format!("{v} {m:.1}")).collect();
+    // The paper's four rows, in its order, when all are there.
+    let paper: Option<Vec<&Row>> = ["P", "P+L", "P+L+M", "P+L+M+R"].iter().map(|v| rows.iter().find(|r| r.name == *v)).collect();
+    if let Some(paper) = paper {
+        let means: Vec<f64> = paper.iter().map(|r| mean_sd(&r.mae).0).collect();
+        let holds = means.windows(2).all(|w| w[1] < w[0]);
+        let seq: Vec<String> = paper.iter().zip(&means).map(|(r, m)| format!("{} {m:.1}", r.name)).collect();
         s += &format!(
             "Ordering P > P+L > P+L+M > P+L+M+R in MAE: {} ({}).\n",
             if holds { "holds" } else { "does not hold" },
             seq.join(", ")
         );
-        // The paper's ordering seed by seed (the rows' seeds are the summaries', in order).
+        // Seed by seed (the rows' seeds are the summaries', in order).
         let seeds_held = (0..seeds as usize)
             .filter(|&i| {
-                let m: Option<Vec<f64>> = ["P", "P+L", "P+L+M", "P+L+M+R"]
-                    .iter()
-                    .map(|v| rows.iter().find(|r| r.name == *v).and_then(|r| r.mae.get(i).copied()))
-                    .collect();
+                let m: Option<Vec<f64>> = paper.iter().map(|r| r.mae.get(i).copied()).collect();
                 m.is_some_and(|m| m.windows(2).all(|w| w[1] < w[0]))
             })
             .count();
